@@ -1,0 +1,93 @@
+cmake_minimum_required(VERSION 3.20)
+project(fewha_bench LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+# Release is -O3 on purpose (CMake's default is -O3 -DNDEBUG for GCC); keep asserts out of timing.
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+option(FEWHA_NATIVE "Tune the whole build for the build machine (-march=native)" OFF)
+option(FEWHA_LIKWID "Build likwid marker regions around the kernels" OFF)
+option(FEWHA_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(FEWHA_BUILD_BENCH "Build the benchmarks" ON)
+
+# The default build runs on any x86-64 CPU: vector code gets -mavx2 -mfma per file
+# (see variants/) and is chosen at run time.
+if(FEWHA_NATIVE)
+  add_compile_options(-march=native)
+endif()
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(OpenMP REQUIRED COMPONENTS CXX)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
+pkg_check_modules(FFTW REQUIRED IMPORTED_TARGET fftw3 fftw3f)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 CONFIG QUIET)
+if(NOT CLI11_FOUND)
+  find_path(CLI11_INCLUDE_DIR CLI/CLI.hpp REQUIRED)
+  add_library(CLI11::CLI11 INTERFACE IMPORTED)
+  target_include_directories(CLI11::CLI11 INTERFACE ${CLI11_INCLUDE_DIR})
+endif()
+find_package(xtensor REQUIRED)
+
+# Shipped configurations are embedded so that `--config tiny` works from any directory.
+file(GLOB FEWHA_SHIPPED_CONFIGS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/configs/*.toml)
+set(FEWHA_PRESETS_CPP ${CMAKE_BINARY_DIR}/generated/shipped_configs.cpp)
+add_custom_command(
+  OUTPUT ${FEWHA_PRESETS_CPP}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_PRESETS_CPP} -DCONFIG_DIR=${CMAKE_SOURCE_DIR}/configs
+          -P ${CMAKE_SOURCE_DIR}/cmake/embed_configs.cmake
+  DEPENDS ${FEWHA_SHIPPED_CONFIGS} ${CMAKE_SOURCE_DIR}/cmake/embed_configs.cmake
+  COMMENT "Embedding shipped configurations")
+
+# Git commit for result metadata.
+execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} rev-parse --short=12 HEAD
+                OUTPUT_VARIABLE FEWHA_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT FEWHA_GIT_COMMIT)
+  set(FEWHA_GIT_COMMIT "unknown")
+endif()
+
+file(GLOB FEWHA_KERNEL_SOURCES CONFIGURE_DEPENDS kernels/*.cpp)
+file(GLOB FEWHA_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
+file(GLOB FEWHA_SCALAR_SOURCES CONFIGURE_DEPENDS variants/scalar/*.cpp)
+file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp)
+add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_SCALAR_SOURCES}
+                         ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP})
+target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
+target_compile_definitions(fewha PUBLIC
+  FEWHA_GIT_COMMIT="${FEWHA_GIT_COMMIT}"
+  FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}"
+  FEWHA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
+                                   tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
+                                   CLI11::CLI11 xtensor)
+if(FEWHA_LIKWID)
+  find_library(LIKWID_LIBRARY likwid REQUIRED)
+  find_path(LIKWID_INCLUDE_DIR likwid-marker.h REQUIRED)
+  target_include_directories(fewha PUBLIC ${LIKWID_INCLUDE_DIR})
+  target_link_libraries(fewha PUBLIC ${LIKWID_LIBRARY})
+  target_compile_definitions(fewha PUBLIC FEWHA_LIKWID LIKWID_PERFMON)
+endif()
+
+# Command-line programs.
+file(GLOB FEWHA_APP_SOURCES CONFIGURE_DEPENDS apps/fewha/*.cpp)
+add_executable(fewha_cli ${FEWHA_APP_SOURCES})
+set_target_properties(fewha_cli PROPERTIES OUTPUT_NAME fewha)
+target_link_libraries(fewha_cli PRIVATE fewha)
+
+if(FEWHA_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(FEWHA_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,39 @@
+// fewha: command-line front end of the FEWHA reconstructor (configuration, operators, batch
+// reconstruction). Run `fewha --help` or `fewha COMMAND --help`.
+#include <cstdio>
+#include <exception>
+#include <map>
+#include <string>
+
+#include "apps/fewha/commands.hpp"
+#include "core/config.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"FEWHA: the finite element wavelet hybrid algorithm for MCAO tomography"};
+  app.require_subcommand(1);
+  std::map<CLI::App*, fewha::cli::Runner> runners;
+  auto add = [&](const char* name, const char* help, auto reg) {
+    CLI::App* sub = app.add_subcommand(name, help);
+    runners[sub] = reg(*sub);
+  };
+  add("config", "Print or check a configuration", fewha::cli::register_config_command);
+  add("op", "Apply one operator to a .npy file", fewha::cli::register_op_command);
+  add("reconstruct", "Reconstruct a time series of slopes into DM commands",
+      fewha::cli::register_reconstruct_command);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    for (auto& [sub, run] : runners)
+      if (sub->parsed()) return run();
+  } catch (const fewha::ConfigError& e) {
+    std::fprintf(stderr, "fewha: configuration error: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fewha: error: %s\n", e.what());
+    return 1;
+  }
+  return 1;
+}

@@ -1,0 +1,134 @@
+// Configuration of the AO system and the reconstructor.
+//
+// The defaults of every field are the MAORY system of DESIGN.md section 3. A TOML file overrides
+// any value; shipped configurations (configs/*.toml, embedded at build time) are such overrides.
+// Units: metres and radians inside the code; arcsec and degrees only in the TOML text.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace fewha {
+
+// Raised for any invalid configuration; the message names the key, the value and what is allowed.
+struct ConfigError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct TelescopeConfig {
+  double diameter = 37.0;            // m
+  double obstruction_ratio = 0.332;  // central obstruction, diameter ratio (11 % of the area)
+  int n_sub = 74;                    // subapertures across the pupil (reconstruction grid)
+};
+
+struct LgsConfig {
+  int count = 6;
+  double asterism_diameter_arcsec = 90.0;
+  std::vector<double> azimuths_deg = {0, 60, 120, 180, 240, 300};
+  double height = 90000.0;           // m, sodium layer mean altitude
+  double na_fwhm = 11400.0;          // m, FWHM of the sodium density profile
+  double spot_fwhm_arcsec = 1.1;     // FWHM of the non-elongated spot (f)
+  double wavelength = 589e-9;        // m
+  int pixels = 12;                   // per subaperture (informational, centroiding not modelled)
+  // Launch position: the pupil edge (radius launch_radius) at each LGS's azimuth (side launch).
+  double launch_radius = -1.0;       // m; negative means D/2
+  double photons = 10000.0;          // per subaperture per frame
+};
+
+struct NgsConfig {
+  int count = 3;
+  double asterism_diameter_arcsec = 110.0;
+  std::vector<double> azimuths_deg = {60, 180, 300};
+  int n_sub = 2;                     // the 2 x 2 low-order sensor
+  double wavelength = 1650e-9;       // m
+  double spot_fwhm_arcsec = 0.0;     // 0 means lambda / d_NGS (d_NGS = D / n_sub)
+  double photons = 10000.0;          // per (big) subaperture per frame
+};
+
+struct LayerConfig {
+  double altitude = 0.0;      // m
+  double cn2_fraction = 0.0;  // gamma_l, used by the prior
+  int levels = 0;             // J_l: the layer grid is 2^J x 2^J nodes
+  double spacing = 0.0;       // delta_l, m
+};
+
+struct DmConfig {
+  double altitude = 0.0;  // m
+  int actuators = 0;      // across
+  double pitch = 0.0;     // m
+};
+
+struct AtmosphereConfig {
+  double r0 = 0.157;            // m at 500 nm
+  double L0 = 25.0;             // m, outer scale
+  double wavelength = 500e-9;   // m, phase reference wavelength
+  // The ESO 35-layer median profile (simulation only; the reconstructor uses `layers`).
+  std::vector<double> altitudes = {30, 90, 150, 200, 245, 300, 390, 600, 1130, 1880, 2630, 3500,
+                                   4500, 5500, 6500, 7500, 8500, 9500, 10500, 11500, 12500, 13500,
+                                   14500, 15500, 16500, 17500, 18500, 19500, 20500, 21500, 22500,
+                                   23500, 24500, 25500, 26500};
+  std::vector<double> cn2_percent = {24.2, 12, 9.68, 5.9, 4.73, 4.73, 4.73, 4.73, 3.99, 3.24,
+                                     1.62, 2.6, 1.56, 1.04, 1.0, 1.2, 0.4, 1.4, 1.3, 0.7, 1.6,
+                                     2.59, 1.9, 0.99, 0.62, 0.4, 0.25, 0.22, 0.19, 0.14, 0.11,
+                                     0.06, 0.09, 0.05, 0.04};
+  std::vector<double> wind_speeds = {5.5, 5.5, 5.1, 5.5, 5.6, 5.7, 5.8, 6.0, 6.5, 7.0, 7.5, 8.5,
+                                     9.5, 11.5, 17.5, 23, 26, 29, 32, 27, 22, 14.5, 9.5, 6.3, 5.5,
+                                     6.0, 6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10, 10};
+  unsigned seed = 1234;         // wind directions and phase screens
+};
+
+struct LoopConfig {
+  std::string mode = "closed";  // "open" or "closed"
+  double rate_hz = 500.0;
+  int delay_frames = 2;
+  double gain = 0.8;
+  int iterations = 2;           // PCG iterations per frame
+};
+
+struct ReconstructorConfig {
+  double alpha = 1.0;           // regularisation weight (our units; tuned in the simulator)
+  double alpha_eta = 0.2;       // LGS spot-elongation weight in the noise model
+  double tau = 1e5;             // preconditioner threshold, eq. (12) (our units)
+  double prior_scale = 1.0;     // calibration constant on D (DESIGN.md 2.5)
+  bool tip_tilt_removal = true; // (I - T) C^-1 (I - T) for the LGS
+};
+
+struct ScienceConfig {
+  double wavelength = 2.2e-6;                       // m, K band
+  std::vector<double> offsets_arcsec = {0, 10, 20, 30};
+};
+
+struct Config {
+  std::string name = "maory";
+  TelescopeConfig telescope;
+  LgsConfig lgs;
+  NgsConfig ngs;
+  std::vector<LayerConfig> layers = {{0.0, 0.75, 7, 0.5}, {4000.0, 0.15, 6, 1.0},
+                                     {12700.0, 0.10, 6, 1.0}};
+  std::vector<DmConfig> dms = {{0.0, 75, 0.5}, {4000.0, 47, 1.0}, {12700.0, 37, 1.0}};
+  AtmosphereConfig atmosphere;
+  LoopConfig loop;
+  ReconstructorConfig reconstructor;
+  ScienceConfig science;
+};
+
+// Loads a configuration: `name_or_path` is a shipped configuration's name (maory, tiny, elt-half,
+// ...) or the path of a TOML file. A file may start from a shipped configuration with
+// `base = "NAME"`; otherwise it overrides the MAORY defaults. The result is validated.
+// Throws ConfigError naming the key, the value and the allowed range.
+Config load_config(const std::string& name_or_path);
+
+// Parses TOML text (the same rules as load_config); `origin` names it in error messages.
+Config parse_config(const std::string& toml_text, const std::string& origin);
+
+// Checks every value; throws ConfigError on the first invalid one.
+void validate(const Config& cfg);
+
+// The effective configuration as TOML text that parse_config reads back to the same Config.
+std::string dump_toml(const Config& cfg);
+
+// Names of the shipped configurations ("maory" first).
+std::vector<std::string> shipped_config_names();
+
+}  // namespace fewha

@@ -1,0 +1,16 @@
+// The small vocabulary of vector operations the PCG loop is written in (PETSc style).
+// The reference accumulates dot products in double.
+#pragma once
+
+#include <cstddef>
+
+namespace fewha::kernels {
+
+template <class T> double dot(std::size_t n, const T* x, const T* y);           // x^T y
+template <class T> void axpy(std::size_t n, T a, const T* x, T* y);             // y += a x
+template <class T> void xpay(std::size_t n, const T* x, T a, T* y);             // y = x + a y
+template <class T> void pointwise_mult(std::size_t n, const T* d, const T* x, T* y);  // y = d .* x
+template <class T> void copy(std::size_t n, const T* x, T* y);                  // y = x
+template <class T> void fill(std::size_t n, T value, T* y);                    // y = value
+
+}  // namespace fewha::kernels
