@@ -33,6 +33,7 @@ struct KernelTable {
   void (*axpy)(std::size_t n, T a, const T* x, T* y) = nullptr;
   void (*xpay)(std::size_t n, const T* x, T a, T* y) = nullptr;
   void (*pointwise_mult)(std::size_t n, const T* d, const T* x, T* y) = nullptr;
+  void (*copy)(std::size_t n, const T* x, T* y) = nullptr;
 };
 
 // The scalar reference (one thread, plain C++), in float and double.

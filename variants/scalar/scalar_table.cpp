@@ -21,6 +21,7 @@ const KernelTable<T>& reference_kernels() {
     t.axpy = &kernels::axpy<T>;
     t.xpay = &kernels::xpay<T>;
     t.pointwise_mult = &kernels::pointwise_mult<T>;
+    t.copy = &kernels::copy<T>;
     return t;
   }();
   return table;
