@@ -1,0 +1,125 @@
+#include "sim/model_stream.hpp"
+
+#include <cmath>
+
+#include "core/prior.hpp"
+
+namespace fewha {
+
+namespace {
+int next_power_of_two(int n) {
+  int p = 1;
+  while (p < n) p *= 2;
+  return p;
+}
+
+// Wind speed of the profile layer nearest in altitude.
+double profile_wind(const AtmosphereConfig& atm, double altitude) {
+  double best = atm.wind_speeds.empty() ? 10.0 : atm.wind_speeds[0];
+  double dist = 1e300;
+  for (std::size_t i = 0; i < atm.altitudes.size() && i < atm.wind_speeds.size(); ++i) {
+    if (std::abs(atm.altitudes[i] - altitude) < dist) {
+      dist = std::abs(atm.altitudes[i] - altitude);
+      best = atm.wind_speeds[i];
+    }
+  }
+  return best;
+}
+}  // namespace
+
+ModelSlopeStream::ModelSlopeStream(const System& sys, ModelStreamOptions opt)
+    : sys_(sys),
+      opt_(opt),
+      model_(sys, std::vector<double>(sys.n_coeffs, 0.0), 0.0, reference_kernels<double>()),
+      rng_(opt.seed) {
+  const AtmosphereConfig& atm = sys.config.atmosphere;
+  std::uniform_real_distribution<double> direction(0.0, 2.0 * M_PI);
+  for (std::size_t l = 0; l < sys.layers.size(); ++l) {
+    const LayerGrid& g = sys.layers[l];
+    // A layer with Cn2 fraction gamma has r0_l = r0 gamma^(-3/5).
+    const double r0_l = atm.r0 * std::pow(std::max(g.cn2_fraction, 1e-6), -0.6);
+    const int n = next_power_of_two(opt.screen_factor * g.n);
+    // Without subharmonics the screen is periodic, so long runs wrap around it without seams.
+    PhaseScreen screen =
+        make_von_karman_screen(n, g.spacing, r0_l, atm.L0, opt.seed * 1000 + l, false);
+    const double speed = profile_wind(atm, g.altitude), angle = direction(rng_);
+    wind_.emplace_back(speed * std::cos(angle), speed * std::sin(angle));
+    layers_.emplace_back(std::move(screen), wind_.back().first, wind_.back().second);
+  }
+  nodal_.resize(sys.n_coeffs);
+  slopes_.resize(sys.n_slopes);
+  actuators_.resize(sys.n_actuators);
+  dm_slopes_.resize(sys.n_slopes);
+  // Noise covariance per LGS subaperture at unit sigma: the inverse of the stored inverse.
+  for (const WavefrontSensor& w : sys.wfs) {
+    if (w.noise.wxx.empty()) continue;
+    for (int i = 0; i < w.noise.n_active; ++i) {
+      const double a = w.noise.wxx[i], b = w.noise.wxy[i], c = w.noise.wyy[i];
+      const double det = a * c - b * b;
+      const double cxx = c / det, cxy = -b / det, cyy = a / det;
+      const double l11 = std::sqrt(cxx), l21 = cxy / l11, l22 = std::sqrt(cyy - l21 * l21);
+      chol_xx_.push_back(l11);
+      chol_xy_.push_back(l21);
+      chol_yy_.push_back(l22);
+    }
+  }
+}
+
+void ModelSlopeStream::true_layers(int frame, double* layers) {
+  const double t = frame / sys_.config.loop.rate_hz;
+  for (std::size_t l = 0; l < sys_.layers.size(); ++l) {
+    const LayerGrid& g = sys_.layers[l];
+    layers_[l].sample(t, g.n, g.origin(), g.spacing, layers + g.offset);
+  }
+}
+
+void ModelSlopeStream::add_noise(float* slopes) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::size_t lgs_subap = 0;
+  for (const WavefrontSensor& w : sys_.wfs) {
+    float* s = slopes + w.slope_offset;
+    const int n = w.noise.n_active;
+    double tip = 0, tilt = 0;
+    if (w.is_lgs() && opt_.lgs_tip_tilt_rms > 0) {
+      tip = opt_.lgs_tip_tilt_rms * normal(rng_);
+      tilt = opt_.lgs_tip_tilt_rms * normal(rng_);
+    }
+    for (int i = 0; i < n; ++i) {
+      double ex = 0, ey = 0;
+      if (opt_.noise) {
+        const double u = normal(rng_), v = normal(rng_);
+        if (w.noise.wxx.empty()) {
+          ex = w.sigma * u;
+          ey = w.sigma * v;
+        } else {
+          const std::size_t k = lgs_subap + i;
+          ex = w.sigma * chol_xx_[k] * u;
+          ey = w.sigma * (chol_xy_[k] * u + chol_yy_[k] * v);
+        }
+      }
+      s[i] += static_cast<float>(ex + tip);
+      s[n + i] += static_cast<float>(ey + tilt);
+    }
+    if (!w.noise.wxx.empty()) lgs_subap += n;
+  }
+}
+
+void ModelSlopeStream::open_loop_slopes(int frame, float* slopes) {
+  true_layers(frame, nodal_.data());
+  model_.tomography(nodal_.data(), slopes_.data());
+  for (std::size_t i = 0; i < sys_.n_slopes; ++i) slopes[i] = static_cast<float>(slopes_[i]);
+  add_noise(slopes);
+}
+
+void ModelSlopeStream::closed_loop_slopes(int frame, const float* applied_commands,
+                                          float* slopes) {
+  true_layers(frame, nodal_.data());
+  model_.tomography(nodal_.data(), slopes_.data());
+  for (std::size_t i = 0; i < sys_.n_actuators; ++i) actuators_[i] = applied_commands[i];
+  model_.dm_slopes(actuators_.data(), dm_slopes_.data());
+  for (std::size_t i = 0; i < sys_.n_slopes; ++i)
+    slopes[i] = static_cast<float>(slopes_[i] - dm_slopes_[i]);
+  add_noise(slopes);
+}
+
+}  // namespace fewha

@@ -1,0 +1,55 @@
+// A stream of slope vectors for the benchmarks, the CLI demo and the tests: frozen-flow von
+// Karman layers on the reconstructor's own layer grids, measured through the reconstructor's own
+// model A = Gamma P with Gaussian noise drawn from the configured noise model.
+//
+// This is an inverse crime on purpose: it makes the input realistic enough for warm restart and
+// augmentation to behave as on a telescope (slowly changing right-hand sides) at negligible cost.
+// Quality claims come from the closed-loop simulator instead, whose model differs (finer
+// sampling, 35 layers).
+#pragma once
+
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "core/phase_screen.hpp"
+#include "core/system.hpp"
+#include "core/tomography.hpp"
+
+namespace fewha {
+
+struct ModelStreamOptions {
+  std::uint64_t seed = 1;
+  bool noise = true;
+  double lgs_tip_tilt_rms = 0.0;  // random LGS tip-tilt per frame, slope units (rad); 0 = none
+  int screen_factor = 4;          // screen side = screen_factor x layer grid side
+};
+
+class ModelSlopeStream {
+ public:
+  ModelSlopeStream(const System& sys, ModelStreamOptions opt);
+
+  // True nodal layer values at frame i (time i / loop rate), all layers (sys.n_coeffs).
+  void true_layers(int frame, double* layers);
+  // Open-loop slopes of frame i: A phi(t_i) + noise.
+  void open_loop_slopes(int frame, float* slopes);
+  // Closed-loop slopes: A phi(t_i) - Gamma P_dm a_applied + noise (the DM corrects the wavefront).
+  void closed_loop_slopes(int frame, const float* applied_commands, float* slopes);
+
+  // Wind velocity of each reconstruction layer (m/s), drawn from the profile and the seed.
+  const std::vector<std::pair<double, double>>& winds() const { return wind_; }
+
+ private:
+  void add_noise(float* slopes);
+
+  const System& sys_;
+  ModelStreamOptions opt_;
+  Tomography<double> model_;
+  std::vector<FrozenFlowLayer> layers_;
+  std::vector<std::pair<double, double>> wind_;
+  std::mt19937_64 rng_;
+  std::vector<double> nodal_, slopes_, actuators_, dm_slopes_;
+  std::vector<double> chol_xx_, chol_xy_, chol_yy_;  // per LGS subaperture: unit-sigma Cholesky
+};
+
+}  // namespace fewha
