@@ -1,0 +1,122 @@
+// Bilinear interpolation plans and the separable kernel P and its adjoint P^T (DESIGN.md 2.2).
+#include "kernels/bilinear.hpp"
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+namespace fewha::kernels {
+
+namespace {
+
+// A coordinate this close to the grid edge (in grid units) is taken as on the edge: the
+// footprint of a guide star often ends exactly on a node, up to rounding of (1 - h/H) x + h theta.
+constexpr double kEdgeFuzz = 1e-9;
+
+}  // namespace
+
+Interp1D make_interp_1d(int out_n, double out_origin, double out_step, int in_n, double in_origin,
+                        double in_step, bool must_fit) {
+  if (in_n < 2) throw std::invalid_argument("make_interp_1d: the input grid needs >= 2 nodes");
+  if (out_n < 0) throw std::invalid_argument("make_interp_1d: negative output size");
+  if (!(in_step > 0)) throw std::invalid_argument("make_interp_1d: input step must be > 0");
+
+  const double u_max = in_n - 1;  // grid units of the last node
+  Interp1D plan;
+  plan.k.resize(out_n);
+  plan.w0.resize(out_n);
+  plan.w1.resize(out_n);
+  for (int i = 0; i < out_n; ++i) {
+    const double x = out_origin + i * out_step;
+    double u = (x - in_origin) / in_step;
+    if (u < 0 && u > -kEdgeFuzz) u = 0;
+    if (u > u_max && u < u_max + kEdgeFuzz) u = u_max;
+
+    if (!(u >= 0 && u <= u_max)) {
+      if (must_fit) {
+        std::ostringstream msg;
+        msg.precision(17);
+        msg << "make_interp_1d: output sample " << i << " at coordinate " << x
+            << " lies outside the input grid [" << in_origin << ", "
+            << in_origin + u_max * in_step << "]";
+        throw std::out_of_range(msg.str());
+      }
+      // Zero beyond the outermost nodes (no extrapolation); k is clamped so k + 1 < in_n.
+      plan.k[i] = u < 0 ? 0 : in_n - 2;
+      plan.w0[i] = 0;
+      plan.w1[i] = 0;
+      continue;
+    }
+    int k = static_cast<int>(std::floor(u));
+    if (k > in_n - 2) k = in_n - 2;  // u == in_n - 1 exactly: the last cell with w1 = 1
+    const double w1 = u - k;
+    plan.k[i] = k;
+    plan.w1[i] = w1;
+    plan.w0[i] = 1.0 - w1;
+  }
+  return plan;
+}
+
+// Direct separable form, one output row at a time: the row reads input rows ky and ky + 1,
+// each interpolated along x, then blended along y. No scratch buffer is needed.
+template <class T>
+void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out) {
+  const int n_in = plan.in_n;
+  const int n_out = plan.out_n;
+  const int* kx = plan.x.k.data();
+  const double* wx0 = plan.x.w0.data();
+  const double* wx1 = plan.x.w1.data();
+  for (int i = 0; i < n_out; ++i) {
+    const T wy0 = static_cast<T>(plan.y.w0[i]);
+    const T wy1 = static_cast<T>(plan.y.w1[i]);
+    if (wy0 == T(0) && wy1 == T(0)) continue;  // row outside the input grid: contributes 0
+    const T* row0 = in + static_cast<std::size_t>(plan.y.k[i]) * n_in;
+    const T* row1 = row0 + n_in;
+    T* out_row = out + static_cast<std::size_t>(i) * n_out;
+    for (int j = 0; j < n_out; ++j) {
+      const T a = static_cast<T>(wx0[j]);
+      const T b = static_cast<T>(wx1[j]);
+      const int k = kx[j];
+      const T v0 = a * row0[k] + b * row0[k + 1];
+      const T v1 = a * row1[k] + b * row1[k + 1];
+      out_row[j] += wy0 * v0 + wy1 * v1;
+    }
+  }
+}
+
+// The exact transpose of bilinear_apply_add: every product weight * value of the forward map
+// becomes a scatter of the same weight.
+template <class T>
+void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
+  const int n_in = plan.in_n;
+  const int n_out = plan.out_n;
+  const int* kx = plan.x.k.data();
+  const double* wx0 = plan.x.w0.data();
+  const double* wx1 = plan.x.w1.data();
+  for (int i = 0; i < n_out; ++i) {
+    const T wy0 = static_cast<T>(plan.y.w0[i]);
+    const T wy1 = static_cast<T>(plan.y.w1[i]);
+    if (wy0 == T(0) && wy1 == T(0)) continue;
+    T* row0 = in + static_cast<std::size_t>(plan.y.k[i]) * n_in;
+    T* row1 = row0 + n_in;
+    const T* out_row = out + static_cast<std::size_t>(i) * n_out;
+    for (int j = 0; j < n_out; ++j) {
+      const T a = static_cast<T>(wx0[j]);
+      const T b = static_cast<T>(wx1[j]);
+      const int k = kx[j];
+      const T v0 = wy0 * out_row[j];
+      const T v1 = wy1 * out_row[j];
+      row0[k] += a * v0;
+      row0[k + 1] += b * v0;
+      row1[k] += a * v1;
+      row1[k + 1] += b * v1;
+    }
+  }
+}
+
+template void bilinear_apply_add<float>(const BilinearPlan&, const float*, float*);
+template void bilinear_apply_add<double>(const BilinearPlan&, const double*, double*);
+template void bilinear_adjoint_add<float>(const BilinearPlan&, const float*, float*);
+template void bilinear_adjoint_add<double>(const BilinearPlan&, const double*, double*);
+
+}  // namespace fewha::kernels

@@ -1,0 +1,104 @@
+// Shack-Hartmann operator Gamma, its adjoint, and the NGS binning B (DESIGN.md 2.3).
+#include "kernels/shack_hartmann.hpp"
+
+#include <algorithm>
+#include <cstddef>
+
+namespace fewha::kernels {
+
+// Subaperture (i, j) has corners phi_{i,j}, phi_{i,j+1}, phi_{i+1,j}, phi_{i+1,j+1} on the
+// (n_sub+1)^2 grid; s^x averages the two x differences, s^y the two y differences.
+template <class T>
+void shack_hartmann(const ShackHartmannPlan& plan, const T* phase, T* slopes) {
+  const int n_sub = plan.n_sub;
+  const std::size_t stride = static_cast<std::size_t>(n_sub) + 1;
+  const std::size_t n_active = plan.active.size();
+  T* sx = slopes;
+  T* sy = slopes + n_active;
+  const T half = T(0.5);
+  for (std::size_t m = 0; m < n_active; ++m) {
+    const int s = plan.active[m];
+    const std::size_t i = static_cast<std::size_t>(s / n_sub);
+    const std::size_t j = static_cast<std::size_t>(s % n_sub);
+    const T* top = phase + i * stride + j;  // phi_{i,j}, phi_{i,j+1}
+    const T* bottom = top + stride;         // phi_{i+1,j}, phi_{i+1,j+1}
+    sx[m] = half * ((top[1] - top[0]) + (bottom[1] - bottom[0]));
+    sy[m] = half * ((bottom[0] - top[0]) + (bottom[1] - top[1]));
+  }
+}
+
+// Gamma^T: each active subaperture scatters its two slopes onto its four corners with the
+// signs of the forward differences.
+template <class T>
+void shack_hartmann_adjoint(const ShackHartmannPlan& plan, const T* slopes, T* phase) {
+  const int n_sub = plan.n_sub;
+  const std::size_t stride = static_cast<std::size_t>(n_sub) + 1;
+  const std::size_t n_active = plan.active.size();
+  std::fill(phase, phase + stride * stride, T(0));
+  const T* sx = slopes;
+  const T* sy = slopes + n_active;
+  const T half = T(0.5);
+  for (std::size_t m = 0; m < n_active; ++m) {
+    const int s = plan.active[m];
+    const std::size_t i = static_cast<std::size_t>(s / n_sub);
+    const std::size_t j = static_cast<std::size_t>(s % n_sub);
+    T* top = phase + i * stride + j;
+    T* bottom = top + stride;
+    const T a = half * sx[m];
+    const T b = half * sy[m];
+    top[0] += -a - b;
+    top[1] += a - b;
+    bottom[0] += -a + b;
+    bottom[1] += a + b;
+  }
+}
+
+// Mean of the members' fine slopes, x block then y block. A big subaperture without members
+// (not produced by build_system) would have an undefined mean; it reads as 0 here.
+template <class T>
+void ngs_bin(const NgsBinningPlan& plan, const T* fine, T* coarse) {
+  const std::size_t n_big = plan.members.size();
+  const T* fine_y = fine + plan.n_fine_active;
+  for (std::size_t b = 0; b < n_big; ++b) {
+    const std::vector<int>& members = plan.members[b];
+    T sum_x = 0, sum_y = 0;
+    for (int m : members) {
+      sum_x += fine[m];
+      sum_y += fine_y[m];
+    }
+    const T inv = members.empty() ? T(0) : T(1) / static_cast<T>(members.size());
+    coarse[b] = sum_x * inv;
+    coarse[n_big + b] = sum_y * inv;
+  }
+}
+
+// B^T: each coarse slope, divided by the member count, goes to each of its members.
+template <class T>
+void ngs_bin_adjoint(const NgsBinningPlan& plan, const T* coarse, T* fine) {
+  const std::size_t n_big = plan.members.size();
+  const std::size_t n_fine = static_cast<std::size_t>(plan.n_fine_active);
+  std::fill(fine, fine + 2 * n_fine, T(0));
+  T* fine_y = fine + n_fine;
+  for (std::size_t b = 0; b < n_big; ++b) {
+    const std::vector<int>& members = plan.members[b];
+    if (members.empty()) continue;
+    const T inv = T(1) / static_cast<T>(members.size());
+    const T cx = coarse[b] * inv;
+    const T cy = coarse[n_big + b] * inv;
+    for (int m : members) {
+      fine[m] += cx;
+      fine_y[m] += cy;
+    }
+  }
+}
+
+template void shack_hartmann<float>(const ShackHartmannPlan&, const float*, float*);
+template void shack_hartmann<double>(const ShackHartmannPlan&, const double*, double*);
+template void shack_hartmann_adjoint<float>(const ShackHartmannPlan&, const float*, float*);
+template void shack_hartmann_adjoint<double>(const ShackHartmannPlan&, const double*, double*);
+template void ngs_bin<float>(const NgsBinningPlan&, const float*, float*);
+template void ngs_bin<double>(const NgsBinningPlan&, const double*, double*);
+template void ngs_bin_adjoint<float>(const NgsBinningPlan&, const float*, float*);
+template void ngs_bin_adjoint<double>(const NgsBinningPlan&, const double*, double*);
+
+}  // namespace fewha::kernels
