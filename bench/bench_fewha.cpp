@@ -39,20 +39,17 @@ int run(const std::string& config_name, int frames, int warmup, int iterations) 
               rec.preconditioner().setup_seconds());
 
   fewha::ModelSlopeStream stream(sys, fewha::ModelStreamOptions{});
-  // The DM commands reach the mirror after the loop delay: a^(i-delay) shapes slopes of frame i.
-  const int delay = std::max(0, cfg.loop.delay_frames);
-  std::vector<std::vector<float>> history(delay + 1, std::vector<float>(sys.n_actuators, 0.f));
+  fewha::CommandDelayLine mirror(sys.n_actuators, cfg.loop.delay_frames);
   std::vector<float> slopes(sys.n_slopes), commands(sys.n_actuators);
   std::vector<double> times;
   double residual_sum = 0, rhs_sum = 0;
   const int total = warmup + frames;
   for (int i = 0; i < total; ++i) {
-    stream.closed_loop_slopes(i, history.front().data(), slopes.data());
+    stream.closed_loop_slopes(i, mirror.applied().data(), slopes.data());
     const auto start = clock::now();
     const fewha::FrameReport r = rec.reconstruct_frame(slopes.data(), commands.data());
     const double dt = std::chrono::duration<double>(clock::now() - start).count();
-    history.erase(history.begin());
-    history.push_back(commands);
+    mirror.push(commands.data());
     if (i >= warmup) {
       times.push_back(dt);
       residual_sum += r.pcg.final_residual;

@@ -17,6 +17,7 @@ LoopMode parse_loop_mode(const std::string& text) {
 ReconstructorOptions ReconstructorOptions::from_config(const Config& cfg) {
   ReconstructorOptions o;
   o.iterations = cfg.loop.iterations;
+  o.delay_frames = cfg.loop.delay_frames;
   o.loop = parse_loop_mode(cfg.loop.mode);
   o.gain = cfg.loop.gain;
   return o;
@@ -43,7 +44,11 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
       op_(sys, make_prior(sys), sys.config.reconstructor.alpha, kernels),
       jacobi_(make_jacobi(sys, make_prior(sys))),
       pcg_(sys.n_coeffs, std::max(1, opt.iterations), kernels) {
-  if (opt_.iterations < 1) throw std::invalid_argument("iterations must be >= 1");
+  if (opt_.iterations < 1)
+    throw ConfigError("loop.iterations = " + std::to_string(opt_.iterations) + ": must be >= 1");
+  if (opt_.delay_frames < 1)
+    throw ConfigError("loop.delay_frames = " + std::to_string(opt_.delay_frames) +
+                      ": must be >= 1 for the reconstructor's control law");
   const auto& inv = jacobi_.inverse_diagonal();
   inv_jacobi_.assign(inv.begin(), inv.end());
   c_.assign(sys.n_coeffs, 0.f);
@@ -51,15 +56,14 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   s_pol_.assign(sys.n_slopes, 0.f);
   dm_slopes_ = s_pol_;
   a_fit_.assign(sys.n_actuators, 0.f);
-  a_now_ = a_prev_ = a_fit_;
+  history_.assign(opt_.delay_frames, a_fit_);
 }
 
 void Reconstructor::reset() {
   std::fill(c_.begin(), c_.end(), 0.f);
   std::fill(b_prev_.begin(), b_prev_.end(), 0.f);
   std::fill(r_.begin(), r_.end(), 0.f);
-  std::fill(a_now_.begin(), a_now_.end(), 0.f);
-  std::fill(a_prev_.begin(), a_prev_.end(), 0.f);
+  for (auto& a : history_) std::fill(a.begin(), a.end(), 0.f);
   pcg_.forget_directions();
 }
 
@@ -72,10 +76,10 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   const KernelTable<float>& k = op_.kernels();
   FrameReport report;
 
-  // Line 4: pseudo-open-loop slopes with the DM shapes from two frames back.
+  // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
   const float* s = slopes;
   if (opt_.loop == LoopMode::closed) {
-    op_.dm_slopes(a_prev_.data(), dm_slopes_.data());
+    op_.dm_slopes(oldest().data(), dm_slopes_.data());
     k.copy(n_s, slopes, s_pol_.data());
     k.axpy(n_s, 1.f, dm_slopes_.data(), s_pol_.data());
     s = s_pol_.data();
@@ -96,13 +100,16 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   op_.fit_dms(nodal_.data(), a_fit_.data());
   // Lines 10-14: control law.
   const float g = static_cast<float>(opt_.gain);
+  const std::vector<float>& a_now = newest();
   if (opt_.loop == LoopMode::closed) {
-    for (std::size_t i = 0; i < n_a; ++i) commands[i] = a_now_[i] + g * (a_fit_[i] - a_prev_[i]);
+    const std::vector<float>& a_seen = oldest();
+    for (std::size_t i = 0; i < n_a; ++i) commands[i] = a_now[i] + g * (a_fit_[i] - a_seen[i]);
   } else {
-    for (std::size_t i = 0; i < n_a; ++i) commands[i] = (1.f - g) * a_now_[i] + g * a_fit_[i];
+    for (std::size_t i = 0; i < n_a; ++i) commands[i] = (1.f - g) * a_now[i] + g * a_fit_[i];
   }
-  std::swap(a_prev_, a_now_);           // a^(i-1) <- a^(i)
-  k.copy(n_a, commands, a_now_.data()); // a^(i)   <- a^(i+1)
+  // The oldest entry becomes a^(i+1).
+  newest_ = (newest_ + 1) % history_.size();
+  k.copy(n_a, commands, history_[newest_].data());
   return report;
 }
 
@@ -140,8 +147,8 @@ MemoryReport Reconstructor::memory_report() const {
   m.emplace_back("solver state (c, b, r, W^-1 c)",
                  f * (c_.size() + b_.size() + b_prev_.size() + r_.size() + nodal_.size()));
   m.emplace_back("slopes buffers", f * (s_pol_.size() + dm_slopes_.size()));
-  m.emplace_back("DM commands (fit, a^(i), a^(i-1))",
-                 f * (a_fit_.size() + a_now_.size() + a_prev_.size()));
+  m.emplace_back("DM commands (fit and the delay line)",
+                 f * a_fit_.size() * (1 + history_.size()));
   return m;
 }
 

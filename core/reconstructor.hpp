@@ -7,6 +7,9 @@
 //   closed loop:  a^(i+1) = a^(i) + gain (a~ - a^(i-1))     (line 11)
 //   open loop:    a^(i+1) = (1 - gain) a^(i) + gain a~       (line 13)
 // Everything on the frame path runs in float32 through one KernelTable (the variant).
+// The paper's loop has a 2-frame delay: the slopes of frame i+1 saw a^(i-1). For a delay of d
+// frames (loop.delay_frames) we use a^(i+1-d) in both places; d = 2 is the paper's algorithm
+// and d = 1 is the textbook pseudo-open-loop integrator.
 #pragma once
 
 #include <cstddef>
@@ -27,6 +30,7 @@ LoopMode parse_loop_mode(const std::string& text);  // "open" / "closed", else C
 
 struct ReconstructorOptions {
   int iterations = 2;
+  int delay_frames = 2;
   LoopMode loop = LoopMode::closed;
   double gain = 0.8;
   bool augment = true;  // reuse the previous frame's search directions
@@ -72,7 +76,11 @@ class Reconstructor {
   std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
-  std::vector<float> a_now_, a_prev_;           // a^(i), a^(i-1)
+  // a^(i), a^(i-1), ..., a^(i+1-d): history_[(newest_ + d - k) % d] is a^(i-k).
+  std::vector<std::vector<float>> history_;
+  std::size_t newest_ = 0;
+  const std::vector<float>& newest() const { return history_[newest_]; }
+  const std::vector<float>& oldest() const { return history_[(newest_ + 1) % history_.size()]; }
 };
 
 // Index of the first non-finite value of x[0..n), or n when all are finite.

@@ -1,5 +1,6 @@
 #include "sim/model_stream.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/prior.hpp"
@@ -63,6 +64,16 @@ ModelSlopeStream::ModelSlopeStream(const System& sys, ModelStreamOptions opt)
       chol_yy_.push_back(l22);
     }
   }
+}
+
+CommandDelayLine::CommandDelayLine(std::size_t n_actuators, int delay_frames)
+    : queue_(std::max(1, delay_frames), std::vector<float>(n_actuators, 0.f)) {}
+
+void CommandDelayLine::push(const float* commands) {
+  std::vector<float> next = std::move(queue_.front());
+  queue_.pop_front();
+  next.assign(commands, commands + next.size());
+  queue_.push_back(std::move(next));
 }
 
 void ModelSlopeStream::true_layers(int frame, double* layers) {

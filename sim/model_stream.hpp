@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <deque>
 #include <random>
 #include <vector>
 
@@ -23,6 +24,17 @@ struct ModelStreamOptions {
   bool noise = true;
   double lgs_tip_tilt_rms = 0.0;  // random LGS tip-tilt per frame, slope units (rad); 0 = none
   int screen_factor = 4;          // screen side = screen_factor x layer grid side
+};
+
+// The loop delay: commands computed at frame i shape the mirror that frame i + d measures.
+class CommandDelayLine {
+ public:
+  CommandDelayLine(std::size_t n_actuators, int delay_frames);
+  const std::vector<float>& applied() const { return queue_.front(); }  // seen by this frame
+  void push(const float* commands);                                      // computed this frame
+
+ private:
+  std::deque<std::vector<float>> queue_;
 };
 
 class ModelSlopeStream {
