@@ -8,6 +8,8 @@ foreach(src ${FEWHA_TEST_SOURCES})
   target_link_libraries(${name} PRIVATE fewha GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE FEWHA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                              FEWHA_CLI="$<TARGET_FILE:fewha_cli>")
-  add_dependencies(${name} fewha_cli)
+  if(name STREQUAL "test_cli")
+    add_dependencies(${name} fewha_cli)  # runs the real binary
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
