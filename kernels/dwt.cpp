@@ -1,0 +1,180 @@
+// Scalar reference of the 2-D periodic db3 DWT (kernels/dwt.hpp, DESIGN.md 2.5).
+//
+// PyWavelets' convention (found by experiment with pywt 1.1.1, mode='periodization'; it holds
+// for every even length N, including N = 2 and 4 where the 6 taps wrap around more than once):
+//   one level of 1-D analysis of x[0..N)  ->  a[0..N/2), d[0..N/2)
+//     a[i] = sum_k h[k] x[(2i + 3 - k) mod N],   d[i] = sum_k g[k] x[(2i + 3 - k) mod N]
+//   with h = dec_lo and g[k] = (-1)^(k+1) h[5 - k] (= pywt's dec_hi).
+// 2-D (pywt.dwt2 / wavedec2 on f[y][x]): cH = detail along y and approximation along x,
+// cV = approximation along y and detail along x, cD = detail along both. coeffs_to_array puts,
+// for an m x m block with h = m/2: cA at [0,h)x[0,h), cV at rows [0,h) cols [h,m) (to the right),
+// cH at rows [h,m) cols [0,h) (below), cD at [h,m)x[h,m). The level recursion then transforms
+// the cA block again, down to 1 x 1. The two 1-D passes commute, so doing x first is exact
+// (pywt does y first; the results differ only by rounding).
+#include "kernels/dwt.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+#include <string>
+
+namespace fewha::kernels {
+namespace {
+
+constexpr int kTaps = 6;
+constexpr int kOffset = 3;  // pywt periodization: output i is centred on input 2i + 3 (see top)
+
+// g[k] = (-1)^(k+1) h[5 - k]: the quadrature-mirror high-pass, equal to pywt's dec_hi.
+template <class T>
+struct Db3Filters {
+  T lo[kTaps];
+  T hi[kTaps];
+  Db3Filters() {
+    for (int k = 0; k < kTaps; ++k) {
+      lo[k] = static_cast<T>(kDb3DecLo[k]);
+      const double sign = (k % 2 == 0) ? -1.0 : 1.0;
+      hi[k] = static_cast<T>(sign * kDb3DecLo[kTaps - 1 - k]);
+    }
+  }
+};
+
+// (2i + kOffset - k) mod m for m >= 2: the argument lies in [kOffset - kTaps + 1, m + 1] =
+// [-2, m + 1], so adding m once makes it non-negative, also for m = 2.
+inline int wrap(int idx, int m) { return (idx + m) % m; }
+
+void check_size(int n, int levels, const char* who) {
+  if (levels < 0 || levels > 30 || n != (1 << levels)) {
+    throw std::invalid_argument(std::string(who) + ": need n = 2^levels, got n = " +
+                                std::to_string(n) + ", levels = " + std::to_string(levels));
+  }
+}
+
+// Row pass of one analysis level: each of the m rows of src (stride src_stride, length m) is
+// split into low-pass [0, m/2) and high-pass [m/2, m) halves of the same row of dst.
+template <class T>
+void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
+                  int dst_stride) {
+  const int half = m / 2;
+  for (int y = 0; y < m; ++y) {
+    const T* x = src + static_cast<std::size_t>(y) * src_stride;
+    T* out = dst + static_cast<std::size_t>(y) * dst_stride;
+    for (int i = 0; i < half; ++i) {
+      T a = 0, d = 0;
+      for (int k = 0; k < kTaps; ++k) {
+        const T v = x[wrap(2 * i + kOffset - k, m)];
+        a += f.lo[k] * v;
+        d += f.hi[k] * v;
+      }
+      out[i] = a;
+      out[half + i] = d;
+    }
+  }
+}
+
+// Column pass of one analysis level, written as combinations of whole rows (contiguous inner
+// loop): output row i = sum_k h[k] src row (2i + 3 - k) mod m, output row m/2 + i likewise with g.
+template <class T>
+void analyse_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
+                     int dst_stride) {
+  const int half = m / 2;
+  for (int i = 0; i < half; ++i) {
+    T* a = dst + static_cast<std::size_t>(i) * dst_stride;
+    T* d = dst + static_cast<std::size_t>(half + i) * dst_stride;
+    std::fill(a, a + m, T(0));
+    std::fill(d, d + m, T(0));
+    for (int k = 0; k < kTaps; ++k) {
+      const T* row = src + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * src_stride;
+      for (int x = 0; x < m; ++x) {
+        a[x] += f.lo[k] * row[x];
+        d[x] += f.hi[k] * row[x];
+      }
+    }
+  }
+}
+
+// Adjoint (= inverse) of analyse_columns: every coefficient row i is scattered back onto the
+// sample rows it was computed from.
+template <class T>
+void synthesise_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
+                        int dst_stride) {
+  const int half = m / 2;
+  for (int y = 0; y < m; ++y) {
+    T* row = dst + static_cast<std::size_t>(y) * dst_stride;
+    std::fill(row, row + m, T(0));
+  }
+  for (int i = 0; i < half; ++i) {
+    const T* a = src + static_cast<std::size_t>(i) * src_stride;
+    const T* d = src + static_cast<std::size_t>(half + i) * src_stride;
+    for (int k = 0; k < kTaps; ++k) {
+      T* row = dst + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * dst_stride;
+      for (int x = 0; x < m; ++x) row[x] += f.lo[k] * a[x] + f.hi[k] * d[x];
+    }
+  }
+}
+
+// Adjoint (= inverse) of analyse_rows.
+template <class T>
+void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
+                     int dst_stride) {
+  const int half = m / 2;
+  for (int y = 0; y < m; ++y) {
+    const T* c = src + static_cast<std::size_t>(y) * src_stride;
+    T* x = dst + static_cast<std::size_t>(y) * dst_stride;
+    std::fill(x, x + m, T(0));
+    for (int i = 0; i < half; ++i) {
+      const T a = c[i], d = c[half + i];
+      for (int k = 0; k < kTaps; ++k) x[wrap(2 * i + kOffset - k, m)] += f.lo[k] * a + f.hi[k] * d;
+    }
+  }
+}
+
+}  // namespace
+
+// Level m = n, n/2, ..., 2: rows of the current m x m approximation block -> work (stride m),
+// then columns of work -> the same block of out. The first level reads `in` instead of out.
+// Cost: sum over levels of 4 * 6 * m^2 flops, i.e. O(n^2).
+template <class T>
+void dwt2_forward(int n, int levels, const T* in, T* out, T* work) {
+  check_size(n, levels, "dwt2_forward");
+  if (n == 1) {
+    out[0] = in[0];
+    return;
+  }
+  const Db3Filters<T> f;
+  const T* src = in;
+  for (int m = n; m >= 2; m /= 2) {
+    analyse_rows(f, m, src, n, work, m);
+    analyse_columns(f, m, work, m, out, n);
+    src = out;
+  }
+}
+
+// Reverse order: level m = 2, 4, ..., n: columns of the m x m block of out -> work, then rows of
+// work -> the block of out. out starts as a copy of in (the details of the finer levels wait
+// there untouched until their level is synthesised).
+template <class T>
+void dwt2_inverse(int n, int levels, const T* in, T* out, T* work) {
+  check_size(n, levels, "dwt2_inverse");
+  std::copy(in, in + static_cast<std::size_t>(n) * n, out);
+  const Db3Filters<T> f;
+  for (int m = 2; m <= n; m *= 2) {
+    synthesise_columns(f, m, out, n, work, m);
+    synthesise_rows(f, m, work, m, out, n);
+  }
+}
+
+int dwt2_scale_of(int row, int col) {
+  int m = std::max(row, col);
+  int scale = 0;
+  while (m >= 2) {
+    m /= 2;
+    ++scale;
+  }
+  return scale;
+}
+
+template void dwt2_forward<float>(int, int, const float*, float*, float*);
+template void dwt2_forward<double>(int, int, const double*, double*, double*);
+template void dwt2_inverse<float>(int, int, const float*, float*, float*);
+template void dwt2_inverse<double>(int, int, const double*, double*, double*);
+
+}  // namespace fewha::kernels
