@@ -1,0 +1,16 @@
+// The `avx2` variant: one thread, explicit AVX2 + FMA intrinsics (immintrin.h).
+// Only files in this folder are compiled with -mavx2 -mfma; call nothing here unless the CPU has
+// both (variants/registry.cpp checks). Each family fills its entries of a table that starts as a
+// copy of the reference.
+#pragma once
+
+#include "kernels/kernel_table.hpp"
+
+namespace fewha::variants::avx2 {
+
+void register_dwt(KernelTable<float>& table);
+void register_propagation(KernelTable<float>& table);      // bilinear P, P^T
+void register_shack_hartmann(KernelTable<float>& table);   // Gamma, Gamma^T, NGS binning
+void register_vector_ops(KernelTable<float>& table);       // dot, axpy, xpay, ..., noise weight
+
+}  // namespace fewha::variants::avx2
