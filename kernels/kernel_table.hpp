@@ -19,6 +19,10 @@ namespace fewha {
 template <class T>
 struct KernelTable {
   const char* name = "";
+  // Global parallelism (the `hybrid` variant): Tomography runs OpenMP over WFSs and layers and
+  // calls these kernels single-threaded inside each task. Otherwise the kernels run one after the
+  // other and parallelise inside themselves, if at all.
+  bool parallel_over_wfs_and_layers = false;
   void (*dwt2_forward)(int n, int levels, const T* in, T* out, T* work) = nullptr;
   void (*dwt2_inverse)(int n, int levels, const T* in, T* out, T* work) = nullptr;
   void (*bilinear_apply_add)(const kernels::BilinearPlan&, const T* in, T* out) = nullptr;

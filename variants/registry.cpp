@@ -2,12 +2,69 @@
 
 #include <stdexcept>
 
+#include "variants/avx2/avx2_kernels.hpp"
+#include "variants/openmp/openmp_kernels.hpp"
+
 namespace fewha {
 
+namespace {
+
+bool cpu_has_avx2_fma() {
+  __builtin_cpu_init();
+  return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+}
+
+const KernelTable<float>& openmp_table() {
+  static const KernelTable<float> table = [] {
+    KernelTable<float> t = reference_kernels<float>();
+    t.name = "openmp";
+    variants::openmp::register_dwt(t);
+    variants::openmp::register_propagation(t);
+    variants::openmp::register_shack_hartmann(t);
+    variants::openmp::register_vector_ops(t);
+    return t;
+  }();
+  return table;
+}
+
+// Built only after the CPU check: the avx2 functions may not even be looked at before.
+const KernelTable<float>& avx2_table() {
+  static const KernelTable<float> table = [] {
+    KernelTable<float> t = reference_kernels<float>();
+    t.name = "avx2";
+    variants::avx2::register_dwt(t);
+    variants::avx2::register_propagation(t);
+    variants::avx2::register_shack_hartmann(t);
+    variants::avx2::register_vector_ops(t);
+    return t;
+  }();
+  return table;
+}
+
+// The paper's decomposition: OpenMP over the 9 WFSs and the 3 layers, AVX2 kernels inside.
+const KernelTable<float>& hybrid_table() {
+  static const KernelTable<float> table = [] {
+    KernelTable<float> t = avx2_table();
+    t.name = "hybrid";
+    t.parallel_over_wfs_and_layers = true;
+    return t;
+  }();
+  return table;
+}
+
+}  // namespace
+
 std::vector<VariantInfo> variants() {
+  const bool avx2 = cpu_has_avx2_fma();
   std::vector<VariantInfo> v;
   v.push_back({"scalar", "reference kernels, one thread, plain C++", true, "",
                &reference_kernels<float>()});
+  v.push_back({"openmp", "OpenMP threads over plain loops inside each kernel", true, "",
+               &openmp_table()});
+  v.push_back({"avx2", "one thread, AVX2 + FMA intrinsics", avx2, avx2 ? "" : "avx2 and fma",
+               avx2 ? &avx2_table() : nullptr});
+  v.push_back({"hybrid", "OpenMP over WFSs and layers, AVX2 kernels inside", avx2,
+               avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr});
   return v;
 }
 
