@@ -18,10 +18,10 @@ const KernelTable<float>& openmp_table() {
   static const KernelTable<float> table = [] {
     KernelTable<float> t = reference_kernels<float>();
     t.name = "openmp";
-    variants::openmp::register_dwt(t);
-    variants::openmp::register_propagation(t);
-    variants::openmp::register_shack_hartmann(t);
-    variants::openmp::register_vector_ops(t);
+    variant_openmp::register_dwt(t);
+    variant_openmp::register_propagation(t);
+    variant_openmp::register_shack_hartmann(t);
+    variant_openmp::register_vector_ops(t);
     return t;
   }();
   return table;
@@ -32,10 +32,10 @@ const KernelTable<float>& avx2_table() {
   static const KernelTable<float> table = [] {
     KernelTable<float> t = reference_kernels<float>();
     t.name = "avx2";
-    variants::avx2::register_dwt(t);
-    variants::avx2::register_propagation(t);
-    variants::avx2::register_shack_hartmann(t);
-    variants::avx2::register_vector_ops(t);
+    variant_avx2::register_dwt(t);
+    variant_avx2::register_propagation(t);
+    variant_avx2::register_shack_hartmann(t);
+    variant_avx2::register_vector_ops(t);
     return t;
   }();
   return table;

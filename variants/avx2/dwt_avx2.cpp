@@ -1,8 +1,8 @@
 // dwt kernels of the `avx2` variant (being written; until then the table keeps the reference).
 #include "variants/avx2/avx2_kernels.hpp"
 
-namespace fewha::variants::avx2 {
+namespace fewha::variant_avx2 {
 
 void register_dwt(KernelTable<float>& table) {}
 
-}  // namespace fewha::variants::avx2
+}  // namespace fewha::variant_avx2

@@ -1,8 +1,8 @@
 // vector_ops kernels of the `openmp` variant (being written; until then the table keeps the reference).
 #include "variants/openmp/openmp_kernels.hpp"
 
-namespace fewha::variants::openmp {
+namespace fewha::variant_openmp {
 
 void register_vector_ops(KernelTable<float>& table) {}
 
-}  // namespace fewha::variants::openmp
+}  // namespace fewha::variant_openmp
