@@ -602,7 +602,8 @@ void validate(const Config& cfg) {
   if (loop.mode != "open" && loop.mode != "closed")
     invalid("loop.mode", quote(loop.mode), "must be \"open\" or \"closed\"");
   check_positive("loop.rate_hz", loop.rate_hz);
-  check_int_min("loop.delay_frames", loop.delay_frames, 0);
+  // The control law uses the command the measurement saw, so at least one frame of delay.
+  check_int_range("loop.delay_frames", loop.delay_frames, 1, 100);
   check_closed("loop.gain", loop.gain, 0.0, 1.0);
   check_int_range("loop.iterations", loop.iterations, 1, 50);
 
