@@ -57,10 +57,15 @@ endif()
 
 file(GLOB FEWHA_KERNEL_SOURCES CONFIGURE_DEPENDS kernels/*.cpp)
 file(GLOB FEWHA_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
-file(GLOB FEWHA_SCALAR_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar/*.cpp)
+file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar/*.cpp
+     variants/openmp/*.cpp variants/hybrid/*.cpp)
+# Only the intrinsic files get the vector ISA flags; the registry checks the CPU at run time before
+# any of their functions is called (variants/README.md lists the rules these files follow).
+file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)
+set_source_files_properties(${FEWHA_AVX2_SOURCES} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp)
-add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_SCALAR_SOURCES}
-                         ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP})
+add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
+                         ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
 target_compile_definitions(fewha PUBLIC
   FEWHA_GIT_COMMIT="${FEWHA_GIT_COMMIT}"
