@@ -90,7 +90,9 @@ struct ReconstructorConfig {
   double alpha = 1.0;           // regularisation weight (our units; tuned in the simulator)
   double alpha_eta = 0.2;       // LGS spot-elongation weight in the noise model
   double tau = 1e5;             // preconditioner threshold, eq. (12) (our units)
-  double prior_scale = 1.0;     // calibration constant on D (DESIGN.md 2.5)
+  // Calibration constant on D (DESIGN.md 2.5): the variance of simulated von Karman wavelet
+  // coefficients is 2.83 / D at the fine scales (docs/prior-calibration.md), so D is scaled by 0.35.
+  double prior_scale = 0.35;
   bool tip_tilt_removal = true; // (I - T) C^-1 (I - T) for the LGS
 };
 
