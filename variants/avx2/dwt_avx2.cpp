@@ -1,8 +1,314 @@
-// dwt kernels of the `avx2` variant (being written; until then the table keeps the reference).
+// 2-D periodic db3 DWT of the `avx2` variant: one thread, AVX2 + FMA intrinsics, float.
+// Same mathematics and Mallat layout as the reference (kernels/dwt.cpp, DESIGN.md 2.5); only the
+// data layout and the order of the float additions differ.
+//
+// Data layout, per level m (an m x m block, m = n, n/2, ..., 2):
+// - Column pass (along y): an output row is a combination of 6 whole input rows, so it is
+//   vectorised across x, 8 columns per __m256, with FMAs (no transpose needed).
+// - Row pass (along x), analysis: a[i] = sum_k h[k] x[(2i + 3 - k) mod m]. Each row is first
+//   copied into its periodic extension e[j] = x[(j - 2) mod m], j in [0, m + 4), split into
+//   even[p] = e[2p] and odd[p] = e[2p + 1] (one shuffle + one permute per 8 samples). Then
+//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
+//   is 6 unaligned loads and 6 FMAs per 8 outputs, with no modulo in the loop.
+// - Row pass, synthesis (the exact adjoint, in gather form): sample 2p + s gets the three taps
+//   k = 1 - s, 3 - s, 5 - s of the coefficients p - 1, p, p + 1 (mod m/2). The coefficient row is
+//   copied into extensions A[q] = a[(q - 1) mod m/2] (and D likewise); 8 even and 8 odd samples
+//   are computed with FMAs and interleaved with unpack + permute2f128 into 16 outputs.
+// The column synthesis uses the same gather form across whole rows, so every output element is
+// written exactly once (no zero fill, no scatter).
+// Lengths below the vector width (row halves of 1, 2, 4; rows of 2, 4) finish with scalar code
+// on the same extended arrays, so every m >= 2 is exact.
+//
+// Scratch: the caller's work (dwt2_work_size(n) = n*n + 2n floats) holds the m x m intermediate
+// and, after it, one extended line of m + 4 floats (fits for m >= 4; for m = 2 a 6-float stack
+// array is used). Nothing is allocated.
+//
+// variants/README.md: raw pointers only, no standard containers or inline std templates here;
+// every helper has internal linkage. Invalid sizes are handed to the reference, which throws.
+#include <immintrin.h>
+
+#include <cstddef>
+#include <cstring>
+
+#include "kernels/dwt.hpp"
 #include "variants/avx2/avx2_kernels.hpp"
 
 namespace fewha::variant_avx2 {
+namespace {
 
-void register_dwt(KernelTable<float>& table) {}
+// db3 filters in float, evaluated at compile time: lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
+constexpr float kLo[6] = {
+    static_cast<float>(kernels::kDb3DecLo[0]), static_cast<float>(kernels::kDb3DecLo[1]),
+    static_cast<float>(kernels::kDb3DecLo[2]), static_cast<float>(kernels::kDb3DecLo[3]),
+    static_cast<float>(kernels::kDb3DecLo[4]), static_cast<float>(kernels::kDb3DecLo[5])};
+constexpr float kHi[6] = {-kLo[5], kLo[4], -kLo[3], kLo[2], -kLo[1], kLo[0]};
+
+constexpr int kWidth = 8;  // floats per __m256
+
+// (idx + m) mod m for idx >= -m (used only outside inner loops).
+inline int wrap(int idx, int m) { return (idx + m) % m; }
+
+bool valid_size(int n, int levels) { return levels >= 0 && levels <= 30 && n == (1 << levels); }
+
+// ---- analysis --------------------------------------------------------------------------------
+
+// even[p] = x[(2p - 2) mod m], odd[p] = x[(2p - 1) mod m] for p in [0, m/2 + 2).
+void split_periodic_extension(int m, const float* x, float* even, float* odd) {
+  const int half = m / 2;
+  even[0] = x[m - 2];
+  odd[0] = x[m - 1];
+  int p = 0;
+  for (; p + kWidth <= half; p += kWidth) {
+    const __m256 lo = _mm256_loadu_ps(x + 2 * p);      // x[2p .. 2p+7]
+    const __m256 hi = _mm256_loadu_ps(x + 2 * p + 8);  // x[2p+8 .. 2p+15]
+    // Per 128-bit lane: {lo0, lo2, hi0, hi2 | lo4, lo6, hi4, hi6}; the 64-bit permute (0,2,1,3)
+    // restores the order x0 x2 x4 ... x14 (likewise for the odd samples).
+    const __m256 ev = _mm256_shuffle_ps(lo, hi, _MM_SHUFFLE(2, 0, 2, 0));
+    const __m256 od = _mm256_shuffle_ps(lo, hi, _MM_SHUFFLE(3, 1, 3, 1));
+    _mm256_storeu_ps(even + 1 + p, _mm256_castpd_ps(_mm256_permute4x64_pd(
+                                       _mm256_castps_pd(ev), _MM_SHUFFLE(3, 1, 2, 0))));
+    _mm256_storeu_ps(odd + 1 + p, _mm256_castpd_ps(_mm256_permute4x64_pd(
+                                      _mm256_castps_pd(od), _MM_SHUFFLE(3, 1, 2, 0))));
+  }
+  for (; p < half; ++p) {
+    even[1 + p] = x[2 * p];
+    odd[1 + p] = x[2 * p + 1];
+  }
+  even[half + 1] = x[0];
+  odd[half + 1] = x[1];
+}
+
+// One row of analysis from its split extension: a[0..half), d[0..half).
+void analyse_extended_row(int half, const float* even, const float* odd, float* a, float* d) {
+  int i = 0;
+  if (half >= kWidth) {
+    __m256 lo[6], hi[6];
+    for (int k = 0; k < 6; ++k) {
+      lo[k] = _mm256_set1_ps(kLo[k]);
+      hi[k] = _mm256_set1_ps(kHi[k]);
+    }
+    for (; i + kWidth <= half; i += kWidth) {
+      const __m256 e0 = _mm256_loadu_ps(even + i), o0 = _mm256_loadu_ps(odd + i);
+      const __m256 e1 = _mm256_loadu_ps(even + i + 1), o1 = _mm256_loadu_ps(odd + i + 1);
+      const __m256 e2 = _mm256_loadu_ps(even + i + 2), o2 = _mm256_loadu_ps(odd + i + 2);
+      __m256 va = _mm256_mul_ps(lo[5], e0);
+      __m256 vd = _mm256_mul_ps(hi[5], e0);
+      va = _mm256_fmadd_ps(lo[4], o0, va);
+      vd = _mm256_fmadd_ps(hi[4], o0, vd);
+      va = _mm256_fmadd_ps(lo[3], e1, va);
+      vd = _mm256_fmadd_ps(hi[3], e1, vd);
+      va = _mm256_fmadd_ps(lo[2], o1, va);
+      vd = _mm256_fmadd_ps(hi[2], o1, vd);
+      va = _mm256_fmadd_ps(lo[1], e2, va);
+      vd = _mm256_fmadd_ps(hi[1], e2, vd);
+      va = _mm256_fmadd_ps(lo[0], o2, va);
+      vd = _mm256_fmadd_ps(hi[0], o2, vd);
+      _mm256_storeu_ps(a + i, va);
+      _mm256_storeu_ps(d + i, vd);
+    }
+  }
+  for (; i < half; ++i) {
+    a[i] = kLo[5] * even[i] + kLo[4] * odd[i] + kLo[3] * even[i + 1] + kLo[2] * odd[i + 1] +
+           kLo[1] * even[i + 2] + kLo[0] * odd[i + 2];
+    d[i] = kHi[5] * even[i] + kHi[4] * odd[i] + kHi[3] * even[i + 1] + kHi[2] * odd[i + 1] +
+           kHi[1] * even[i + 2] + kHi[0] * odd[i + 2];
+  }
+}
+
+// Row pass: each of the m rows of src (stride src_stride) -> the same row of dst (stride m),
+// low-pass half first. `line` holds m + 4 floats.
+void analyse_rows(int m, const float* src, int src_stride, float* dst, float* line) {
+  const int half = m / 2;
+  float* even = line;
+  float* odd = line + half + 2;
+  for (int y = 0; y < m; ++y) {
+    split_periodic_extension(m, src + static_cast<std::size_t>(y) * src_stride, even, odd);
+    float* out = dst + static_cast<std::size_t>(y) * m;
+    analyse_extended_row(half, even, odd, out, out + half);
+  }
+}
+
+// Column pass: output row i = sum_k h[k] src row (2i + 3 - k) mod m (src stride m), written to
+// dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride.
+void analyse_columns(int m, const float* src, float* dst, int dst_stride) {
+  const int half = m / 2;
+  __m256 lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = _mm256_set1_ps(kLo[k]);
+    hi[k] = _mm256_set1_ps(kHi[k]);
+  }
+  for (int i = 0; i < half; ++i) {
+    const float* r[6];
+    for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(wrap(2 * i + 3 - k, m)) * m;
+    float* a = dst + static_cast<std::size_t>(i) * dst_stride;
+    float* d = dst + static_cast<std::size_t>(half + i) * dst_stride;
+    int x = 0;
+    for (; x + kWidth <= m; x += kWidth) {
+      __m256 v = _mm256_loadu_ps(r[0] + x);
+      __m256 va = _mm256_mul_ps(lo[0], v);
+      __m256 vd = _mm256_mul_ps(hi[0], v);
+      for (int k = 1; k < 6; ++k) {
+        v = _mm256_loadu_ps(r[k] + x);
+        va = _mm256_fmadd_ps(lo[k], v, va);
+        vd = _mm256_fmadd_ps(hi[k], v, vd);
+      }
+      _mm256_storeu_ps(a + x, va);
+      _mm256_storeu_ps(d + x, vd);
+    }
+    for (; x < m; ++x) {
+      float sa = 0, sd = 0;
+      for (int k = 0; k < 6; ++k) {
+        sa += kLo[k] * r[k][x];
+        sd += kHi[k] * r[k][x];
+      }
+      a[x] = sa;
+      d[x] = sd;
+    }
+  }
+}
+
+// ---- synthesis (the adjoint, gather form) ----------------------------------------------------
+
+// Column synthesis: sample row y = 2p + s of dst (stride m) = sum over j = 0, 1, 2 of
+// lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows are
+// src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride).
+void synthesise_columns(int m, const float* src, int src_stride, float* dst) {
+  const int half = m / 2;
+  for (int y = 0; y < m; ++y) {
+    const int p = y / 2, s = y % 2;
+    const float* ar[3];
+    const float* dr[3];
+    float cl[3], ch[3];
+    for (int j = 0; j < 3; ++j) {
+      const int i = wrap(p - 1 + j, half);
+      ar[j] = src + static_cast<std::size_t>(i) * src_stride;
+      dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+      cl[j] = kLo[1 - s + 2 * j];
+      ch[j] = kHi[1 - s + 2 * j];
+    }
+    float* out = dst + static_cast<std::size_t>(y) * m;
+    int x = 0;
+    if (m >= kWidth) {
+      const __m256 l0 = _mm256_set1_ps(cl[0]), l1 = _mm256_set1_ps(cl[1]),
+                   l2 = _mm256_set1_ps(cl[2]);
+      const __m256 h0 = _mm256_set1_ps(ch[0]), h1 = _mm256_set1_ps(ch[1]),
+                   h2 = _mm256_set1_ps(ch[2]);
+      for (; x + kWidth <= m; x += kWidth) {
+        __m256 v = _mm256_mul_ps(l0, _mm256_loadu_ps(ar[0] + x));
+        v = _mm256_fmadd_ps(h0, _mm256_loadu_ps(dr[0] + x), v);
+        v = _mm256_fmadd_ps(l1, _mm256_loadu_ps(ar[1] + x), v);
+        v = _mm256_fmadd_ps(h1, _mm256_loadu_ps(dr[1] + x), v);
+        v = _mm256_fmadd_ps(l2, _mm256_loadu_ps(ar[2] + x), v);
+        v = _mm256_fmadd_ps(h2, _mm256_loadu_ps(dr[2] + x), v);
+        _mm256_storeu_ps(out + x, v);
+      }
+    }
+    for (; x < m; ++x) {
+      out[x] = cl[0] * ar[0][x] + ch[0] * dr[0][x] + cl[1] * ar[1][x] + ch[1] * dr[1][x] +
+               cl[2] * ar[2][x] + ch[2] * dr[2][x];
+    }
+  }
+}
+
+// Row synthesis: each row of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same row of dst
+// (stride dst_stride). `line` holds m + 4 floats for the extensions A and D.
+void synthesise_rows(int m, const float* src, float* dst, int dst_stride, float* line) {
+  const int half = m / 2;
+  float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
+  float* ext_d = line + half + 2;  // likewise for d
+  __m256 lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = _mm256_set1_ps(kLo[k]);
+    hi[k] = _mm256_set1_ps(kHi[k]);
+  }
+  const std::size_t half_bytes = static_cast<std::size_t>(half) * sizeof(float);
+  for (int y = 0; y < m; ++y) {
+    const float* a = src + static_cast<std::size_t>(y) * m;
+    const float* d = a + half;
+    std::memcpy(ext_a + 1, a, half_bytes);
+    std::memcpy(ext_d + 1, d, half_bytes);
+    ext_a[0] = a[half - 1];
+    ext_d[0] = d[half - 1];
+    ext_a[half + 1] = a[0];
+    ext_d[half + 1] = d[0];
+    float* out = dst + static_cast<std::size_t>(y) * dst_stride;
+    int p = 0;
+    for (; p + kWidth <= half; p += kWidth) {
+      const __m256 a0 = _mm256_loadu_ps(ext_a + p), d0 = _mm256_loadu_ps(ext_d + p);
+      const __m256 a1 = _mm256_loadu_ps(ext_a + p + 1), d1 = _mm256_loadu_ps(ext_d + p + 1);
+      const __m256 a2 = _mm256_loadu_ps(ext_a + p + 2), d2 = _mm256_loadu_ps(ext_d + p + 2);
+      // even samples 2p: taps 1, 3, 5; odd samples 2p + 1: taps 0, 2, 4.
+      __m256 ev = _mm256_mul_ps(lo[1], a0);
+      __m256 od = _mm256_mul_ps(lo[0], a0);
+      ev = _mm256_fmadd_ps(hi[1], d0, ev);
+      od = _mm256_fmadd_ps(hi[0], d0, od);
+      ev = _mm256_fmadd_ps(lo[3], a1, ev);
+      od = _mm256_fmadd_ps(lo[2], a1, od);
+      ev = _mm256_fmadd_ps(hi[3], d1, ev);
+      od = _mm256_fmadd_ps(hi[2], d1, od);
+      ev = _mm256_fmadd_ps(lo[5], a2, ev);
+      od = _mm256_fmadd_ps(lo[4], a2, od);
+      ev = _mm256_fmadd_ps(hi[5], d2, ev);
+      od = _mm256_fmadd_ps(hi[4], d2, od);
+      // Interleave: unpack gives {e0 o0 e1 o1 | e4 o4 e5 o5} and {e2 o2 e3 o3 | e6 o6 e7 o7};
+      // the 128-bit permutes put the lanes in sample order.
+      const __m256 first = _mm256_unpacklo_ps(ev, od);
+      const __m256 second = _mm256_unpackhi_ps(ev, od);
+      _mm256_storeu_ps(out + 2 * p, _mm256_permute2f128_ps(first, second, 0x20));
+      _mm256_storeu_ps(out + 2 * p + 8, _mm256_permute2f128_ps(first, second, 0x31));
+    }
+    for (; p < half; ++p) {
+      out[2 * p] = kLo[1] * ext_a[p] + kHi[1] * ext_d[p] + kLo[3] * ext_a[p + 1] +
+                   kHi[3] * ext_d[p + 1] + kLo[5] * ext_a[p + 2] + kHi[5] * ext_d[p + 2];
+      out[2 * p + 1] = kLo[0] * ext_a[p] + kHi[0] * ext_d[p] + kLo[2] * ext_a[p + 1] +
+                       kHi[2] * ext_d[p + 1] + kLo[4] * ext_a[p + 2] + kHi[4] * ext_d[p + 2];
+    }
+  }
+}
+
+// The extended line lives after the m x m intermediate in work: m*m + m + 4 <= n*n + 2n holds for
+// every level except m = n = 2, which uses the stack.
+float* line_scratch(int m, float* work, float* small_line) {
+  return m >= 4 ? work + static_cast<std::size_t>(m) * m : small_line;
+}
+
+void dwt2_forward_avx2(int n, int levels, const float* in, float* out, float* work) {
+  if (!valid_size(n, levels)) {
+    kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
+    return;
+  }
+  if (n == 1) {
+    out[0] = in[0];
+    return;
+  }
+  float small_line[6];
+  const float* src = in;
+  for (int m = n; m >= 2; m /= 2) {
+    analyse_rows(m, src, n, work, line_scratch(m, work, small_line));
+    analyse_columns(m, work, out, n);
+    src = out;
+  }
+}
+
+void dwt2_inverse_avx2(int n, int levels, const float* in, float* out, float* work) {
+  if (!valid_size(n, levels)) {
+    kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
+    return;
+  }
+  // The finer levels' details wait in out until their level is synthesised.
+  std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
+  float small_line[6];
+  for (int m = 2; m <= n; m *= 2) {
+    synthesise_columns(m, out, n, work);
+    synthesise_rows(m, work, out, n, line_scratch(m, work, small_line));
+  }
+}
+
+}  // namespace
+
+void register_dwt(KernelTable<float>& table) {
+  table.dwt2_forward = &dwt2_forward_avx2;
+  table.dwt2_inverse = &dwt2_inverse_avx2;
+}
 
 }  // namespace fewha::variant_avx2
