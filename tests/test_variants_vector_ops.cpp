@@ -1,0 +1,240 @@
+// Every available variant's PCG vector operations (dot, axpy, xpay, pointwise_mult, copy) against
+// the float64 reference of kernels/vector_ops.hpp, on fresh random inputs of sizes around the
+// vector widths and the MAORY problem (24576 unknowns, ~46000 slopes).
+//
+// Bounds (u = 2^-24, the float unit roundoff):
+//   dot             |got - want| <= 1e-6 sum_i |x_i y_i|  (want: double dot of the same floats)
+//   axpy, xpay      |got - want| <= 4u (|y_i| + |a x_i|)   per element: the float reference rounds
+//                   twice (<= 2u of the terms), a fused multiply-add once (<= u)
+//   pointwise_mult  bitwise equal to the correctly rounded float of the double product
+//   copy            bitwise
+// and no variant writes past n. Results must be bitwise reproducible run to run and identical for
+// 1, 2 and 3 threads: the openmp sums use a partition fixed by n alone (no reordering with the
+// thread count), and the elementwise operations have no inter-element rounding at all.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "kernels/kernel_table.hpp"
+#include "kernels/vector_ops.hpp"
+#include "tests/variant_test_support.hpp"
+
+namespace {
+
+using fewha::KernelTable;
+namespace testing_support = fewha::testing;
+
+constexpr double kUnitRoundoff = 5.9604644775390625e-08;  // 2^-24
+constexpr std::size_t kGuard = 16;                         // sentinel floats past n
+
+const std::vector<std::size_t> kSizes = {0, 1, 7, 8, 9, 31, 1000, 24576, 46010};
+
+class ReportUnavailable : public ::testing::Environment {
+ public:
+  void SetUp() override { testing_support::report_unavailable_variants(); }
+};
+const auto* const kReportEnvironment =
+    ::testing::AddGlobalTestEnvironment(new ReportUnavailable);
+
+std::vector<double> widened(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+
+// n random floats followed by kGuard sentinels (a value no operation produces here).
+std::vector<float> guarded_random(std::size_t n, unsigned seed) {
+  std::vector<float> v = testing_support::random_values<float>(n, seed);
+  v.resize(n + kGuard, 12345.0f);
+  return v;
+}
+
+bool guard_intact(const std::vector<float>& v, std::size_t n) {
+  for (std::size_t i = n; i < n + kGuard; ++i)
+    if (v[i] != 12345.0f) return false;
+  return true;
+}
+
+bool bitwise_equal(const float* a, const float* b, std::size_t n) {
+  return n == 0 || std::memcmp(a, b, n * sizeof(float)) == 0;
+}
+
+class VariantVectorOps : public ::testing::TestWithParam<std::string> {
+ protected:
+  const KernelTable<float>& k = fewha::select_variant(GetParam());
+};
+
+TEST_P(VariantVectorOps, DotMatchesDoubleReference) {
+  double worst = 0;
+  for (std::size_t n : kSizes) {
+    const std::vector<float> x = guarded_random(n, 100 + n), y = guarded_random(n, 200 + n);
+    const std::vector<double> xd = widened(x), yd = widened(y);
+    const double want = fewha::kernels::dot<double>(n, xd.data(), yd.data());
+    const double want_xx = fewha::kernels::dot<double>(n, xd.data(), xd.data());
+    double scale = 0;
+    for (std::size_t i = 0; i < n; ++i) scale += std::abs(xd[i] * yd[i]);
+    const double got = k.dot(n, x.data(), y.data());
+    const double got_xx = k.dot(n, x.data(), x.data());
+    if (n == 0) {
+      EXPECT_EQ(got, 0.0) << "empty dot";
+      continue;
+    }
+    const double err = std::abs(got - want) / scale;
+    const double err_xx = std::abs(got_xx - want_xx) / want_xx;
+    worst = std::max({worst, err, err_xx});
+    EXPECT_LE(err, 1e-6) << "n = " << n << ": x^T y = " << got << ", double reference " << want;
+    EXPECT_LE(err_xx, 1e-6) << "n = " << n << ": x^T x = " << got_xx << ", reference " << want_xx;
+  }
+  std::printf("[ %-7s ] dot: worst error %.3g (relative to sum |x_i y_i|, bound 1e-6)\n",
+              GetParam().c_str(), worst);
+}
+
+// axpy and xpay share their bound: |got - want| <= 4u (|y| + |a x|) with want in double.
+template <class Apply, class Want>
+void check_two_term_update(const std::string& variant, const std::string& what, Apply apply,
+                           Want want_and_scale) {
+  double worst_ulps = 0;  // error in units of u (|y| + |a x|)
+  for (std::size_t n : kSizes) {
+    const std::vector<float> x = guarded_random(n, 300 + n), y0 = guarded_random(n, 400 + n);
+    for (float a : {0.0f, 1.0f, -0.3721f, 2.5e3f}) {
+      std::vector<float> y = y0;
+      apply(n, a, x.data(), y.data());
+      EXPECT_TRUE(guard_intact(y, n)) << what << " wrote past n = " << n;
+      std::size_t bad = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        double scale = 0;
+        const double want = want_and_scale(a, x[i], y0[i], scale);
+        const double err = std::abs(y[i] - want) / (kUnitRoundoff * std::max(scale, 1e-300));
+        if (!(err <= 4.0)) ++bad;
+        worst_ulps = std::max(worst_ulps, std::isfinite(err) ? err : 1e300);
+      }
+      EXPECT_EQ(bad, 0u) << what << ", n = " << n << ", a = " << a << ": " << bad
+                         << " elements beyond 4u (|y| + |a x|)";
+    }
+  }
+  std::printf("[ %-7s ] %s: worst error %.3g u of (|y| + |a x|) (bound 4)\n",
+              variant.c_str(), what.c_str(), worst_ulps);
+}
+
+TEST_P(VariantVectorOps, AxpyWithinFourUnitRoundoffsOfTheTerms) {
+  check_two_term_update(
+      GetParam(), "axpy", k.axpy, [](float a, float x, float y, double& scale) {
+        scale = std::abs(static_cast<double>(y)) + std::abs(static_cast<double>(a) * x);
+        return static_cast<double>(y) + static_cast<double>(a) * x;
+      });
+}
+
+TEST_P(VariantVectorOps, XpayWithinFourUnitRoundoffsOfTheTerms) {
+  check_two_term_update(
+      GetParam(), "xpay",
+      [this](std::size_t n, float a, const float* x, float* y) { k.xpay(n, x, a, y); },
+      [](float a, float x, float y, double& scale) {
+        scale = std::abs(static_cast<double>(x)) + std::abs(static_cast<double>(a) * y);
+        return static_cast<double>(x) + static_cast<double>(a) * y;
+      });
+}
+
+TEST_P(VariantVectorOps, PointwiseMultIsTheCorrectlyRoundedProduct) {
+  for (std::size_t n : kSizes) {
+    const std::vector<float> d = guarded_random(n, 500 + n), x = guarded_random(n, 600 + n);
+    std::vector<float> y = testing_support::poisoned(n + kGuard);
+    for (std::size_t i = n; i < n + kGuard; ++i) y[i] = 12345.0f;
+    k.pointwise_mult(n, d.data(), x.data(), y.data());
+    EXPECT_TRUE(guard_intact(y, n)) << "pointwise_mult wrote past n = " << n;
+    std::size_t bad = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      if (!(y[i] == static_cast<float>(static_cast<double>(d[i]) * x[i]))) ++bad;
+    EXPECT_EQ(bad, 0u) << "n = " << n << ": " << bad
+                       << " elements differ from the rounded double product (NaN: not written)";
+  }
+}
+
+TEST_P(VariantVectorOps, CopyIsBitwise) {
+  for (std::size_t n : kSizes) {
+    const std::vector<float> x = guarded_random(n, 700 + n);
+    std::vector<float> y = testing_support::poisoned(n + kGuard);
+    for (std::size_t i = n; i < n + kGuard; ++i) y[i] = 12345.0f;
+    k.copy(n, x.data(), y.data());
+    EXPECT_TRUE(bitwise_equal(x.data(), y.data(), n)) << "copy differs, n = " << n;
+    EXPECT_TRUE(guard_intact(y, n)) << "copy wrote past n = " << n;
+  }
+}
+
+// All five operations at the MAORY sizes, twice per thread count: bitwise equal to the
+// single-thread run every time.
+TEST_P(VariantVectorOps, BitwiseReproducibleAcrossRunsAndThreadCounts) {
+  const int threads_before = fewha::thread_count();
+  for (std::size_t n : {std::size_t{24576}, std::size_t{46010}}) {
+    const std::vector<float> x = guarded_random(n, 800 + n), y0 = guarded_random(n, 900 + n);
+    struct Outputs {
+      double dot = 0;
+      std::vector<float> axpy, xpay, mult, copy;
+    };
+    auto run = [&] {
+      Outputs o;
+      o.dot = k.dot(n, x.data(), y0.data());
+      o.axpy = y0;
+      k.axpy(n, -0.731f, x.data(), o.axpy.data());
+      o.xpay = y0;
+      k.xpay(n, x.data(), 0.417f, o.xpay.data());
+      o.mult.assign(n, 0.0f);
+      k.pointwise_mult(n, x.data(), y0.data(), o.mult.data());
+      o.copy.assign(n, 0.0f);
+      k.copy(n, x.data(), o.copy.data());
+      return o;
+    };
+    fewha::set_threads(1);
+    const Outputs first = run();
+    for (int t : testing_support::determinism_thread_counts()) {
+      fewha::set_threads(t);
+      for (int rep = 0; rep < 2; ++rep) {
+        const Outputs o = run();
+        const std::string where = "n = " + std::to_string(n) + ", " + std::to_string(t) +
+                                  " threads, run " + std::to_string(rep + 1);
+        EXPECT_TRUE(std::memcmp(&o.dot, &first.dot, sizeof(double)) == 0)
+            << where << ": dot " << o.dot << " vs " << first.dot << " with 1 thread (diff "
+            << o.dot - first.dot << ")";
+        EXPECT_TRUE(bitwise_equal(o.axpy.data(), first.axpy.data(), n)) << where << ": axpy";
+        EXPECT_TRUE(bitwise_equal(o.xpay.data(), first.xpay.data(), n)) << where << ": xpay";
+        EXPECT_TRUE(bitwise_equal(o.mult.data(), first.mult.data(), n)) << where << ": mult";
+        EXPECT_TRUE(bitwise_equal(o.copy.data(), first.copy.data(), n)) << where << ": copy";
+      }
+    }
+  }
+  fewha::set_threads(threads_before);
+}
+
+INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantVectorOps,
+                         ::testing::ValuesIn(testing_support::available_variants()),
+                         [](const ::testing::TestParamInfo<std::string>& info) {
+                           return info.param;
+                         });
+
+// The openmp and avx2 tables really carry their own vector operations (not the reference left
+// in place), and hybrid carries avx2's.
+TEST(VariantVectorOpsRegistry, OpenmpAndAvx2InstallTheirOwnFunctions) {
+  const KernelTable<float>& ref = fewha::reference_kernels<float>();
+  std::vector<std::string> checked;
+  for (const fewha::VariantInfo& v : fewha::variants()) {
+    if (!v.available || (v.name != "openmp" && v.name != "avx2")) continue;
+    const KernelTable<float>& t = *v.kernels;
+    EXPECT_NE(t.dot, ref.dot) << v.name << ": dot is the reference";
+    EXPECT_NE(t.axpy, ref.axpy) << v.name << ": axpy is the reference";
+    EXPECT_NE(t.xpay, ref.xpay) << v.name << ": xpay is the reference";
+    EXPECT_NE(t.pointwise_mult, ref.pointwise_mult) << v.name << ": pointwise_mult is reference";
+    EXPECT_NE(t.copy, ref.copy) << v.name << ": copy is the reference";
+    checked.push_back(v.name);
+  }
+  EXPECT_FALSE(checked.empty()) << "neither openmp nor avx2 is available";
+  const KernelTable<float>* avx2 = nullptr;
+  for (const fewha::VariantInfo& v : fewha::variants()) {
+    if (!v.available) continue;
+    if (v.name == "avx2") avx2 = v.kernels;
+    if (v.name == "hybrid" && avx2) {
+      EXPECT_EQ(v.kernels->dot, avx2->dot) << "hybrid does not use avx2's dot";
+      EXPECT_EQ(v.kernels->axpy, avx2->axpy) << "hybrid does not use avx2's axpy";
+    }
+  }
+}
+
+}  // namespace
