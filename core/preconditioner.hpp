@@ -25,10 +25,14 @@ class JacobiPreconditioner {
   const std::vector<std::vector<double>>& data_diagonal_per_wfs() const { return per_wfs_; }
   double setup_seconds() const { return setup_seconds_; }
   double tau() const { return tau_; }
+  // Probe patterns of the batched probing (each: one W^-1 of one layer and one forward
+  // application A_g of that layer for every LGS g).
+  int probe_patterns() const { return probe_patterns_; }
 
  private:
   double tau_;
   double setup_seconds_ = 0;
+  int probe_patterns_ = 0;
   std::vector<std::vector<double>> per_wfs_;  // diag(W^-T A_g^T C_g^-1 A_g W^-1) at sigma = 1
   std::vector<double> inv_diag_;
 };
