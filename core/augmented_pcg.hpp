@@ -1,12 +1,16 @@
 // Augmented preconditioned conjugate gradients with warm restart (DESIGN.md 2.6; Erhel and
 // Guyomarc'h 2000; Ramlau and Stadler 2021; line 7 of the paper's Algorithm 1).
 //
-// The search directions P = [p_1..p_m] of the previous frame and Q = M P are kept; they are
-// M-conjugate, so P^T Q is diagonal. Each solve first projects the warm start onto span(P):
+// The search directions P = [p_1..p_m] of the previous frame and Q = M P are kept. Each solve
+// first projects the warm start onto span(P):
 //   c += P (P^T Q)^-1 P^T r,   r -= Q (P^T Q)^-1 P^T r,
 // then runs PCG with z = J^-1 r, M-orthogonalising every new direction against P:
 //   p = z + beta p - P (P^T Q)^-1 Q^T z.
-// One application of M per iteration. The directions of this solve replace the stored ones.
+// One application of M per iteration. The first `capacity` directions of this solve replace the
+// stored ones. In exact arithmetic P is M-conjugate and P^T Q diagonal; in float32 conjugacy
+// decays, and treating P^T Q as diagonal then makes the projection diverge. So the small m x m
+// Gram matrix G = P^T Q is formed in full (m^2 dot products per frame, m = 2..4 in real time) and
+// solved by Cholesky; if G is not positive definite the stored directions are dropped.
 #pragma once
 
 #include <cstddef>
@@ -23,6 +27,7 @@ struct PcgStats {
   double projected_residual = 0;  // |r| after the projection onto the stored directions
   double final_residual = 0;      // |r| on exit (the recursively updated residual)
   bool breakdown = false;         // p^T M p <= 0 or not finite: stopped early
+  bool directions_dropped = false;  // the stored directions had lost conjugacy (G not SPD)
 };
 
 template <class T>
@@ -44,19 +49,20 @@ class AugmentedPcg {
   std::size_t bytes() const;
 
  private:
-  // Projects x onto the M-complement of the first `count` stored directions:
-  // x -= sum_i (q_i^T x / d_i) p_i.
-  void orthogonalise_against_stored(T* x, int count) const;
+  // y = G^-1 (B^T x) for B = P or Q: the coefficients of the projections above.
+  void project_coefficients(const std::vector<T>& B, const T* x, double* y) const;
+  // Forms G = P^T Q of the stored directions and its Cholesky factor; false if not SPD.
+  bool factor_gram();
 
   std::size_t n_;
   int capacity_;
   const KernelTable<T>& k_;
   int stored_ = 0;
   std::vector<T> P_, Q_;          // stored directions, column i at i * n
-  std::vector<double> pq_;        // d_i = p_i^T q_i
+  std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
   std::vector<T> newP_, newQ_;
-  std::vector<double> new_pq_;
   std::vector<T> z_, p_, q_;
+  mutable std::vector<double> w_, y_;
 };
 
 extern template class AugmentedPcg<float>;

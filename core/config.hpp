@@ -89,7 +89,10 @@ struct LoopConfig {
 struct ReconstructorConfig {
   double alpha = 1.0;           // regularisation weight (our units; tuned in the simulator)
   double alpha_eta = 0.2;       // LGS spot-elongation weight in the noise model
-  double tau = 1e5;             // preconditioner threshold, eq. (12) (our units)
+  // Preconditioner threshold, eq. (12). The paper's 1e5 is in its units; ours have D < ~1, where
+  // 1e5 turns J into alpha tau I (plain CG). 1.0 gave the fewest PCG iterations on elt-half
+  // (tests/test_preconditioner.cpp scan); the closed-loop tuning refines it.
+  double tau = 1.0;
   // Calibration constant on D (DESIGN.md 2.5): the variance of simulated von Karman wavelet
   // coefficients is 2.83 / D at the fine scales (docs/prior-calibration.md), so D is scaled by 0.35.
   double prior_scale = 0.35;

@@ -162,7 +162,7 @@ TEST(ConfigDefaults, MatchDesignSection3) {
   EXPECT_EQ(c.loop.delay_frames, 2);
   EXPECT_EQ(c.loop.gain, 0.8);
   EXPECT_EQ(c.reconstructor.alpha_eta, 0.2);
-  EXPECT_EQ(c.reconstructor.tau, 1e5);
+  EXPECT_EQ(c.reconstructor.tau, 1.0);  // ours, not the paper's 1e5 (see core/config.hpp)
   EXPECT_EQ(c.science.wavelength, 2.2e-6);
   EXPECT_NO_THROW(validate(c));
 }
