@@ -1,9 +1,11 @@
 // Bilinear interpolation plans and the separable kernel P and its adjoint P^T (DESIGN.md 2.2).
 #include "kernels/bilinear.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 namespace fewha::kernels {
 
@@ -54,7 +56,67 @@ Interp1D make_interp_1d(int out_n, double out_origin, double out_step, int in_n,
     plan.w1[i] = w1;
     plan.w0[i] = 1.0 - w1;
   }
+  finalize_interp_1d(plan, in_n);
   return plan;
+}
+
+void finalize_interp_1d(Interp1D& axis, int in_n) {
+  const int n = axis.size();
+  if (static_cast<int>(axis.w0.size()) != n || static_cast<int>(axis.w1.size()) != n)
+    throw std::invalid_argument("finalize_interp_1d: k, w0 and w1 differ in length");
+  for (int i = 0; i < n; ++i)
+    if (axis.k[i] < 0 || axis.k[i] + 1 >= in_n)
+      throw std::invalid_argument("finalize_interp_1d: k[" + std::to_string(i) + "] = " +
+                                  std::to_string(axis.k[i]) + " is not in [0, in_n - 2]");
+  const int padded = (n + 7) / 8 * 8;
+  axis.in_n = in_n;
+  axis.k_padded.assign(padded, n > 0 ? axis.k[n - 1] : 0);
+  axis.w0f.assign(padded, 0.0f);
+  axis.w1f.assign(padded, 0.0f);
+  for (int i = 0; i < n; ++i) {
+    axis.k_padded[i] = axis.k[i];
+    axis.w0f[i] = static_cast<float>(axis.w0[i]);
+    axis.w1f[i] = static_cast<float>(axis.w1[i]);
+  }
+  axis.k_min = n > 0 ? *std::min_element(axis.k.begin(), axis.k.end()) : 0;
+  axis.k_max = n > 0 ? *std::max_element(axis.k.begin(), axis.k.end()) : -1;
+  // Sample steps no longer than the node spacing keep 8 samples within 8 nodes of the first.
+  axis.window8 = true;
+  for (int b = 0; b < padded; b += 8)
+    for (int i = b; i < b + 8; ++i) {
+      const int offset = axis.k_padded[i] - axis.k_padded[b];
+      if (offset < 0 || offset > 7) axis.window8 = false;
+    }
+
+  // Transpose: node c gets the samples with k = c (weight w0) and k + 1 = c (weight w1), in
+  // ascending sample order; float weights that are zero are left out (they add nothing).
+  axis.adj_stride = (in_n + 7) / 8 * 8;
+  axis.adj_count.assign(in_n, 0);
+  for (int i = 0; i < n; ++i) {
+    if (axis.w0f[i] != 0.0f) ++axis.adj_count[axis.k[i]];
+    if (axis.w1f[i] != 0.0f) ++axis.adj_count[axis.k[i] + 1];
+  }
+  axis.adj_taps = in_n > 0 ? *std::max_element(axis.adj_count.begin(), axis.adj_count.end()) : 0;
+  axis.adj_sample.assign(static_cast<std::size_t>(axis.adj_taps) * axis.adj_stride, 0);
+  axis.adj_weight.assign(static_cast<std::size_t>(axis.adj_taps) * axis.adj_stride, 0.0f);
+  std::vector<int> filled(in_n, 0);
+  auto add_tap = [&](int c, int sample, float weight) {
+    const std::size_t at = static_cast<std::size_t>(filled[c]++) * axis.adj_stride + c;
+    axis.adj_sample[at] = sample;
+    axis.adj_weight[at] = weight;
+  };
+  for (int i = 0; i < n; ++i) {  // ascending sample order within every node
+    if (axis.w0f[i] != 0.0f) add_tap(axis.k[i], i, axis.w0f[i]);
+    if (axis.w1f[i] != 0.0f) add_tap(axis.k[i] + 1, i, axis.w1f[i]);
+  }
+  axis.adj_begin = 0;
+  axis.adj_end = 0;
+  for (int c = 0; c < in_n; ++c)
+    if (axis.adj_count[c] > 0) {
+      if (axis.adj_end == 0) axis.adj_begin = c;
+      axis.adj_end = c + 1;
+    }
+  axis.derived_for_size = n;
 }
 
 // Direct separable form, one output row at a time: the row reads input rows ky and ky + 1,

@@ -17,6 +17,25 @@ struct Interp1D {
   std::vector<int> k;
   std::vector<double> w0, w1;
   int size() const { return static_cast<int>(k.size()); }
+
+  // Derived data for the SIMD and threaded variants, filled by finalize_interp_1d (which
+  // make_interp_1d calls). A variant kernel given an axis without it (derived_for_size !=
+  // size()) falls back to the reference. Re-run finalize_interp_1d after editing k, w0 or w1.
+  int derived_for_size = -1;       // size() when the data below was derived
+  int in_n = 0;                    // input nodes of the axis
+  std::vector<int> k_padded;       // k, padded to a multiple of 8 with its last value
+  std::vector<float> w0f, w1f;     // float weights, padded with zeros
+  int k_min = 0, k_max = -1;       // smallest and largest k
+  bool window8 = false;            // every block of 8 samples has 0 <= k[j] - k[8b] <= 7
+  // The transpose: input node c is read with a non-zero weight by adj_count[c] <= adj_taps
+  // samples (ascending); tap t of node c is entry t * adj_stride + c of adj_sample (the sample)
+  // and adj_weight (its float weight); unused taps have sample 0 and weight 0.
+  int adj_taps = 0;
+  int adj_stride = 0;              // in_n rounded up to a multiple of 8
+  int adj_begin = 0, adj_end = 0;  // nodes [adj_begin, adj_end) are the ones with taps
+  std::vector<int> adj_count;
+  std::vector<int> adj_sample;
+  std::vector<float> adj_weight;
 };
 
 struct BilinearPlan {
@@ -31,6 +50,9 @@ struct BilinearPlan {
 // samples get zero weight.
 Interp1D make_interp_1d(int out_n, double out_origin, double out_step, int in_n, double in_origin,
                         double in_step, bool must_fit);
+
+// Fills the derived fields of `axis` (input grid of in_n nodes) from k, w0 and w1.
+void finalize_interp_1d(Interp1D& axis, int in_n);
 
 // out += P in
 template <class T>

@@ -3,8 +3,37 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <stdexcept>
+#include <string>
 
 namespace fewha::kernels {
+
+void finalize_plan(ShackHartmannPlan& plan) {
+  const int n_sub = plan.n_sub;
+  if (n_sub < 0) throw std::invalid_argument("finalize_plan: negative n_sub");
+  plan.runs.clear();
+  plan.row_runs.assign(static_cast<std::size_t>(n_sub) + 1, 0);
+  const int n_active = plan.n_active();
+  for (int m = 0; m < n_active; ++m) {
+    const int s = plan.active[m];
+    if (s < 0 || s >= n_sub * n_sub || (m > 0 && s <= plan.active[m - 1]))
+      throw std::invalid_argument("finalize_plan: active[" + std::to_string(m) + "] = " +
+                                  std::to_string(s) + " is out of range or not ascending");
+    const int i = s / n_sub, j = s % n_sub;
+    ActiveRun* last = plan.runs.empty() ? nullptr : &plan.runs.back();
+    if (last && last->row == i && last->col + last->length == j)
+      ++last->length;
+    else
+      plan.runs.push_back({i, j, 1, m});
+  }
+  // row_runs[i] = first run of row >= i (runs are row-major).
+  std::size_t r = 0;
+  for (int i = 0; i <= n_sub; ++i) {
+    while (r < plan.runs.size() && plan.runs[r].row < i) ++r;
+    plan.row_runs[i] = static_cast<int>(r);
+  }
+  plan.runs_for_n_active = n_active;
+}
 
 // Subaperture (i, j) has corners phi_{i,j}, phi_{i,j+1}, phi_{i+1,j}, phi_{i+1,j+1} on the
 // (n_sub+1)^2 grid; s^x averages the two x differences, s^y the two y differences.

@@ -10,11 +10,27 @@
 
 namespace fewha::kernels {
 
+// A run of consecutive active subapertures in one row: columns col .. col + length - 1 of row
+// `row`, active indices first .. first + length - 1.
+struct ActiveRun {
+  int row = 0, col = 0, length = 0, first = 0;
+};
+
 struct ShackHartmannPlan {
   int n_sub = 0;            // subapertures across; the phase grid is (n_sub+1)^2
   std::vector<int> active;  // row-major indices i * n_sub + j of active subapertures, ascending
   int n_active() const { return static_cast<int>(active.size()); }
+
+  // Derived by finalize_plan for the SIMD and threaded variants (a variant given a plan without
+  // it, runs_for_n_active != n_active(), falls back to the reference). Re-run after editing.
+  std::vector<ActiveRun> runs;  // row-major
+  std::vector<int> row_runs;    // n_sub + 1 entries: runs of row i are [row_runs[i], row_runs[i+1])
+  int runs_for_n_active = -1;
 };
+
+// Fills runs and row_runs from n_sub and active; throws std::invalid_argument if `active` is not
+// ascending or leaves [0, n_sub^2).
+void finalize_plan(ShackHartmannPlan& plan);
 
 // slopes[0 .. 2 n_active) = Gamma phase (overwritten)
 template <class T>

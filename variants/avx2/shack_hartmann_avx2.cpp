@@ -1,8 +1,232 @@
-// shack_hartmann kernels of the `avx2` variant (being written; until then the table keeps the reference).
+// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `avx2` variant (DESIGN.md 2.3).
+//
+// Gamma works on the runs of consecutive active subapertures of the plan (finalize_plan): a run
+// of row i reads two adjacent phase rows contiguously and writes a contiguous piece of s^x and
+// s^y, 8 subapertures per step, with the reference's operations in the reference's order (so
+// the float results equal the scalar reference's). Gamma^T gathers instead of scattering: corner
+// (i, j) receives from subapertures (i-1, j-1), (i-1, j), (i, j-1), (i, j), added in the
+// reference's order from rows of half-slopes expanded onto the full n_sub grid (0 where
+// inactive). Plans without runs, or wider than kMaxSub, go to the reference.
+// Raw pointers only (variants/README.md).
+#include <immintrin.h>
+
+#include <cstddef>
+
 #include "variants/avx2/avx2_kernels.hpp"
 
 namespace fewha::variant_avx2 {
 
-void register_shack_hartmann(KernelTable<float>& table) {}
+namespace {
+
+using kernels::ActiveRun;
+using kernels::NgsBinningPlan;
+using kernels::ShackHartmannPlan;
+
+// Widest subaperture grid the stack rows of Gamma^T hold.
+constexpr int kMaxSub = 2048;
+
+// Lanes [0, n) of an 8-lane block set.
+inline __m256i first_lanes(int n) {
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+}
+
+inline bool plan_ready(const ShackHartmannPlan& plan) {
+  return plan.runs_for_n_active == plan.n_active() &&
+         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 && plan.n_sub <= kMaxSub;
+}
+
+// slopes = Gamma phase
+void shack_hartmann_avx2(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+  if (!plan_ready(plan)) {
+    kernels::shack_hartmann<float>(plan, phase, slopes);
+    return;
+  }
+  const std::size_t stride = static_cast<std::size_t>(plan.n_sub) + 1;
+  const ActiveRun* runs = plan.runs.data();
+  const int n_runs = plan.row_runs[plan.n_sub];
+  float* sx = slopes;
+  float* sy = slopes + plan.n_active();
+  const __m256 half = _mm256_set1_ps(0.5f);
+  for (int r = 0; r < n_runs; ++r) {
+    const ActiveRun run = runs[r];
+    const float* top = phase + run.row * stride + run.col;  // phi_{i,j}, phi_{i,j+1}
+    const float* bottom = top + stride;                     // phi_{i+1,j}, phi_{i+1,j+1}
+    float* run_sx = sx + run.first;
+    float* run_sy = sy + run.first;
+    int q = 0;
+    for (; q + 8 <= run.length; q += 8) {
+      const __m256 t0 = _mm256_loadu_ps(top + q), t1 = _mm256_loadu_ps(top + q + 1);
+      const __m256 b0 = _mm256_loadu_ps(bottom + q), b1 = _mm256_loadu_ps(bottom + q + 1);
+      _mm256_storeu_ps(run_sx + q, _mm256_mul_ps(half, _mm256_add_ps(_mm256_sub_ps(t1, t0),
+                                                                     _mm256_sub_ps(b1, b0))));
+      _mm256_storeu_ps(run_sy + q, _mm256_mul_ps(half, _mm256_add_ps(_mm256_sub_ps(b0, t0),
+                                                                     _mm256_sub_ps(b1, t1))));
+    }
+    if (q < run.length) {
+      const __m256i tail = first_lanes(run.length - q);
+      const __m256 t0 = _mm256_maskload_ps(top + q, tail), t1 = _mm256_maskload_ps(top + q + 1, tail);
+      const __m256 b0 = _mm256_maskload_ps(bottom + q, tail);
+      const __m256 b1 = _mm256_maskload_ps(bottom + q + 1, tail);
+      _mm256_maskstore_ps(run_sx + q, tail,
+                          _mm256_mul_ps(half, _mm256_add_ps(_mm256_sub_ps(t1, t0), _mm256_sub_ps(b1, b0))));
+      _mm256_maskstore_ps(run_sy + q, tail,
+                          _mm256_mul_ps(half, _mm256_add_ps(_mm256_sub_ps(b0, t0), _mm256_sub_ps(b1, t1))));
+    }
+  }
+}
+
+// Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
+// column j; 0 where inactive), likewise b; `padded` entries are written.
+void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy, int padded,
+                float* a, float* b) {
+  const __m256 zero = _mm256_setzero_ps();
+  for (int j = 0; j < padded; j += 8) {
+    _mm256_store_ps(a + j, zero);
+    _mm256_store_ps(b + j, zero);
+  }
+  const __m256 half = _mm256_set1_ps(0.5f);
+  const ActiveRun* runs = plan.runs.data();
+  for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
+    const ActiveRun run = runs[r];
+    const float* run_sx = sx + run.first;
+    const float* run_sy = sy + run.first;
+    float* run_a = a + run.col + 1;
+    float* run_b = b + run.col + 1;
+    int q = 0;
+    for (; q + 8 <= run.length; q += 8) {
+      _mm256_storeu_ps(run_a + q, _mm256_mul_ps(half, _mm256_loadu_ps(run_sx + q)));
+      _mm256_storeu_ps(run_b + q, _mm256_mul_ps(half, _mm256_loadu_ps(run_sy + q)));
+    }
+    if (q < run.length) {
+      const __m256i tail = first_lanes(run.length - q);
+      _mm256_maskstore_ps(run_a + q, tail, _mm256_mul_ps(half, _mm256_maskload_ps(run_sx + q, tail)));
+      _mm256_maskstore_ps(run_b + q, tail, _mm256_mul_ps(half, _mm256_maskload_ps(run_sy + q, tail)));
+    }
+  }
+}
+
+// phase = Gamma^T slopes
+void shack_hartmann_adjoint_avx2(const ShackHartmannPlan& plan, const float* slopes, float* phase) {
+  if (!plan_ready(plan)) {
+    kernels::shack_hartmann_adjoint<float>(plan, slopes, phase);
+    return;
+  }
+  const int n_sub = plan.n_sub;
+  const int n_corner = n_sub + 1;
+  const std::size_t stride = static_cast<std::size_t>(n_corner);
+  const float* sx = slopes;
+  const float* sy = slopes + plan.n_active();
+  // Corner blocks read expanded entries up to index 8 * ceil(n_corner / 8); rows are zero beyond
+  // n_sub + 1.
+  const int padded = (n_corner + 7) / 8 * 8 + 8;
+  alignas(32) float rows[4][kMaxSub + 16];
+  float* prev_a = rows[0];  // subaperture row i - 1
+  float* prev_b = rows[1];
+  float* cur_a = rows[2];   // subaperture row i
+  float* cur_b = rows[3];
+  const __m256 zero = _mm256_setzero_ps();
+  for (int j = 0; j < padded; j += 8) {
+    _mm256_store_ps(prev_a + j, zero);
+    _mm256_store_ps(prev_b + j, zero);
+  }
+  const __m256 sign = _mm256_set1_ps(-0.0f);
+  for (int i = 0; i < n_corner; ++i) {
+    if (i < n_sub) {
+      expand_row(plan, i, sx, sy, padded, cur_a, cur_b);
+    } else {
+      for (int j = 0; j < padded; j += 8) {
+        _mm256_store_ps(cur_a + j, zero);
+        _mm256_store_ps(cur_b + j, zero);
+      }
+    }
+    float* out_row = phase + i * stride;
+    for (int j = 0; j < n_corner; j += 8) {
+      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
+      const __m256 pa0 = _mm256_load_ps(prev_a + j), pb0 = _mm256_load_ps(prev_b + j);
+      const __m256 pa1 = _mm256_loadu_ps(prev_a + j + 1), pb1 = _mm256_loadu_ps(prev_b + j + 1);
+      const __m256 ca0 = _mm256_load_ps(cur_a + j), cb0 = _mm256_load_ps(cur_b + j);
+      const __m256 ca1 = _mm256_loadu_ps(cur_a + j + 1), cb1 = _mm256_loadu_ps(cur_b + j + 1);
+      const __m256 from_up_left = _mm256_add_ps(pa0, pb0);                           // a + b
+      const __m256 from_up = _mm256_add_ps(_mm256_xor_ps(pa1, sign), pb1);           // -a + b
+      const __m256 from_left = _mm256_sub_ps(ca0, cb0);                              // a - b
+      const __m256 from_here = _mm256_sub_ps(_mm256_xor_ps(ca1, sign), cb1);         // -a - b
+      const __m256 sum =
+          _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(from_up_left, from_up), from_left), from_here);
+      if (j + 8 <= n_corner)
+        _mm256_storeu_ps(out_row + j, sum);
+      else
+        _mm256_maskstore_ps(out_row + j, first_lanes(n_corner - j), sum);
+    }
+    float* t = prev_a;
+    prev_a = cur_a;
+    cur_a = t;
+    t = prev_b;
+    prev_b = cur_b;
+    cur_b = t;
+  }
+}
+
+// Sum of v[index[0 .. n)], 8 partial sums.
+inline float gathered_sum(const float* v, const int* index, int n) {
+  __m256 acc = _mm256_setzero_ps();
+  int q = 0;
+  for (; q + 8 <= n; q += 8)
+    acc = _mm256_add_ps(acc, _mm256_i32gather_ps(
+                                 v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index + q)), 4));
+  if (q < n) {
+    const __m256i tail = first_lanes(n - q);
+    const __m256i idx = _mm256_maskload_epi32(index + q, tail);
+    acc = _mm256_add_ps(acc, _mm256_mask_i32gather_ps(_mm256_setzero_ps(), v, idx,
+                                                      _mm256_castsi256_ps(tail), 4));
+  }
+  const __m128 half_sum = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
+  const __m128 pair_sum = _mm_add_ps(half_sum, _mm_movehl_ps(half_sum, half_sum));
+  return _mm_cvtss_f32(_mm_add_ss(pair_sum, _mm_shuffle_ps(pair_sum, pair_sum, 1)));
+}
+
+// coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
+void ngs_bin_avx2(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  const int n_big = plan.n_big_active();
+  const float* fine_y = fine + plan.n_fine_active;
+  for (int b = 0; b < n_big; ++b) {
+    const int n = static_cast<int>(plan.members[b].size());
+    const int* members = plan.members[b].data();
+    const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
+    coarse[b] = gathered_sum(fine, members, n) * inv;
+    coarse[n_big + b] = gathered_sum(fine_y, members, n) * inv;
+  }
+}
+
+// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count.
+void ngs_bin_adjoint_avx2(const NgsBinningPlan& plan, const float* coarse, float* fine) {
+  const int n_big = plan.n_big_active();
+  const int n_fine = plan.n_fine_active;
+  const __m256 zero = _mm256_setzero_ps();
+  int q = 0;
+  for (; q + 8 <= 2 * n_fine; q += 8) _mm256_storeu_ps(fine + q, zero);
+  if (q < 2 * n_fine) _mm256_maskstore_ps(fine + q, first_lanes(2 * n_fine - q), zero);
+  float* fine_y = fine + n_fine;
+  for (int b = 0; b < n_big; ++b) {
+    const int n = static_cast<int>(plan.members[b].size());
+    if (n == 0) continue;
+    const int* members = plan.members[b].data();
+    const float inv = 1.0f / static_cast<float>(n);
+    const float cx = coarse[b] * inv;
+    const float cy = coarse[n_big + b] * inv;
+    for (int m = 0; m < n; ++m) {  // no scatter in AVX2; members may in principle repeat: add
+      fine[members[m]] += cx;
+      fine_y[members[m]] += cy;
+    }
+  }
+}
+
+}  // namespace
+
+void register_shack_hartmann(KernelTable<float>& table) {
+  table.shack_hartmann = &shack_hartmann_avx2;
+  table.shack_hartmann_adjoint = &shack_hartmann_adjoint_avx2;
+  table.ngs_bin = &ngs_bin_avx2;
+  table.ngs_bin_adjoint = &ngs_bin_adjoint_avx2;
+}
 
 }  // namespace fewha::variant_avx2

@@ -1,0 +1,285 @@
+// Every available variant's bilinear P and P^T (DESIGN.md 2.2) against the float64 reference:
+// layer-to-pupil plans of several sizes (not multiples of 8), cone scales 1 and 0.86, DM-like
+// plans with zero weights (must_fit = false), sample steps longer than the node spacing, plans
+// without the derived data of finalize_interp_1d, and every plan of the MAORY system. Both
+// kernels accumulate, so they start from random non-zero outputs. Results must not depend on the
+// thread count, and a non-scalar variant must really have installed its own kernels.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "core/config.hpp"
+#include "core/system.hpp"
+#include "core/threads.hpp"
+#include "kernels/bilinear.hpp"
+#include "tests/variant_test_support.hpp"
+
+namespace {
+
+using fewha::KernelTable;
+using fewha::kernels::BilinearPlan;
+using fewha::kernels::Interp1D;
+using fewha::kernels::make_interp_1d;
+namespace ft = fewha::testing;
+
+constexpr double kTolerance = 1e-5;  // relative 2-norm, float32 against float64
+
+struct NamedPlan {
+  std::string name;
+  BilinearPlan plan;
+};
+
+std::vector<double> to_double(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+
+// Pupil of n_corner corners (step 0.5 m, centred) seen through cone scale `scale` and shift on a
+// layer of n_layer nodes of `spacing`, as core/system.cpp builds P_{g,l}.
+BilinearPlan layer_to_pupil(int n_corner, int n_layer, double spacing, double scale, double shift_x,
+                            double shift_y) {
+  const double d = 0.5;
+  const double x0 = -0.5 * (n_corner - 1) * d;
+  const double origin = -0.5 * n_layer * spacing;
+  BilinearPlan plan;
+  plan.in_n = n_layer;
+  plan.out_n = n_corner;
+  plan.x = make_interp_1d(n_corner, scale * x0 + shift_x, scale * d, n_layer, origin, spacing, true);
+  plan.y = make_interp_1d(n_corner, scale * x0 + shift_y, scale * d, n_layer, origin, spacing, true);
+  return plan;
+}
+
+std::vector<NamedPlan> synthetic_plans() {
+  std::vector<NamedPlan> plans;
+  for (int n_corner : {9, 17, 38, 75})
+    for (int n_layer : {16, 64, 128})
+      for (double spacing : {0.5, 1.0})
+        for (double scale : {1.0, 0.86}) {
+          // Off-axis shift of 30 % of the free margin, different in x and y.
+          const double margin = 0.5 * (n_layer - 2) * spacing - 0.5 * scale * (n_corner - 1) * 0.5;
+          if (margin < 0) continue;  // the footprint does not fit this layer
+          const std::string name = "pupil" + std::to_string(n_corner) + "_layer" +
+                                   std::to_string(n_layer) + "x" + std::to_string(spacing) +
+                                   "_scale" + std::to_string(scale);
+          plans.push_back({name, layer_to_pupil(n_corner, n_layer, spacing, scale, 0.3 * margin,
+                                                -0.17 * margin)});
+        }
+  // DM-like: 38 pupil corners over 13 actuators of 1 m, partly outside (zero weights).
+  BilinearPlan dm;
+  dm.in_n = 13;
+  dm.out_n = 38;
+  dm.x = make_interp_1d(38, -9.25 * 0.86 + 1.3, 0.5 * 0.86, 13, -6.0, 1.0, false);
+  dm.y = make_interp_1d(38, -9.25 * 0.86 - 2.2, 0.5 * 0.86, 13, -6.0, 1.0, false);
+  plans.push_back({"dm38_on_13_zero_weights", dm});
+  // DM-like with the pupil sticking out on one side only, and rows entirely outside.
+  BilinearPlan edge;
+  edge.in_n = 10;
+  edge.out_n = 17;
+  edge.x = make_interp_1d(17, -1.0, 0.5, 10, 0.0, 0.6, false);
+  edge.y = make_interp_1d(17, 3.5, 0.5, 10, 0.0, 0.6, false);
+  plans.push_back({"edge17_on_10_zero_rows", edge});
+  // Samples further apart than the nodes: 8 samples span more than 8 nodes (no window8).
+  BilinearPlan coarse;
+  coarse.in_n = 64;
+  coarse.out_n = 21;
+  coarse.x = make_interp_1d(21, -15.0, 1.45, 64, -16.0, 0.5, true);
+  coarse.y = make_interp_1d(21, -14.5, 1.4, 64, -16.0, 0.5, true);
+  plans.push_back({"coarse21_on_64_wide_steps", coarse});
+  return plans;
+}
+
+// Every plan of the MAORY system (the default Config).
+std::vector<NamedPlan> maory_plans() {
+  const fewha::System sys = fewha::build_system(fewha::Config{});
+  std::vector<NamedPlan> plans;
+  for (std::size_t g = 0; g < sys.wfs.size(); ++g) {
+    for (std::size_t l = 0; l < sys.layers.size(); ++l)
+      plans.push_back({"maory_" + sys.wfs[g].label + "_layer" + std::to_string(l),
+                       sys.layer_to_pupil[g][l]});
+    for (std::size_t m = 0; m < sys.dms.size(); ++m)
+      plans.push_back({"maory_" + sys.wfs[g].label + "_dm" + std::to_string(m),
+                       sys.dm_to_pupil[g][m]});
+  }
+  for (std::size_t l = 0; l < sys.layer_to_dm.size(); ++l)
+    plans.push_back({"maory_fit_layer" + std::to_string(l), sys.layer_to_dm[l]});
+  return plans;
+}
+
+std::size_t in_size(const BilinearPlan& p) { return static_cast<std::size_t>(p.in_n) * p.in_n; }
+std::size_t out_size(const BilinearPlan& p) { return static_cast<std::size_t>(p.out_n) * p.out_n; }
+
+struct Errors {
+  double forward = 0, adjoint = 0;
+};
+
+// P and P^T of `kernels` on fresh random data against the double reference; both start from a
+// random non-zero result, so a kernel that overwrites or misses an accumulation fails.
+Errors compare_with_reference(const KernelTable<float>& kernels, const BilinearPlan& plan,
+                              unsigned seed) {
+  Errors e;
+  const std::vector<float> in = ft::random_values<float>(in_size(plan), seed);
+  const std::vector<float> out_start = ft::random_values<float>(out_size(plan), seed + 1);
+  std::vector<float> out = out_start;
+  kernels.bilinear_apply_add(plan, in.data(), out.data());
+  std::vector<double> out_ref = to_double(out_start);
+  const std::vector<double> in_d = to_double(in);
+  fewha::kernels::bilinear_apply_add<double>(plan, in_d.data(), out_ref.data());
+  e.forward = ft::relative_error(out, out_ref);
+
+  const std::vector<float> pupil = ft::random_values<float>(out_size(plan), seed + 2);
+  const std::vector<float> in_start = ft::random_values<float>(in_size(plan), seed + 3);
+  std::vector<float> back = in_start;
+  kernels.bilinear_adjoint_add(plan, pupil.data(), back.data());
+  std::vector<double> back_ref = to_double(in_start);
+  const std::vector<double> pupil_d = to_double(pupil);
+  fewha::kernels::bilinear_adjoint_add<double>(plan, pupil_d.data(), back_ref.data());
+  e.adjoint = ft::relative_error(back, back_ref);
+  return e;
+}
+
+class PropagationVariant : public ::testing::TestWithParam<std::string> {
+ protected:
+  const KernelTable<float>& kernels() const { return fewha::select_variant(GetParam()); }
+  void TearDown() override { fewha::set_threads(1); }
+};
+
+void expect_matches_reference(const KernelTable<float>& kernels, const std::vector<NamedPlan>& plans,
+                              const std::string& variant) {
+  double worst_forward = 0, worst_adjoint = 0;
+  unsigned seed = 100;
+  for (const NamedPlan& p : plans) {
+    const Errors e = compare_with_reference(kernels, p.plan, seed += 10);
+    EXPECT_LT(e.forward, kTolerance) << variant << " P on " << p.name << ": relative error "
+                                     << e.forward << " (limit " << kTolerance << ")";
+    EXPECT_LT(e.adjoint, kTolerance) << variant << " P^T on " << p.name << ": relative error "
+                                     << e.adjoint << " (limit " << kTolerance << ")";
+    worst_forward = std::max(worst_forward, e.forward);
+    worst_adjoint = std::max(worst_adjoint, e.adjoint);
+  }
+  std::printf("[ measured ] %s: worst relative error P %.3g, P^T %.3g over %zu plans\n",
+              variant.c_str(), worst_forward, worst_adjoint, plans.size());
+}
+
+TEST_P(PropagationVariant, MatchesReferenceOnSyntheticPlans) {
+  expect_matches_reference(kernels(), synthetic_plans(), GetParam());
+}
+
+TEST_P(PropagationVariant, MatchesReferenceOnMaoryPlans) {
+  expect_matches_reference(kernels(), maory_plans(), GetParam());
+}
+
+// A plan whose derived data is missing or stale is served correctly (by the reference path).
+TEST_P(PropagationVariant, PlanWithoutDerivedDataStillCorrect) {
+  std::vector<NamedPlan> plans = synthetic_plans();
+  for (NamedPlan& p : plans) {
+    p.plan.x.derived_for_size = -1;
+    p.plan.y.w0f.clear();
+    p.plan.y.derived_for_size = -1;
+  }
+  expect_matches_reference(kernels(), plans, GetParam());
+}
+
+// One result per input, whatever the thread count: bitwise, since no variant's P or P^T reduces
+// across threads (each element is computed by one thread in a fixed order).
+TEST_P(PropagationVariant, SameBitsForOneTwoThreeThreads) {
+  std::vector<NamedPlan> plans = synthetic_plans();
+  const std::vector<NamedPlan> maory = maory_plans();
+  plans.insert(plans.end(), maory.begin(), maory.begin() + 3);  // LGS1 on the three layers
+  for (const NamedPlan& p : plans) {
+    const std::vector<float> in = ft::random_values<float>(in_size(p.plan), 5);
+    const std::vector<float> pupil = ft::random_values<float>(out_size(p.plan), 6);
+    std::vector<std::vector<float>> forward, adjoint;
+    for (int threads : ft::determinism_thread_counts()) {
+      fewha::set_threads(threads);
+      std::vector<float> out = ft::random_values<float>(out_size(p.plan), 7);
+      kernels().bilinear_apply_add(p.plan, in.data(), out.data());
+      std::vector<float> back = ft::random_values<float>(in_size(p.plan), 8);
+      kernels().bilinear_adjoint_add(p.plan, pupil.data(), back.data());
+      forward.push_back(out);
+      adjoint.push_back(back);
+    }
+    for (std::size_t t = 1; t < forward.size(); ++t) {
+      EXPECT_EQ(0, std::memcmp(forward[0].data(), forward[t].data(), forward[0].size() * 4))
+          << GetParam() << " P on " << p.name << ": result with "
+          << ft::determinism_thread_counts()[t] << " threads differs from 1 thread";
+      EXPECT_EQ(0, std::memcmp(adjoint[0].data(), adjoint[t].data(), adjoint[0].size() * 4))
+          << GetParam() << " P^T on " << p.name << ": result with "
+          << ft::determinism_thread_counts()[t] << " threads differs from 1 thread";
+    }
+  }
+}
+
+// A variant other than scalar installs its own P and P^T (a missing registration fails here).
+TEST_P(PropagationVariant, RegistersItsOwnKernels) {
+  const KernelTable<float>& reference = fewha::reference_kernels<float>();
+  if (GetParam() == "scalar") {
+    EXPECT_EQ(kernels().bilinear_apply_add, reference.bilinear_apply_add);
+    return;
+  }
+  EXPECT_NE(kernels().bilinear_apply_add, reference.bilinear_apply_add)
+      << GetParam() << " still uses the reference P";
+  EXPECT_NE(kernels().bilinear_adjoint_add, reference.bilinear_adjoint_add)
+      << GetParam() << " still uses the reference P^T";
+}
+
+INSTANTIATE_TEST_SUITE_P(Variants, PropagationVariant,
+                         ::testing::ValuesIn(ft::available_variants()),
+                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+
+TEST(PropagationVariants, ReportUnavailable) {
+  ft::report_unavailable_variants();
+  const std::vector<std::string> names = ft::available_variants();
+  EXPECT_NE(std::find(names.begin(), names.end(), "openmp"), names.end())
+      << "openmp needs no CPU feature and must always be available";
+}
+
+// ---- the derived data of finalize_interp_1d ----
+
+// The transposed taps list exactly the non-zero (float) weights of the plan, in sample order.
+TEST(FinalizeInterp1D, TransposeListsEveryNonZeroWeight) {
+  for (const NamedPlan& p : synthetic_plans()) {
+    const Interp1D& a = p.plan.x;
+    const int n_in = p.plan.in_n;
+    std::vector<std::vector<std::pair<int, float>>> want(n_in);
+    for (int i = 0; i < a.size(); ++i) {
+      if (static_cast<float>(a.w0[i]) != 0) want[a.k[i]].push_back({i, static_cast<float>(a.w0[i])});
+      if (static_cast<float>(a.w1[i]) != 0)
+        want[a.k[i] + 1].push_back({i, static_cast<float>(a.w1[i])});
+    }
+    int first = -1, last = -1;
+    for (int c = 0; c < n_in; ++c) {
+      ASSERT_EQ(a.adj_count[c], static_cast<int>(want[c].size())) << p.name << " node " << c;
+      ASSERT_LE(a.adj_count[c], a.adj_taps) << p.name << " node " << c;
+      for (int t = 0; t < a.adj_taps; ++t) {
+        const std::size_t at = static_cast<std::size_t>(t) * a.adj_stride + c;
+        const bool used = t < a.adj_count[c];
+        EXPECT_EQ(a.adj_sample[at], used ? want[c][t].first : 0) << p.name << " node " << c;
+        EXPECT_EQ(a.adj_weight[at], used ? want[c][t].second : 0.0f) << p.name << " node " << c;
+      }
+      if (!want[c].empty()) {
+        if (first < 0) first = c;
+        last = c;
+      }
+    }
+    EXPECT_EQ(a.adj_begin, std::max(first, 0)) << p.name;
+    EXPECT_EQ(a.adj_end, last + 1) << p.name;
+    EXPECT_EQ(a.derived_for_size, a.size()) << p.name;
+    EXPECT_EQ(a.k_min, *std::min_element(a.k.begin(), a.k.end())) << p.name;
+    EXPECT_EQ(a.k_max, *std::max_element(a.k.begin(), a.k.end())) << p.name;
+  }
+}
+
+TEST(FinalizeInterp1D, Window8OnlyForSamplesNoFurtherApartThanNodes) {
+  EXPECT_TRUE(make_interp_1d(75, -15.9, 0.43, 64, -32.0, 1.0, true).window8);
+  EXPECT_TRUE(make_interp_1d(75, -18.5, 0.5, 128, -32.0, 0.5, true).window8);
+  EXPECT_FALSE(make_interp_1d(21, -15.0, 1.45, 64, -16.0, 0.5, true).window8);
+}
+
+TEST(FinalizeInterp1D, RejectsIndicesOffTheGrid) {
+  Interp1D a = make_interp_1d(5, 0.0, 0.5, 4, 0.0, 1.0, true);
+  a.k[2] = 3;  // k + 1 = 4 is not a node of a 4-node grid
+  EXPECT_THROW(fewha::kernels::finalize_interp_1d(a, 4), std::invalid_argument);
+}
+
+}  // namespace
