@@ -1,8 +1,9 @@
 // Every available variant's noise weighting C_g^-1 (kernels/noise_weight.hpp, DESIGN.md 2.4)
 // against the float64 reference, on the MAORY wavefront sensors of build_system(Config{}):
 // the LGSs as built (elongated 2 x 2 weights, tip-tilt removed), the LGSs without tip-tilt
-// removal, the NGSs (identity weights), and LGS weights cut to odd subaperture counts (vector
-// tails, the openmp threading threshold).
+// removal, the NGSs (identity weights), LGS weights cut to odd subaperture counts (vector tails),
+// and LGS weights tiled to 9001 subapertures, above the 16384 slopes from which the openmp variant
+// starts threads (MAORY's own WFSs are below it).
 //
 // Bounds: |got - want|_2 / |want|_2 <= 1e-5 (the float result rounds a double computation once per
 // pass, ~1e-7 expected); every output element written (outputs start as NaN); in == out gives
@@ -75,6 +76,28 @@ const std::vector<NamedPlan>& test_plans() {
                        cut});
         }
       }
+    if (lgs) {
+      const int n = 9001;
+      NoiseWeightPlan tiled = *lgs;
+      tiled.n_active = n;
+      tiled.wxx.resize(n);
+      tiled.wxy.resize(n);
+      tiled.wyy.resize(n);
+      for (int i = lgs->n_active; i < n; ++i) {
+        tiled.wxx[i] = lgs->wxx[i % lgs->n_active];
+        tiled.wxy[i] = lgs->wxy[i % lgs->n_active];
+        tiled.wyy[i] = lgs->wyy[i % lgs->n_active];
+      }
+      NoiseWeightPlan identity = tiled;
+      identity.wxx.clear();
+      identity.wxy.clear();
+      identity.wyy.clear();
+      identity.remove_tip_tilt = false;
+      p.push_back({"LGS weights tiled to 9001", tiled});
+      tiled.remove_tip_tilt = !tiled.remove_tip_tilt;
+      p.push_back({"LGS weights tiled to 9001, tip-tilt flag flipped", tiled});
+      p.push_back({"identity weights on 9001", identity});
+    }
     return p;
   }();
   return plans;

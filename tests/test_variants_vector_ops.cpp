@@ -1,6 +1,7 @@
 // Every available variant's PCG vector operations (dot, axpy, xpay, pointwise_mult, copy) against
 // the float64 reference of kernels/vector_ops.hpp, on fresh random inputs of sizes around the
-// vector widths and the MAORY problem (24576 unknowns, ~46000 slopes).
+// vector widths and the MAORY problem (24576 unknowns, ~46000 slopes), plus 300007, above the
+// sizes from which the openmp variant starts threads (16384 for dot, 2^18 for the others).
 //
 // Bounds (u = 2^-24, the float unit roundoff):
 //   dot             |got - want| <= 1e-6 sum_i |x_i y_i|  (want: double dot of the same floats)
@@ -31,7 +32,7 @@ namespace testing_support = fewha::testing;
 constexpr double kUnitRoundoff = 5.9604644775390625e-08;  // 2^-24
 constexpr std::size_t kGuard = 16;                         // sentinel floats past n
 
-const std::vector<std::size_t> kSizes = {0, 1, 7, 8, 9, 31, 1000, 24576, 46010};
+const std::vector<std::size_t> kSizes = {0, 1, 7, 8, 9, 31, 1000, 24576, 46010, 300007};
 
 class ReportUnavailable : public ::testing::Environment {
  public:
@@ -160,11 +161,11 @@ TEST_P(VariantVectorOps, CopyIsBitwise) {
   }
 }
 
-// All five operations at the MAORY sizes, twice per thread count: bitwise equal to the
-// single-thread run every time.
+// All five operations at the MAORY sizes and one above every openmp threading threshold, twice per
+// thread count: bitwise equal to the single-thread run every time.
 TEST_P(VariantVectorOps, BitwiseReproducibleAcrossRunsAndThreadCounts) {
   const int threads_before = fewha::thread_count();
-  for (std::size_t n : {std::size_t{24576}, std::size_t{46010}}) {
+  for (std::size_t n : {std::size_t{24576}, std::size_t{46010}, std::size_t{300007}}) {
     const std::vector<float> x = guarded_random(n, 800 + n), y0 = guarded_random(n, 900 + n);
     struct Outputs {
       double dot = 0;

@@ -6,7 +6,14 @@
 // are added in block order. The result is therefore bitwise the same for every thread count and
 // every run; it differs from the serial reference only by the summation order. The elementwise
 // operations do the reference's arithmetic and are bitwise identical to it.
-// Below kMinParallel elements the loops run on the calling thread (fork/join would cost more).
+//
+// Small sizes run on the calling thread without entering OpenMP at all: on the 2-vCPU development
+// node an empty parallel region costs ~3 us with 2 threads, and even `parallel if(false)` ~1.2 us,
+// against ~2 us for a whole axpy of the 24576 MAORY unknowns. The thresholds are the break-even
+// points measured there (under load from other jobs): dot with 2 threads wins from ~16k elements;
+// the streaming operations (~1 ns per 8 floats from L2, memory bound) were no faster with 2 threads
+// than with 1 up to 400k elements. So at MAORY sizes this variant's vector operations and noise
+// weighting run single-threaded on such a node, by measurement, not by omission.
 #include <algorithm>
 #include <cstddef>
 
@@ -15,9 +22,10 @@
 namespace fewha::variant_openmp {
 namespace {
 
-constexpr std::size_t kMinParallel = 4096;  // elements; below this no threads are started
-constexpr std::size_t kSumBlock = 1024;     // elements per partial sum (ideally)
-constexpr std::size_t kMaxBlocks = 256;     // partial sums live on the stack
+constexpr std::size_t kMinParallelSum = 16384;       // dot, noise weighting (elements)
+constexpr std::size_t kMinParallelStream = 1 << 18;  // axpy, xpay, pointwise_mult, copy
+constexpr std::size_t kSumBlock = 1024;              // elements per partial sum (ideally)
+constexpr std::size_t kMaxBlocks = 256;              // partial sums live on the stack
 
 // [begin, end) of each block of a length-n sum; depends on n only.
 struct Partition {
@@ -37,6 +45,18 @@ double ordered_sum(const double* partial, std::size_t blocks) {
   return sum;
 }
 
+// body(i) for i in [0, n): statically partitioned over the threads from kMinParallelStream on.
+template <class Body>
+void for_each_element(std::size_t n, Body body) {
+  const long len = static_cast<long>(n);
+  if (n < kMinParallelStream) {
+    for (long i = 0; i < len; ++i) body(i);
+    return;
+  }
+#pragma omp parallel for schedule(static)
+  for (long i = 0; i < len; ++i) body(i);
+}
+
 // x^T y over [begin, end) in double, four interleaved accumulators (lets the compiler use both
 // lanes of an SSE2 register and breaks the add latency chain; still a fixed order).
 double dot_range(const float* x, const float* y, std::size_t begin, std::size_t end) {
@@ -52,105 +72,155 @@ double dot_range(const float* x, const float* y, std::size_t begin, std::size_t 
   return (s0 + s1) + (s2 + s3);
 }
 
+// The same blocks and the same combination on either path, so the size threshold does not change
+// a single bit either.
 double dot_openmp(std::size_t n, const float* x, const float* y) {
   const Partition part(n);
   double partial[kMaxBlocks];
   const long blocks = static_cast<long>(part.blocks);
-#pragma omp parallel for schedule(static) if (n >= kMinParallel)
-  for (long b = 0; b < blocks; ++b) partial[b] = dot_range(x, y, part.begin(b), part.end(b));
+  if (n < kMinParallelSum) {
+    for (long b = 0; b < blocks; ++b) partial[b] = dot_range(x, y, part.begin(b), part.end(b));
+  } else {
+#pragma omp parallel for schedule(static)
+    for (long b = 0; b < blocks; ++b) partial[b] = dot_range(x, y, part.begin(b), part.end(b));
+  }
   return ordered_sum(partial, part.blocks);
 }
 
 void axpy_openmp(std::size_t n, float a, const float* x, float* y) {
-  const long len = static_cast<long>(n);
-#pragma omp parallel for schedule(static) if (n >= kMinParallel)
-  for (long i = 0; i < len; ++i) y[i] += a * x[i];
+  for_each_element(n, [=](long i) { y[i] += a * x[i]; });
 }
 
 void xpay_openmp(std::size_t n, const float* x, float a, float* y) {
-  const long len = static_cast<long>(n);
-#pragma omp parallel for schedule(static) if (n >= kMinParallel)
-  for (long i = 0; i < len; ++i) y[i] = x[i] + a * y[i];
+  for_each_element(n, [=](long i) { y[i] = x[i] + a * y[i]; });
 }
 
 void pointwise_mult_openmp(std::size_t n, const float* d, const float* x, float* y) {
-  const long len = static_cast<long>(n);
-#pragma omp parallel for schedule(static) if (n >= kMinParallel)
-  for (long i = 0; i < len; ++i) y[i] = d[i] * x[i];
+  for_each_element(n, [=](long i) { y[i] = d[i] * x[i]; });
 }
 
 void copy_openmp(std::size_t n, const float* x, float* y) {
-  const long len = static_cast<long>(n);
-#pragma omp parallel for schedule(static) if (n >= kMinParallel)
-  for (long i = 0; i < len; ++i) y[i] = x[i];
+  for_each_element(n, [=](long i) { y[i] = x[i]; });
 }
 
-// out = inv_sigma2 (I - T) W (I - T) in (kernels/noise_weight.cpp; paper eq. 6, section 3.2),
-// in double per subaperture like the reference, in one parallel region over blocks of
-// subapertures. Passes: the means of `in` (tip-tilt only); W applied with the sums of the rounded
-// output accumulated on the way; the means subtracted. Each pass touches entry i of both blocks
-// only at index i, so in == out is safe. After each pass's barrier every thread adds the (at most
-// kMaxBlocks) partial sums itself, in block order: no extra `single` barrier, same value in every
-// thread. The two passes use separate partial arrays, so a thread still reading the first set
-// never races with one already writing the second.
+// What the threads of one noise weighting share (the partial-sum arrays included).
+struct NoiseWeightJob {
+  int n;
+  double s;
+  const double *wxx, *wxy, *wyy;  // nullptr: identity blocks (an NGS)
+  bool tip_tilt;
+  Partition part;
+  const float* in;
+  float* out;
+  double *in_sum_x, *in_sum_y;    // [part.blocks] partial sums of in (first I - T)
+  double *out_sum_x, *out_sum_y;  // [part.blocks] partial sums of W (I - T) in
+};
+
+// Sum of v[begin, end) in double, four interleaved accumulators (fixed order, like dot_range).
+double sum_range(const float* v, std::size_t begin, std::size_t end) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  std::size_t i = begin;
+  for (; i + 4 <= end; i += 4) {
+    s0 += v[i];
+    s1 += v[i + 1];
+    s2 += v[i + 2];
+    s3 += v[i + 3];
+  }
+  for (; i < end; ++i) s0 += v[i];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// W (I - T) on subapertures [begin, end), in double per subaperture like the reference; plain
+// loops without reductions, so the compiler vectorises them.
+void weight_range(const NoiseWeightJob& job, double mx, double my, std::size_t begin,
+                  std::size_t end) {
+  const std::size_t n = static_cast<std::size_t>(job.n);
+  const double s = job.s;
+  const double *wxx = job.wxx, *wxy = job.wxy, *wyy = job.wyy;
+  const float* in = job.in;
+  float* out = job.out;
+  if (wxx == nullptr) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const double x = in[i] - mx, y = in[n + i] - my;
+      out[i] = static_cast<float>(s * x);
+      out[n + i] = static_cast<float>(s * y);
+    }
+    return;
+  }
+  for (std::size_t i = begin; i < end; ++i) {
+    const double x = in[i] - mx, y = in[n + i] - my;
+    out[i] = static_cast<float>(s * (wxx[i] * x + wxy[i] * y));
+    out[n + i] = static_cast<float>(s * (wxy[i] * x + wyy[i] * y));
+  }
+}
+
+// The passes of out = inv_sigma2 (I - T) W (I - T) in, each an `omp for` over the blocks of
+// subapertures (orphaned: called inside a parallel region the threads share the blocks, called
+// outside one it runs them all on the calling thread). Passes: the means of `in` (tip-tilt only);
+// W applied, each block then summed while it is in cache; the means subtracted. Each pass touches
+// entry i of both blocks only at index i, so in == out is safe. After each pass's barrier every
+// thread adds the (at most kMaxBlocks) partials itself, in block order: no extra `single` barrier,
+// the same value in every thread. The two passes use separate partial arrays, so a thread still
+// reading the first set never races with one already writing the second.
+void noise_weight_passes(NoiseWeightJob& job) {
+  const std::size_t n = static_cast<std::size_t>(job.n);
+  const Partition& part = job.part;
+  const long blocks = static_cast<long>(part.blocks);
+  double mx = 0.0, my = 0.0;
+  if (job.tip_tilt) {
+#pragma omp for schedule(static)
+    for (long b = 0; b < blocks; ++b) {
+      job.in_sum_x[b] = sum_range(job.in, part.begin(b), part.end(b));
+      job.in_sum_y[b] = sum_range(job.in + n, part.begin(b), part.end(b));
+    }
+    mx = ordered_sum(job.in_sum_x, part.blocks) / job.n;
+    my = ordered_sum(job.in_sum_y, part.blocks) / job.n;
+  }
+#pragma omp for schedule(static)
+  for (long b = 0; b < blocks; ++b) {
+    weight_range(job, mx, my, part.begin(b), part.end(b));
+    if (!job.tip_tilt) continue;
+    job.out_sum_x[b] = sum_range(job.out, part.begin(b), part.end(b));
+    job.out_sum_y[b] = sum_range(job.out + n, part.begin(b), part.end(b));
+  }
+  if (!job.tip_tilt) return;
+  // The second (I - T): W does not preserve zero-mean blocks.
+  mx = ordered_sum(job.out_sum_x, part.blocks) / job.n;
+  my = ordered_sum(job.out_sum_y, part.blocks) / job.n;
+  float* out = job.out;
+#pragma omp for schedule(static) nowait
+  for (long b = 0; b < blocks; ++b)
+    for (std::size_t i = part.begin(b); i < part.end(b); ++i) {
+      out[i] = static_cast<float>(out[i] - mx);
+      out[n + i] = static_cast<float>(out[n + i] - my);
+    }
+}
+
+// kernels/noise_weight.cpp; paper eq. 6, section 3.2. Threads from kMinParallelSum slopes on.
 void noise_weight_openmp(const kernels::NoiseWeightPlan& plan, const float* in, float* out) {
   const int n = plan.n_active;
   if (n <= 0) return;
-  const double s = plan.inv_sigma2;
   const bool identity = plan.wxx.empty();
-  const double* wxx = plan.wxx.data();
-  const double* wxy = plan.wxy.data();
-  const double* wyy = plan.wyy.data();
-  const bool tip_tilt = plan.remove_tip_tilt;
-  const Partition part(static_cast<std::size_t>(n));
-  const long blocks = static_cast<long>(part.blocks);
-  double in_sum_x[kMaxBlocks], in_sum_y[kMaxBlocks];    // partial sums of in (first I - T)
-  double out_sum_x[kMaxBlocks], out_sum_y[kMaxBlocks];  // partial sums of W (I - T) in
-
-#pragma omp parallel if (2 * static_cast<std::size_t>(n) >= kMinParallel)
-  {
-    double mx = 0.0, my = 0.0;
-    if (tip_tilt) {
-#pragma omp for schedule(static)
-      for (long b = 0; b < blocks; ++b) {
-        double sx = 0.0, sy = 0.0;
-        for (std::size_t i = part.begin(b); i < part.end(b); ++i) {
-          sx += in[i];
-          sy += in[n + i];
-        }
-        in_sum_x[b] = sx;
-        in_sum_y[b] = sy;
-      }
-      mx = ordered_sum(in_sum_x, part.blocks) / n;
-      my = ordered_sum(in_sum_y, part.blocks) / n;
-    }
-#pragma omp for schedule(static)
-    for (long b = 0; b < blocks; ++b) {
-      double sx = 0.0, sy = 0.0;
-      for (std::size_t i = part.begin(b); i < part.end(b); ++i) {
-        const double x = in[i] - mx, y = in[n + i] - my;
-        const float ox = static_cast<float>(identity ? s * x : s * (wxx[i] * x + wxy[i] * y));
-        const float oy = static_cast<float>(identity ? s * y : s * (wxy[i] * x + wyy[i] * y));
-        out[i] = ox;
-        out[n + i] = oy;
-        sx += ox;
-        sy += oy;
-      }
-      out_sum_x[b] = sx;
-      out_sum_y[b] = sy;
-    }
-    if (tip_tilt) {
-      // The second (I - T): W does not preserve zero-mean blocks.
-      mx = ordered_sum(out_sum_x, part.blocks) / n;
-      my = ordered_sum(out_sum_y, part.blocks) / n;
-#pragma omp for schedule(static) nowait
-      for (long b = 0; b < blocks; ++b)
-        for (std::size_t i = part.begin(b); i < part.end(b); ++i) {
-          out[i] = static_cast<float>(out[i] - mx);
-          out[n + i] = static_cast<float>(out[n + i] - my);
-        }
-    }
+  double in_sum_x[kMaxBlocks], in_sum_y[kMaxBlocks], out_sum_x[kMaxBlocks], out_sum_y[kMaxBlocks];
+  NoiseWeightJob job{n,
+                     plan.inv_sigma2,
+                     identity ? nullptr : plan.wxx.data(),
+                     identity ? nullptr : plan.wxy.data(),
+                     identity ? nullptr : plan.wyy.data(),
+                     plan.remove_tip_tilt,
+                     Partition(static_cast<std::size_t>(n)),
+                     in,
+                     out,
+                     in_sum_x,
+                     in_sum_y,
+                     out_sum_x,
+                     out_sum_y};
+  if (2 * static_cast<std::size_t>(n) < kMinParallelSum) {
+    noise_weight_passes(job);
+    return;
   }
+#pragma omp parallel
+  noise_weight_passes(job);
 }
 
 }  // namespace
