@@ -456,7 +456,7 @@ TEST(ConfigErrors, OtherRanges) {
       {[](Config& c) { c.lgs.wavelength = 0; }, "lgs.wavelength = 0: must be > 0"},
       {[](Config& c) { c.loop.gain = 1.5; }, "loop.gain = 1.5: must be in [0, 1]"},
       {[](Config& c) { c.loop.iterations = 51; }, "loop.iterations = 51: must be an integer in [1, 50]"},
-      {[](Config& c) { c.loop.delay_frames = -1; }, "loop.delay_frames = -1: must be an integer >= 0"},
+      {[](Config& c) { c.loop.delay_frames = -1; }, "loop.delay_frames = -1: must be an integer in [1, 100]"},
       {[](Config& c) { c.reconstructor.alpha = 0; }, "reconstructor.alpha = 0: must be > 0"},
       {[](Config& c) { c.reconstructor.alpha_eta = 1.1; }, "reconstructor.alpha_eta = 1.1: must be in [0, 1]"},
       {[](Config& c) { c.reconstructor.tau = -1; }, "reconstructor.tau = -1: must be >= 0"},

@@ -61,8 +61,9 @@ TEST(Prior, SpectrumFormula) {
 
 TEST(Prior, ValuesByHand) {
   // Reference values computed with numpy from D = 1 / (0.023 gamma r0^(-5/3)
-  // ((2^j / (n delta))^2 + L0^-2)^(-11/6)), r0 = 0.157, L0 = 25 (MAORY).
-  const Config cfg;
+  // ((2^j / (n delta))^2 + L0^-2)^(-11/6)), r0 = 0.157, L0 = 25 (MAORY), at prior_scale 1.
+  Config cfg;
+  cfg.reconstructor.prior_scale = 1.0;
   const System sys = layers_only_system(cfg);
   const std::vector<double> d = fewha::make_prior(sys);
   ASSERT_EQ(d.size(), sys.n_coeffs);
