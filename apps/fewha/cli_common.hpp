@@ -1,0 +1,67 @@
+// Helpers shared by the `fewha op` and `fewha reconstruct` sub-commands: naming guide stars,
+// layers and slope indices in messages, input checks, and writing several output files so that
+// either all of them appear or none does.
+#pragma once
+
+#include <cstddef>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/npy.hpp"
+#include "core/system.hpp"
+
+namespace fewha::cli {
+
+// "0 = LGS1, 1 = LGS2, ..." for messages and help texts.
+std::string wfs_list(const System& sys);
+
+// --wfs: a 0-based index ("3") or a label ("NGS1", any case). Throws std::invalid_argument
+// naming the option value and listing the labels.
+int parse_wfs(const System& sys, const std::string& text);
+
+// --layer: a 0-based layer index. Throws std::invalid_argument listing the layers.
+int check_layer(const System& sys, int layer);
+
+// Where slope k of the concatenated slope vector comes from, e.g.
+// "LGS2, x, subaperture 17 at row 2, column 5" (DESIGN.md 2.3 ordering).
+std::string describe_slope(const System& sys, std::size_t k);
+
+// "NaN", "+Inf" or "-Inf" for a non-finite value.
+std::string non_finite_name(double v);
+
+// C-order multi-index of flat index i: "17" for 1-D, "(3, 7)" otherwise.
+std::string index_text(const std::vector<std::size_t>& shape, std::size_t i);
+
+// Throws std::invalid_argument if `a` holds a NaN or Inf: "<what>: value at index 17
+// (<detail(17)>) is NaN". `detail` may be empty.
+void require_finite(const NpyArray& a, const std::string& what,
+                    const std::function<std::string(std::size_t)>& detail = {});
+
+// Fails early (std::invalid_argument naming the option) when `path` cannot be an output file:
+// its directory does not exist or it is a directory itself.
+void require_writable_path(const std::string& path, const std::string& option);
+
+// Output files written together. Each add_* writes the complete file under a staging name
+// (path + ".partial"); commit() renames all of them onto their paths. Files not committed are
+// removed by the destructor, so an error part-way leaves no new output behind.
+class StagedOutputs {
+ public:
+  StagedOutputs() = default;
+  StagedOutputs(const StagedOutputs&) = delete;
+  StagedOutputs& operator=(const StagedOutputs&) = delete;
+  ~StagedOutputs();
+
+  void add_npy(const std::string& path, const std::vector<std::size_t>& shape, const float* data);
+  void add_npy(const std::string& path, const std::vector<std::size_t>& shape, const double* data);
+  void add_text(const std::string& path, const std::string& text);
+  void commit();
+
+ private:
+  std::vector<std::string> paths_;  // final paths; staged under path + ".partial"
+};
+
+// Median of a sample (0 when empty).
+double median(std::vector<double> v);
+
+}  // namespace fewha::cli

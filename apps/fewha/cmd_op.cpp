@@ -1,0 +1,478 @@
+// `fewha op NAME`: applies one operator of the reconstructor to an array from a .npy file, so that
+// each piece of the mathematics can be checked from Python (docs/cli.md).
+//
+// float32 input runs Tomography<float> / the kernels of the selected variant; float64 input runs
+// the double reference kernels. The output has the input's dtype.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "apps/fewha/cli_common.hpp"
+#include "apps/fewha/commands.hpp"
+#include "core/augmented_pcg.hpp"
+#include "core/config.hpp"
+#include "core/npy.hpp"
+#include "core/preconditioner.hpp"
+#include "core/prior.hpp"
+#include "core/system.hpp"
+#include "core/tomography.hpp"
+#include "variants/registry.hpp"
+
+namespace fewha::cli {
+
+namespace {
+
+enum class OpKind {
+  dwt,
+  idwt,
+  propagate,
+  propagate_adjoint,
+  sh,
+  sh_adjoint,
+  noise_weight,
+  apply_M,
+  rhs,
+  solve
+};
+
+struct OperatorSpec {
+  const char* name;
+  OpKind kind;
+  bool uses_wfs;    // --wfs is accepted
+  bool uses_layer;  // --layer is accepted
+};
+
+const std::vector<OperatorSpec>& operator_specs() {
+  static const std::vector<OperatorSpec> specs = {
+      {"dwt", OpKind::dwt, false, true},
+      {"idwt", OpKind::idwt, false, true},
+      {"propagate", OpKind::propagate, true, true},
+      {"propagate-adjoint", OpKind::propagate_adjoint, true, true},
+      {"sh", OpKind::sh, true, false},
+      {"sh-adjoint", OpKind::sh_adjoint, true, false},
+      {"noise-weight", OpKind::noise_weight, true, false},
+      {"apply-M", OpKind::apply_M, false, false},
+      {"rhs", OpKind::rhs, false, false},
+      {"solve", OpKind::solve, false, false},
+  };
+  return specs;
+}
+
+std::string operator_names() {
+  std::string names;
+  for (const OperatorSpec& s : operator_specs())
+    names += (names.empty() ? "" : ", ") + std::string(s.name);
+  return names;
+}
+
+const OperatorSpec& find_operator(const std::string& name) {
+  for (const OperatorSpec& s : operator_specs())
+    if (name == s.name) return s;
+  throw std::invalid_argument("unknown operator '" + name + "' (operators: " + operator_names() +
+                              ")");
+}
+
+// Which guide star and layer an application uses; -1 means all of them.
+struct Selection {
+  int wfs = -1;
+  int layer = -1;
+};
+
+struct Shapes {
+  std::vector<std::size_t> in, out;
+};
+
+using Shape = std::vector<std::size_t>;
+
+Shapes operator_shapes(OpKind kind, const System& sys, Selection sel) {
+  const Shape coeffs = {sys.n_coeffs};
+  const Shape pupil = {static_cast<std::size_t>(sys.pupil_n),
+                       static_cast<std::size_t>(sys.pupil_n)};
+  const Shape layers = sel.layer < 0 ? coeffs
+                                     : Shape{static_cast<std::size_t>(sys.layers[sel.layer].n),
+                                             static_cast<std::size_t>(sys.layers[sel.layer].n)};
+  const Shape wfs_slopes = sel.wfs < 0 ? Shape{sys.n_slopes}
+                                       : Shape{static_cast<std::size_t>(sys.wfs[sel.wfs].n_slopes)};
+  switch (kind) {
+    case OpKind::dwt:
+    case OpKind::idwt: return {layers, layers};
+    case OpKind::propagate: return {layers, pupil};
+    case OpKind::propagate_adjoint: return {pupil, layers};
+    case OpKind::sh: return {pupil, wfs_slopes};
+    case OpKind::sh_adjoint: return {wfs_slopes, pupil};
+    case OpKind::noise_weight: return {wfs_slopes, wfs_slopes};
+    case OpKind::apply_M: return {coeffs, coeffs};
+    case OpKind::rhs:
+    case OpKind::solve: return {Shape{sys.n_slopes}, coeffs};
+  }
+  return {};
+}
+
+// The slopes a slope-valued input holds, for naming a bad value; null when not slopes.
+std::function<std::string(std::size_t)> slope_describer(OpKind kind, const System& sys,
+                                                        Selection sel) {
+  const bool slopes_in = kind == OpKind::sh_adjoint || kind == OpKind::noise_weight ||
+                         kind == OpKind::rhs || kind == OpKind::solve;
+  if (!slopes_in) return {};
+  const std::size_t offset = sel.wfs < 0 ? 0 : sys.wfs[sel.wfs].slope_offset;
+  return [&sys, offset](std::size_t k) { return describe_slope(sys, offset + k); };
+}
+
+// ---------------------------------------------------------------------------------------------
+// The operators, in T (float with the variant's kernels, double with the reference).
+
+struct SolveSettings {
+  double tol = 1e-6;
+  int max_iterations = 500;
+};
+
+template <class T>
+struct OpResult {
+  std::vector<T> out;
+  std::vector<T> nodal;  // solve only: W^-1 c
+  std::string report;    // printed on stdout
+  std::string warning;   // printed on stderr
+};
+
+template <class T>
+void transform_layers(OpKind kind, const System& sys, Selection sel, const KernelTable<T>& k,
+                      const T* in, T* out) {
+  // Plain orthonormal db3 of each layer (kernels/dwt.hpp), no delta_l scaling.
+  for (int l = 0; l < static_cast<int>(sys.layers.size()); ++l) {
+    if (sel.layer >= 0 && l != sel.layer) continue;
+    const LayerGrid& g = sys.layers[l];
+    const std::size_t off = sel.layer >= 0 ? 0 : g.offset;
+    std::vector<T> work(kernels::dwt2_work_size(g.n));
+    if (kind == OpKind::dwt)
+      k.dwt2_forward(g.n, g.levels, in + off, out + off, work.data());
+    else
+      k.dwt2_inverse(g.n, g.levels, in + off, out + off, work.data());
+  }
+}
+
+template <class T>
+OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T* slopes,
+                             const SolveSettings& settings) {
+  using clock = std::chrono::steady_clock;
+  const std::vector<double> prior = make_prior(sys);
+  const double alpha = sys.config.reconstructor.alpha;
+  Tomography<T> op(sys, prior, alpha, k);
+  // The preconditioner is set up in double with the reference kernels, as the Reconstructor does.
+  const auto t0 = clock::now();
+  Tomography<double> reference(sys, prior, alpha, reference_kernels<double>());
+  const JacobiPreconditioner jacobi(reference, sys.config.reconstructor.tau);
+  const double setup = std::chrono::duration<double>(clock::now() - t0).count();
+  const std::vector<T> inv_jacobi(jacobi.inverse_diagonal().begin(),
+                                  jacobi.inverse_diagonal().end());
+
+  const std::size_t n = sys.n_coeffs;
+  OpResult<T> res;
+  std::vector<T> b(n), r(n);
+  res.out.assign(n, T(0));
+  op.rhs(slopes, b.data());
+  r = b;  // residual of the zero start
+  AugmentedPcg<T> pcg(n, 1, k);
+  const auto t1 = clock::now();
+  const PcgStats stats =
+      pcg.solve([&op](const T* x, T* y) { op.apply_M(x, y); }, inv_jacobi.data(), res.out.data(),
+                r.data(), settings.max_iterations, settings.tol, false);
+  const double solve_s = std::chrono::duration<double>(clock::now() - t1).count();
+
+  // The recursively updated residual can drift from b - M c; report the true one too.
+  std::vector<T> mc(n);
+  op.apply_M(res.out.data(), mc.data());
+  double true_r2 = 0, b2 = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double d = static_cast<double>(b[i]) - static_cast<double>(mc[i]);
+    true_r2 += d * d;
+    b2 += static_cast<double>(b[i]) * b[i];
+  }
+  const double b_norm = std::sqrt(b2);
+  const double rel = b_norm > 0 ? stats.final_residual / b_norm : 0.0;
+  const double true_rel = b_norm > 0 ? std::sqrt(true_r2) / b_norm : 0.0;
+  char line[512];
+  std::snprintf(line, sizeof line,
+                "solve: %d PCG iterations (Jacobi), relative residual %.3e (recursive), "
+                "|b - M c| / |b| = %.3e, tol %.1e, |b| = %.6g; preconditioner set-up %.3f s, "
+                "solve %.3f s\n",
+                stats.iterations, rel, true_rel, settings.tol, b_norm, setup, solve_s);
+  res.report = line;
+  // Not converging is reported, not an error: the last iterate is still written.
+  if (stats.breakdown) {
+    res.warning = "fewha op: warning: PCG breakdown (p^T M p <= 0 or not finite) after " +
+                  std::to_string(stats.iterations) + " iterations; the last iterate is written\n";
+  } else if (rel > settings.tol) {
+    std::snprintf(line, sizeof line,
+                  "fewha op: warning: not converged: relative residual %.3e > tol %.1e after "
+                  "%d iterations (raise --max-iters)\n",
+                  rel, settings.tol, stats.iterations);
+    res.warning = line;
+  }
+  res.nodal.resize(n);
+  op.wavelet_to_nodal(res.out.data(), res.nodal.data());
+  return res;
+}
+
+template <class T>
+OpResult<T> apply_operator(OpKind kind, const System& sys, Selection sel, const KernelTable<T>& k,
+                           const std::vector<T>& in, const Shapes& shapes,
+                           const SolveSettings& settings) {
+  OpResult<T> res;
+  std::size_t out_size = 1;
+  for (std::size_t e : shapes.out) out_size *= e;
+  res.out.assign(out_size, T(0));
+  T* out = res.out.data();
+  const T* x = in.data();
+  const int g = sel.wfs;
+  switch (kind) {
+    case OpKind::dwt:
+    case OpKind::idwt: transform_layers(kind, sys, sel, k, x, out); break;
+    case OpKind::propagate:  // sum over layers of P_{g,l} f_l (DESIGN.md 2.2)
+      for (int l = 0; l < static_cast<int>(sys.layers.size()); ++l) {
+        if (sel.layer >= 0 && l != sel.layer) continue;
+        const std::size_t off = sel.layer >= 0 ? 0 : sys.layers[l].offset;
+        k.bilinear_apply_add(sys.layer_to_pupil[g][l], x + off, out);
+      }
+      break;
+    case OpKind::propagate_adjoint:  // f_l = P_{g,l}^T phi
+      for (int l = 0; l < static_cast<int>(sys.layers.size()); ++l) {
+        if (sel.layer >= 0 && l != sel.layer) continue;
+        const std::size_t off = sel.layer >= 0 ? 0 : sys.layers[l].offset;
+        k.bilinear_adjoint_add(sys.layer_to_pupil[g][l], x, out + off);
+      }
+      break;
+    case OpKind::sh:  // Gamma_g: fine slopes, binned for the NGS (DESIGN.md 2.3)
+      if (sys.wfs[g].is_lgs()) {
+        k.shack_hartmann(sys.sh, x, out);
+      } else {
+        std::vector<T> fine(2 * static_cast<std::size_t>(sys.sh.n_active()));
+        k.shack_hartmann(sys.sh, x, fine.data());
+        k.ngs_bin(sys.ngs_binning, fine.data(), out);
+      }
+      break;
+    case OpKind::sh_adjoint:
+      if (sys.wfs[g].is_lgs()) {
+        k.shack_hartmann_adjoint(sys.sh, x, out);
+      } else {
+        std::vector<T> fine(2 * static_cast<std::size_t>(sys.sh.n_active()));
+        k.ngs_bin_adjoint(sys.ngs_binning, x, fine.data());
+        k.shack_hartmann_adjoint(sys.sh, fine.data(), out);
+      }
+      break;
+    case OpKind::noise_weight:  // C^-1 (DESIGN.md 2.4)
+      if (g >= 0) {
+        k.noise_weight(sys.wfs[g].noise, x, out);
+      } else {
+        for (const WavefrontSensor& w : sys.wfs)
+          k.noise_weight(w.noise, x + w.slope_offset, out + w.slope_offset);
+      }
+      break;
+    case OpKind::apply_M:
+    case OpKind::rhs: {
+      Tomography<T> op(sys, make_prior(sys), sys.config.reconstructor.alpha, k);
+      if (kind == OpKind::apply_M)
+        op.apply_M(x, out);
+      else
+        op.rhs(x, out);
+      break;
+    }
+    case OpKind::solve: return solve_tomography(sys, k, x, settings);
+  }
+  return res;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Help footer: every operator's shapes, symbolic and for one configuration.
+
+std::string shape_text(const Shape& s) { return format_shape(std::vector<std::size_t>(s)); }
+
+// The examples use the configuration given with --config (`fewha op --config tiny --help`), else
+// maory; they come from the built system, so they cannot drift from the code.
+std::string shapes_footer(std::string config) {
+  if (config.empty()) config = "maory";
+  std::unique_ptr<System> sys;
+  std::string why;
+  try {
+    sys = std::make_unique<System>(build_system(load_config(config)));
+  } catch (const std::exception& e) {
+    why = e.what();
+  }
+  const std::string name = sys ? sys->config.name : config;
+  std::string text = "Operators (input -> output shape; 'e.g.' gives the sizes for config " + name +
+                     "; `fewha op --config C --help` shows those of C):\n";
+  auto row = [&](const char* name, const char* symbolic, OpKind kind, Selection sel,
+                 const char* note) {
+    char buf[256];
+    std::string example;
+    if (sys) {
+      const Shapes s = operator_shapes(kind, *sys, sel);
+      example = "e.g. " + shape_text(s.in) + " -> " + shape_text(s.out);
+    }
+    std::snprintf(buf, sizeof buf, "  %-20s %-38s %s\n", name, symbolic, example.c_str());
+    text += buf;
+    if (note[0]) text += std::string("  ") + std::string(21, ' ') + note + "\n";
+  };
+  const Selection all{-1, -1}, layer0{-1, 0}, lgs{0, -1}, lgs_layer0{0, 0};
+  Selection ngs = lgs;
+  if (sys && sys->n_ngs() > 0) ngs.wfs = sys->n_lgs();
+  row("dwt", "(n_coeffs,) -> (n_coeffs,)", OpKind::dwt, all,
+      "nodal layers -> wavelet coefficients: orthonormal db3 W_l of each layer (Mallat layout),");
+  text += std::string(23, ' ') + "no delta_l scaling (the tomography's W^-T is W_l / delta_l)\n";
+  row("dwt --layer L", "(n_L, n_L) -> (n_L, n_L)", OpKind::dwt, layer0, "");
+  row("idwt", "(n_coeffs,) -> (n_coeffs,)", OpKind::idwt, all,
+      "W_l^T = W_l^-1 of each layer, no scaling");
+  row("idwt --layer L", "(n_L, n_L) -> (n_L, n_L)", OpKind::idwt, layer0, "");
+  row("propagate", "(n_coeffs,) -> (pupil_n, pupil_n)", OpKind::propagate, lgs,
+      "nodal layers -> wavefront of guide star G: sum_l P_{G,l} f_l (--wfs, default 0)");
+  row("propagate --layer L", "(n_L, n_L) -> (pupil_n, pupil_n)", OpKind::propagate, lgs_layer0,
+      "P_{G,L} f_L only");
+  row("propagate-adjoint", "(pupil_n, pupil_n) -> (n_coeffs,)", OpKind::propagate_adjoint, lgs,
+      "P_{G,l}^T of every layer");
+  row("  ... --layer L", "(pupil_n, pupil_n) -> (n_L, n_L)", OpKind::propagate_adjoint, lgs_layer0,
+      "");
+  row("sh (LGS)", "(pupil_n, pupil_n) -> (2 n_active,)", OpKind::sh, lgs,
+      "Shack-Hartmann Gamma_G: [x of active subapertures; y] (--wfs, default 0)");
+  row("sh (NGS)", "(pupil_n, pupil_n) -> (2 n_big,)", OpKind::sh, ngs,
+      "fine slopes binned to the low-order sensor");
+  row("sh-adjoint", "(n_slopes_G,) -> (pupil_n, pupil_n)", OpKind::sh_adjoint, lgs, "Gamma_G^T");
+  row("noise-weight", "(n_slopes,) -> (n_slopes,)", OpKind::noise_weight, all,
+      "C^-1 s of all WFSs (with --wfs G: that WFS's slopes, (n_slopes_G,) -> (n_slopes_G,))");
+  row("apply-M", "(n_coeffs,) -> (n_coeffs,)", OpKind::apply_M, all,
+      "M c = W^-T A^T C^-1 A W^-1 c + alpha D c (paper eq. 10)");
+  row("rhs", "(n_slopes,) -> (n_coeffs,)", OpKind::rhs, all, "b = W^-T A^T C^-1 s");
+  row("solve", "(n_slopes,) -> (n_coeffs,)", OpKind::solve, all,
+      "c with M c = b(s): Jacobi PCG to --tol (relative); --nodal-out also writes W^-1 c");
+  if (sys) {
+    text +=
+        "Sizes of config " + name + ": n_coeffs " + std::to_string(sys->n_coeffs) + ", layers n_L";
+    for (const LayerGrid& l : sys->layers) text += " " + std::to_string(l.n);
+    text += ", pupil_n " + std::to_string(sys->pupil_n) + ", n_slopes " +
+            std::to_string(sys->n_slopes) + " (LGS " + std::to_string(sys->wfs.front().n_slopes) +
+            " each";
+    if (sys->n_ngs() > 0) text += ", NGS " + std::to_string(sys->wfs.back().n_slopes) + " each";
+    text += ")\n";
+  } else {
+    text += "(config " + config + " could not be built for the examples: " + why + ")\n";
+  }
+  text +=
+      "Layers are concatenated in order (layer l at offset sum of n_k^2, k < l), each [y][x]; "
+      "slopes concatenate the WFSs (LGSs first), each [x; y] over active subapertures.\n"
+      "float32 input uses the --variant kernels, float64 input the double reference kernels; "
+      "the output has the input's dtype. Errors leave no output file.";
+  return text;
+}
+
+}  // namespace
+
+Runner register_op_command(CLI::App& app) {
+  struct Args {
+    std::string name, config, in, out, variant = "scalar", wfs, nodal_out;
+    int layer = -1;
+    SolveSettings solve;
+  };
+  auto a = std::make_shared<Args>();
+  app.add_option("NAME", a->name, "Operator: " + operator_names())->required();
+  app.add_option("--config", a->config, "Shipped configuration name or TOML file")->required();
+  app.add_option("--in", a->in, "Input .npy file (float32 or float64)")->required();
+  app.add_option("--out", a->out, "Output .npy file (same dtype as the input)")->required();
+  app.add_option("--variant", a->variant,
+                 "Kernel variant for float32 input (" + variant_names() + ")")
+      ->capture_default_str();
+  CLI::Option* wfs = app.add_option(
+      "--wfs", a->wfs,
+      "Wavefront sensor: 0-based index or label (LGS1, NGS2); propagate, propagate-adjoint, sh "
+      "and sh-adjoint default to 0, noise-weight to all");
+  CLI::Option* layer = app.add_option(
+      "--layer", a->layer, "Only this layer (0-based): dwt, idwt, propagate, propagate-adjoint");
+  CLI::Option* tol = app.add_option("--tol", a->solve.tol, "solve: relative residual target")
+                         ->check(CLI::PositiveNumber)
+                         ->capture_default_str();
+  CLI::Option* max_iters =
+      app.add_option("--max-iters", a->solve.max_iterations, "solve: iteration limit")
+          ->check(CLI::Range(1, 1000000))
+          ->capture_default_str();
+  CLI::Option* nodal = app.add_option("--nodal-out", a->nodal_out,
+                                      "solve: also write the nodal layers W^-1 c (n_coeffs,)");
+  app.footer([a] { return shapes_footer(a->config); });
+
+  return [a, wfs, layer, tol, max_iters, nodal]() -> int {
+    const OperatorSpec& spec = find_operator(a->name);
+    // Options that the operator would ignore are refused: ignoring them would hide a mistake.
+    if (wfs->count() && !spec.uses_wfs)
+      throw std::invalid_argument("--wfs is not used by operator " + std::string(spec.name));
+    if (layer->count() && !spec.uses_layer)
+      throw std::invalid_argument("--layer is not used by operator " + std::string(spec.name));
+    if (spec.kind != OpKind::solve)
+      for (CLI::Option* o : {tol, max_iters, nodal})
+        if (o->count())
+          throw std::invalid_argument(o->get_name() + " is only used by operator solve");
+    const KernelTable<float>& variant_kernels = select_variant(a->variant);
+    require_writable_path(a->out, "--out");
+    if (nodal->count()) {
+      require_writable_path(a->nodal_out, "--nodal-out");
+      if (a->nodal_out == a->out)
+        throw std::invalid_argument("--nodal-out and --out name the same file " + a->out);
+    }
+
+    NpyArray in;
+    try {
+      in = read_npy(a->in);
+    } catch (const NpyError& e) {
+      throw NpyError(std::string("--in ") + e.what());
+    }
+    const System sys = build_system(load_config(a->config));
+    Selection sel;
+    if (spec.uses_wfs) {
+      if (wfs->count())
+        sel.wfs = parse_wfs(sys, a->wfs);
+      else if (spec.kind != OpKind::noise_weight)
+        sel.wfs = 0;
+    }
+    if (layer->count()) sel.layer = check_layer(sys, a->layer);
+
+    const Shapes shapes = operator_shapes(spec.kind, sys, sel);
+    std::vector<long> expected(shapes.in.begin(), shapes.in.end());
+    require_shape(in, expected, "--in " + a->in,
+                  std::string(spec.name) + " input of config " + sys.config.name);
+    require_finite(in, "--in " + a->in, slope_describer(spec.kind, sys, sel));
+
+    StagedOutputs outputs;
+    std::string report, warning;
+    const Shape nodal_shape = {sys.n_coeffs};
+    if (in.dtype == "float32") {
+      const std::vector<float> x(in.data.begin(), in.data.end());  // exact: values were float32
+      OpResult<float> r =
+          apply_operator<float>(spec.kind, sys, sel, variant_kernels, x, shapes, a->solve);
+      outputs.add_npy(a->out, shapes.out, r.out.data());
+      if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
+      report = r.report;
+      warning = r.warning;
+    } else {
+      if (a->variant != "scalar")
+        std::fprintf(stderr,
+                     "fewha op: note: float64 input runs the double reference kernels; "
+                     "--variant %s applies to float32 input only\n",
+                     a->variant.c_str());
+      OpResult<double> r = apply_operator<double>(spec.kind, sys, sel, reference_kernels<double>(),
+                                                  in.data, shapes, a->solve);
+      outputs.add_npy(a->out, shapes.out, r.out.data());
+      if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
+      report = r.report;
+      warning = r.warning;
+    }
+    outputs.commit();
+    std::fputs(report.c_str(), stdout);
+    std::printf("%s: %s %s -> %s %s (%s)\n", spec.name, a->in.c_str(),
+                format_shape(in.shape).c_str(), a->out.c_str(), format_shape(shapes.out).c_str(),
+                in.dtype.c_str());
+    std::fflush(stdout);  // the report before the warning when both go to one terminal
+    std::fputs(warning.c_str(), stderr);
+    return 0;
+  };
+}
+
+}  // namespace fewha::cli

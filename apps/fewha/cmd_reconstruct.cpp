@@ -1,0 +1,208 @@
+// `fewha reconstruct`: runs the per-frame driver (paper Algorithm 1, core/reconstructor.hpp) over
+// a recorded time series of slopes and writes the DM commands of every frame (docs/cli.md).
+#include <unistd.h>  // isatty
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "apps/fewha/cli_common.hpp"
+#include "apps/fewha/commands.hpp"
+#include "core/config.hpp"
+#include "core/npy.hpp"
+#include "core/reconstructor.hpp"
+#include "core/system.hpp"
+#include "variants/registry.hpp"
+
+namespace fewha::cli {
+
+namespace {
+
+using clock_type = std::chrono::steady_clock;
+
+double seconds_since(clock_type::time_point t) {
+  return std::chrono::duration<double>(clock_type::now() - t).count();
+}
+
+// Reads the slopes and checks all of them before anything runs: (frames, n_slopes) or one
+// frame (n_slopes,), every value finite (also after the conversion to float32).
+std::vector<float> read_slopes(const std::string& path, const System& sys, std::size_t& frames) {
+  NpyArray s;
+  try {
+    s = read_npy(path);
+  } catch (const NpyError& e) {
+    throw NpyError(std::string("--slopes ") + e.what());
+  }
+  const std::string what = "--slopes " + path;
+  const std::string purpose = "reconstruct slopes of config " + sys.config.name;
+  const long n_slopes = static_cast<long>(sys.n_slopes);
+  if (s.shape.size() == 1) {
+    require_shape(s, {n_slopes}, what, purpose);
+    frames = 1;
+  } else if (s.shape.size() == 2) {
+    require_shape(s, {-1, n_slopes}, what, purpose);
+    frames = s.shape[0];
+  } else {
+    throw NpyError(what + ": expected shape (frames, " + std::to_string(n_slopes) + ") or (" +
+                   std::to_string(n_slopes) + ",) for " + purpose + ", got " +
+                   format_shape(s.shape));
+  }
+  if (frames == 0)
+    throw std::invalid_argument(what + ": holds no frames (shape " + format_shape(s.shape) + ")");
+  std::vector<float> slopes(s.data.size());
+  for (std::size_t i = 0; i < s.data.size(); ++i) {
+    slopes[i] = static_cast<float>(s.data[i]);
+    if (std::isfinite(slopes[i])) continue;
+    const std::size_t f = i / sys.n_slopes, k = i % sys.n_slopes;
+    const std::string kind =
+        std::isfinite(s.data[i])
+            ? "finite in float64 (" + std::to_string(s.data[i]) + ") but beyond the float32 range"
+            : non_finite_name(s.data[i]);
+    throw std::invalid_argument(what + ": frame " + std::to_string(f) + ", slope index " +
+                                std::to_string(k) + " (" + describe_slope(sys, k) + ") is " + kind +
+                                "; no frame was reconstructed");
+  }
+  return slopes;
+}
+
+// Progress on stderr once a run has taken more than a second: frames done and time left.
+class Progress {
+ public:
+  explicit Progress(std::size_t total) : total_(total), tty_(isatty(fileno(stderr)) != 0) {}
+
+  void update(std::size_t done) {
+    const double elapsed = seconds_since(start_);
+    if (elapsed < 1.0 || (done < total_ && elapsed - last_ < (tty_ ? 0.5 : 5.0))) return;
+    last_ = elapsed;
+    shown_ = true;
+    const double left = elapsed / static_cast<double>(done) * static_cast<double>(total_ - done);
+    std::fprintf(stderr, "%sframe %zu / %zu, %.1f s elapsed, about %.1f s left%s", tty_ ? "\r" : "",
+                 done, total_, elapsed, left, tty_ ? "   " : "\n");
+    std::fflush(stderr);
+  }
+  void finish() {
+    if (shown_ && tty_) std::fputc('\n', stderr);
+  }
+
+ private:
+  std::size_t total_;
+  bool tty_;
+  bool shown_ = false;
+  double last_ = 0;
+  clock_type::time_point start_ = clock_type::now();
+};
+
+}  // namespace
+
+Runner register_reconstruct_command(CLI::App& app) {
+  struct Args {
+    std::string config, slopes, out, variant = "scalar", loop, residuals;
+    int iterations = 0;
+    double gain = 0;
+  };
+  auto a = std::make_shared<Args>();
+  app.add_option("--config", a->config, "Shipped configuration name or TOML file")->required();
+  app.add_option("--slopes", a->slopes,
+                 "Measured slopes .npy, (frames, n_slopes) or (n_slopes,); closed-loop residual "
+                 "slopes in closed loop")
+      ->required();
+  app.add_option("--out", a->out, "DM commands .npy, float32 (frames, n_actuators)")->required();
+  CLI::Option* iters = app.add_option("--iters", a->iterations,
+                                      "PCG iterations per frame (default: loop.iterations)")
+                           ->check(CLI::Range(1, 50));
+  CLI::Option* loop = app.add_option("--loop", a->loop, "open or closed (default: loop.mode)")
+                          ->check(CLI::IsMember({"open", "closed"}));
+  CLI::Option* gain = app.add_option("--gain", a->gain, "Loop gain in [0, 1] (default: loop.gain)")
+                          ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--variant", a->variant, "Kernel variant (" + variant_names() + ")")
+      ->capture_default_str();
+  app.add_option("--residuals", a->residuals, "Also write per-frame PCG statistics as CSV");
+  app.footer(
+      "The slopes may be float32 or float64 (converted to float32: the frame path is float32). "
+      "Every value is checked before the first frame; on any error no output file is written. "
+      "Progress goes to stderr for runs longer than about 1 s, the summary to stdout.");
+
+  return [a, iters, loop, gain]() -> int {
+    const KernelTable<float>& kernels = select_variant(a->variant);
+    require_writable_path(a->out, "--out");
+    if (!a->residuals.empty()) {
+      require_writable_path(a->residuals, "--residuals");
+      if (a->residuals == a->out)
+        throw std::invalid_argument("--residuals and --out name the same file " + a->out);
+    }
+
+    Config cfg = load_config(a->config);
+    // Command-line options override the configuration's [loop] table.
+    if (iters->count()) cfg.loop.iterations = a->iterations;
+    if (loop->count()) cfg.loop.mode = a->loop;
+    if (gain->count()) cfg.loop.gain = a->gain;
+    const System sys = build_system(cfg);
+
+    std::size_t frames = 0;
+    const std::vector<float> slopes = read_slopes(a->slopes, sys, frames);
+
+    const auto setup_start = clock_type::now();
+    Reconstructor rec(sys, kernels, ReconstructorOptions::from_config(cfg));
+    const double setup = seconds_since(setup_start);
+
+    const std::size_t n_s = sys.n_slopes, n_a = sys.n_actuators;
+    std::vector<float> commands(frames * n_a);
+    std::vector<double> frame_ms(frames);
+    std::string csv =
+        "frame,iterations,rhs_norm,initial_residual,projected_residual,final_residual,"
+        "relative_final_residual,breakdown,time_ms\n";
+    double residual_sum = 0, relative_sum = 0;
+    int breakdowns = 0;
+    Progress progress(frames);
+    for (std::size_t f = 0; f < frames; ++f) {
+      const auto t = clock_type::now();
+      const FrameReport r = rec.reconstruct_frame(&slopes[f * n_s], &commands[f * n_a]);
+      frame_ms[f] = 1e3 * seconds_since(t);
+      const double rel = r.rhs_norm > 0 ? r.pcg.final_residual / r.rhs_norm : 0.0;
+      residual_sum += r.pcg.final_residual;
+      relative_sum += rel;
+      breakdowns += r.pcg.breakdown ? 1 : 0;
+      char line[256];
+      std::snprintf(line, sizeof line, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%d,%.6f\n", f,
+                    r.pcg.iterations, r.rhs_norm, r.pcg.initial_residual, r.pcg.projected_residual,
+                    r.pcg.final_residual, rel, r.pcg.breakdown ? 1 : 0, frame_ms[f]);
+      csv += line;
+      progress.update(f + 1);
+    }
+    progress.finish();
+
+    StagedOutputs outputs;
+    outputs.add_npy(a->out, {frames, n_a}, commands.data());
+    if (!a->residuals.empty()) outputs.add_text(a->residuals, csv);
+    outputs.commit();
+
+    const double n = static_cast<double>(frames);
+    std::printf(
+        "reconstruct: %zu frames, median %.3f ms per frame, mean final residual %.4g "
+        "(mean relative to |b|: %.4g)\n",
+        frames, median(frame_ms), residual_sum / n, relative_sum / n);
+    std::printf(
+        "  config %s, variant %s, %s loop, %d PCG iterations, gain %g; set-up %.2f s "
+        "(preconditioner %.2f s); wrote %s (%zu, %zu) float32%s%s\n",
+        sys.config.name.c_str(), a->variant.c_str(), cfg.loop.mode.c_str(), cfg.loop.iterations,
+        cfg.loop.gain, setup, rec.preconditioner().setup_seconds(), a->out.c_str(), frames, n_a,
+        a->residuals.empty() ? "" : " and ", a->residuals.c_str());
+    // A diverging loop (e.g. open-loop slopes given to the closed loop) must not go unnoticed.
+    const std::size_t bad = first_non_finite(commands.data(), commands.size());
+    if (bad < commands.size())
+      std::fprintf(stderr,
+                   "fewha reconstruct: warning: the commands of frame %zu onwards are not finite "
+                   "(first: actuator %zu); the loop diverged\n",
+                   bad / n_a, bad % n_a);
+    if (breakdowns > 0)
+      std::fprintf(stderr, "fewha reconstruct: warning: PCG breakdown in %d of %zu frames\n",
+                   breakdowns, frames);
+    return 0;
+  };
+}
+
+}  // namespace fewha::cli
