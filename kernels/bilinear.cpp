@@ -80,13 +80,19 @@ void finalize_interp_1d(Interp1D& axis, int in_n) {
   }
   axis.k_min = n > 0 ? *std::min_element(axis.k.begin(), axis.k.end()) : 0;
   axis.k_max = n > 0 ? *std::max_element(axis.k.begin(), axis.k.end()) : -1;
-  // Sample steps no longer than the node spacing keep 8 samples within 8 nodes of the first.
+  // Sample steps no longer than the node spacing keep any 8 consecutive samples within 8 nodes
+  // of the first of them.
   axis.window8 = true;
-  for (int b = 0; b < padded; b += 8)
-    for (int i = b; i < b + 8; ++i) {
-      const int offset = axis.k_padded[i] - axis.k_padded[b];
-      if (offset < 0 || offset > 7) axis.window8 = false;
-    }
+  for (int i = 0; i + 1 < padded; ++i)
+    if (axis.k_padded[i + 1] < axis.k_padded[i]) axis.window8 = false;
+  for (int i = 0; i + 7 < padded; ++i)
+    if (axis.k_padded[i + 7] - axis.k_padded[i] > 7) axis.window8 = false;
+
+  // The ground layer seen on its own grid: every sample is a node.
+  axis.unit_shift = true;
+  for (int i = 0; i < n; ++i)
+    if (axis.w0f[i] != 1.0f || axis.w1f[i] != 0.0f || axis.k[i] != axis.k[0] + i)
+      axis.unit_shift = false;
 
   // Transpose: node c gets the samples with k = c (weight w0) and k + 1 = c (weight w1), in
   // ascending sample order; float weights that are zero are left out (they add nothing).

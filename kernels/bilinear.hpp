@@ -26,7 +26,8 @@ struct Interp1D {
   std::vector<int> k_padded;       // k, padded to a multiple of 8 with its last value
   std::vector<float> w0f, w1f;     // float weights, padded with zeros
   int k_min = 0, k_max = -1;       // smallest and largest k
-  bool window8 = false;            // every block of 8 samples has 0 <= k[j] - k[8b] <= 7
+  bool window8 = false;            // k ascending, and k[j + 7] - k[j] <= 7 for every j
+  bool unit_shift = false;         // w0 = 1, w1 = 0 and k[j] = k[0] + j: a copy (ground layer)
   // The transpose: input node c is read with a non-zero weight by adj_count[c] <= adj_taps
   // samples (ascending); tap t of node c is entry t * adj_stride + c of adj_sample (the sample)
   // and adj_weight (its float weight); unused taps have sample 0 and weight 0.

@@ -1,7 +1,8 @@
 // Every available variant's bilinear P and P^T (DESIGN.md 2.2) against the float64 reference:
-// layer-to-pupil plans of several sizes (not multiples of 8), cone scales 1 and 0.86, DM-like
-// plans with zero weights (must_fit = false), sample steps longer than the node spacing, plans
-// without the derived data of finalize_interp_1d, and every plan of the MAORY system. Both
+// layer-to-pupil plans of several sizes (not multiples of 8, and fewer than 8), cone scales 1 and
+// 0.86, DM-like plans with zero weights (must_fit = false), sample steps longer than the node
+// spacing, pure unit shifts (the ground layer), plans without the derived data of
+// finalize_interp_1d, and every plan of the MAORY system. Both
 // kernels accumulate, so they start from random non-zero outputs. Results must not depend on the
 // thread count, and a non-scalar variant must really have installed its own kernels.
 #include <gtest/gtest.h>
@@ -86,6 +87,21 @@ std::vector<NamedPlan> synthetic_plans() {
   coarse.x = make_interp_1d(21, -15.0, 1.45, 64, -16.0, 0.5, true);
   coarse.y = make_interp_1d(21, -14.5, 1.4, 64, -16.0, 0.5, true);
   plans.push_back({"coarse21_on_64_wide_steps", coarse});
+  // Fewer than 8 samples per row (masked blocks only).
+  BilinearPlan tiny;
+  tiny.in_n = 6;
+  tiny.out_n = 5;
+  tiny.x = make_interp_1d(5, 0.3, 0.9, 6, 0.0, 1.0, true);
+  tiny.y = make_interp_1d(5, 0.1, 1.2, 6, 0.0, 1.0, true);
+  plans.push_back({"tiny5_on_6", tiny});
+  // Ground-layer-like unit shifts (w0 = 1, w1 = 0), and one with only x a unit shift.
+  plans.push_back({"unit_shift_pupil39_on_64", layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5)});
+  BilinearPlan half = layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5);
+  half.y = make_interp_1d(39, -9.0, 0.5, 64, -16.0, 0.5, true);
+  half.y.w0[5] = 0.75;  // no longer a unit shift along y
+  half.y.w1[5] = 0.25;
+  fewha::kernels::finalize_interp_1d(half.y, 64);
+  plans.push_back({"unit_shift_x_only", half});
   return plans;
 }
 
@@ -274,6 +290,23 @@ TEST(FinalizeInterp1D, Window8OnlyForSamplesNoFurtherApartThanNodes) {
   EXPECT_TRUE(make_interp_1d(75, -15.9, 0.43, 64, -32.0, 1.0, true).window8);
   EXPECT_TRUE(make_interp_1d(75, -18.5, 0.5, 128, -32.0, 0.5, true).window8);
   EXPECT_FALSE(make_interp_1d(21, -15.0, 1.45, 64, -16.0, 0.5, true).window8);
+}
+
+TEST(FinalizeInterp1D, UnitShiftOnlyForPureNodeCopies) {
+  EXPECT_TRUE(make_interp_1d(75, -18.5, 0.5, 128, -32.0, 0.5, true).unit_shift);
+  EXPECT_FALSE(make_interp_1d(75, -18.4, 0.5, 128, -32.0, 0.5, true).unit_shift);
+  EXPECT_FALSE(make_interp_1d(75, -18.5, 0.5 * 0.86, 128, -32.0, 0.5, true).unit_shift);
+  // The synthetic unit-shift plans above are what their names say.
+  const BilinearPlan both = layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5);
+  EXPECT_TRUE(both.x.unit_shift && both.y.unit_shift);
+  bool found_x_only = false;
+  for (const NamedPlan& p : synthetic_plans())
+    if (p.name == "unit_shift_x_only") {
+      found_x_only = true;
+      EXPECT_TRUE(p.plan.x.unit_shift);
+      EXPECT_FALSE(p.plan.y.unit_shift);
+    }
+  EXPECT_TRUE(found_x_only);
 }
 
 TEST(FinalizeInterp1D, RejectsIndicesOffTheGrid) {

@@ -1,17 +1,22 @@
 // Bilinear propagation P and its adjoint P^T of the `avx2` variant (DESIGN.md 2.2), float only.
 //
-// The map is separable, so both run as two 1-D passes with 8-wide AVX2 + FMA arithmetic:
-//   P:   per output row i, y pass  row[c] = wy0[i] in[ky[i]][c] + wy1[i] in[ky[i]+1][c]
-//        (contiguous over the input columns the row needs), then x pass
-//        out[i][j] += wx0[j] row[kx[j]] + wx1[j] row[kx[j]+1]; kx moves by at most one node per
-//        sample (Interp1D::window8), so 8 samples read 9 consecutive nodes: one unaligned load and
-//        a lane permutation instead of a gather.
-//   P^T: the transpose uses the transposed plans of Interp1D (adj_*): per input row r,
-//        v[j] = sum over the output rows i reading r of wy * out[i][j] (contiguous), then
-//        in[r][c] += sum over the samples j reading column c of wx * v[j] (8 columns at a time,
-//        one gather per tap). Every input element is written by one row, no scatter.
-// Scratch is one row on the stack; a plan without the derived data of finalize_interp_1d, or
-// rows wider than kMaxRow, goes to the reference kernel. Raw pointers only (variants/README.md).
+// The map is separable, P = Wy (x) Wx, so both kernels run as two 1-D passes, 8 floats wide:
+//   P:   per output row i and 8 samples j at a time: blend the two input rows along y,
+//        t(c) = wy0[i] in[ky[i]][c] + wy1[i] in[ky[i]+1][c], then along x,
+//        out[i][j] += wx0[j] t(kx[j]) + wx1[j] t(kx[j]+1). When kx moves by at most one node per
+//        sample (Interp1D::window8), 8 samples read 9 consecutive columns: unaligned loads and a
+//        lane permutation replace gathers.
+//   P^T: in += Wy^T out Wx. Eight input rows r at a time: the y pass transposed,
+//        V[r][j] = sum over the output rows i reading r of wy out[i][j], is contiguous over j and
+//        is transposed in registers into V^T[j][r]; then the x pass transposed,
+//        U^T[c][r] = sum over the samples j reading column c of wx V^T[j][r], is contiguous over
+//        the 8 rows; U^T goes back through 8 x 8 register transposes into in[r][c]. No gathers
+//        (slow on this project's machines), no scatter, every input element written once.
+// A plan that only shifts (the ground layer on its own grid) is a block copy-add.
+// Tails of rows not a multiple of 8 are handled exactly: masked loads, or a last block that
+// overlaps the previous one with the lanes already done set to zero (masked stores are slow on
+// AMD). Scratch lives on the stack; plans without the derived data of finalize_interp_1d, or
+// larger than the scratch, go to the reference. Raw pointers only (variants/README.md).
 #include <immintrin.h>
 
 #include <cstddef>
@@ -25,10 +30,11 @@ namespace {
 using kernels::BilinearPlan;
 using kernels::Interp1D;
 
-// Widest row held in the stack scratch: layers have at most 2^14 nodes across (core/system.cpp).
-constexpr int kMaxRow = 16384;
+// Widest output row of P^T (pupil corners or actuators across) and its column chunk.
+constexpr int kMaxOut = 1024;
+constexpr int kColumnChunk = 256;
 
-// Lanes [lo, hi) of an 8-lane block set, for masked loads and stores.
+// Lanes [lo, hi) of an 8-lane block set.
 inline __m256i lane_range(int lo, int hi) {
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256i from_lo = _mm256_cmpgt_epi32(lane, _mm256_set1_epi32(lo - 1));
@@ -36,13 +42,95 @@ inline __m256i lane_range(int lo, int hi) {
   return _mm256_and_si256(from_lo, below_hi);
 }
 
+inline __m256 keep_lanes(__m256 v, __m256i lanes) {
+  return _mm256_and_ps(v, _mm256_castsi256_ps(lanes));
+}
+
+// r[q] lane p  <-  r[p] lane q
+inline void transpose8x8(__m256 r[8]) {
+  const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]);
+  const __m256 t2 = _mm256_unpacklo_ps(r[2], r[3]), t3 = _mm256_unpackhi_ps(r[2], r[3]);
+  const __m256 t4 = _mm256_unpacklo_ps(r[4], r[5]), t5 = _mm256_unpackhi_ps(r[4], r[5]);
+  const __m256 t6 = _mm256_unpacklo_ps(r[6], r[7]), t7 = _mm256_unpackhi_ps(r[6], r[7]);
+  const __m256 s0 = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s1 = _mm256_shuffle_ps(t0, t2, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s2 = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s3 = _mm256_shuffle_ps(t1, t3, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s4 = _mm256_shuffle_ps(t4, t6, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s5 = _mm256_shuffle_ps(t4, t6, _MM_SHUFFLE(3, 2, 3, 2));
+  const __m256 s6 = _mm256_shuffle_ps(t5, t7, _MM_SHUFFLE(1, 0, 1, 0));
+  const __m256 s7 = _mm256_shuffle_ps(t5, t7, _MM_SHUFFLE(3, 2, 3, 2));
+  r[0] = _mm256_permute2f128_ps(s0, s4, 0x20);
+  r[1] = _mm256_permute2f128_ps(s1, s5, 0x20);
+  r[2] = _mm256_permute2f128_ps(s2, s6, 0x20);
+  r[3] = _mm256_permute2f128_ps(s3, s7, 0x20);
+  r[4] = _mm256_permute2f128_ps(s0, s4, 0x31);
+  r[5] = _mm256_permute2f128_ps(s1, s5, 0x31);
+  r[6] = _mm256_permute2f128_ps(s2, s6, 0x31);
+  r[7] = _mm256_permute2f128_ps(s3, s7, 0x31);
+}
+
 inline bool axis_ready(const Interp1D& axis, int out_n, int in_n) {
   return axis.derived_for_size == out_n && axis.in_n == in_n;
 }
 
 inline bool plan_ready(const BilinearPlan& plan) {
-  return axis_ready(plan.x, plan.out_n, plan.in_n) && axis_ready(plan.y, plan.out_n, plan.in_n) &&
-         plan.in_n <= kMaxRow && plan.out_n <= kMaxRow;
+  return axis_ready(plan.x, plan.out_n, plan.in_n) && axis_ready(plan.y, plan.out_n, plan.in_n);
+}
+
+// Output samples j .. j + 7 of row i: wy0 (wx0 row0[kx] + wx1 row0[kx+1]) + wy1 (...row1...),
+// blended along y first: t(c) = wy0 row0[c] + wy1 row1[c] at the columns the samples read.
+inline __m256 output_block(const float* row0, const float* row1, __m256 wy0, __m256 wy1,
+                           const int* kx, const float* wx0, const float* wx1, bool window8,
+                           int n_in, int j) {
+  const __m256i k = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kx + j));
+  __m256 t0, t1;  // t(kx[j]), t(kx[j] + 1)
+  if (window8) {
+    // Columns kx[j] .. kx[j] + 8 hold every column the 8 samples read; lanes past the end of
+    // the row are not loaded (masked) and never selected.
+    const int base = kx[j];
+    const __m256i lane = _mm256_sub_epi32(k, _mm256_set1_epi32(base));
+    __m256 a0, a1, b0, b1;
+    if (base + 9 <= n_in) {
+      a0 = _mm256_loadu_ps(row0 + base), a1 = _mm256_loadu_ps(row0 + base + 1);
+      b0 = _mm256_loadu_ps(row1 + base), b1 = _mm256_loadu_ps(row1 + base + 1);
+    } else {
+      const __m256i in_row0 = lane_range(0, n_in - base), in_row1 = lane_range(0, n_in - base - 1);
+      a0 = _mm256_maskload_ps(row0 + base, in_row0), a1 = _mm256_maskload_ps(row0 + base + 1, in_row1);
+      b0 = _mm256_maskload_ps(row1 + base, in_row0), b1 = _mm256_maskload_ps(row1 + base + 1, in_row1);
+    }
+    t0 = _mm256_permutevar8x32_ps(_mm256_fmadd_ps(wy1, b0, _mm256_mul_ps(wy0, a0)), lane);
+    t1 = _mm256_permutevar8x32_ps(_mm256_fmadd_ps(wy1, b1, _mm256_mul_ps(wy0, a1)), lane);
+  } else {  // samples further apart than the nodes: gathers
+    t0 = _mm256_fmadd_ps(wy1, _mm256_i32gather_ps(row1, k, 4),
+                         _mm256_mul_ps(wy0, _mm256_i32gather_ps(row0, k, 4)));
+    t1 = _mm256_fmadd_ps(wy1, _mm256_i32gather_ps(row1 + 1, k, 4),
+                         _mm256_mul_ps(wy0, _mm256_i32gather_ps(row0 + 1, k, 4)));
+  }
+  return _mm256_fmadd_ps(_mm256_loadu_ps(wx1 + j), t1, _mm256_mul_ps(_mm256_loadu_ps(wx0 + j), t0));
+}
+
+// dst[i][j] += src[i][j] for an n x n block (rows dst_stride and src_stride apart): P and P^T of
+// a plan that is a unit shift on both axes (w0 = 1, w1 = 0), exactly what the general path gives.
+void add_block(int n, const float* src, std::size_t src_stride, float* dst, std::size_t dst_stride) {
+  const int full_end = n / 8 * 8;
+  const int last_block = n - 8;
+  const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
+  const __m256i tail = lane_range(0, n - full_end);
+  for (int i = 0; i < n; ++i) {
+    const float* s = src + i * src_stride;
+    float* d = dst + i * dst_stride;
+    for (int j = 0; j < full_end; j += 8)
+      _mm256_storeu_ps(d + j, _mm256_add_ps(_mm256_loadu_ps(d + j), _mm256_loadu_ps(s + j)));
+    if (full_end == n) continue;
+    if (last_block >= 0)
+      _mm256_storeu_ps(d + last_block,
+                       _mm256_add_ps(_mm256_loadu_ps(d + last_block),
+                                     keep_lanes(_mm256_loadu_ps(s + last_block), last_new_lanes)));
+    else
+      _mm256_maskstore_ps(d + full_end, tail, _mm256_add_ps(_mm256_maskload_ps(d + full_end, tail),
+                                                            _mm256_maskload_ps(s + full_end, tail)));
+  }
 }
 
 // out += P in
@@ -61,67 +149,63 @@ void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* o
   const int* ky = ay.k.data();
   const float* wy0 = ay.w0f.data();
   const float* wy1 = ay.w1f.data();
+  if (ax.unit_shift && ay.unit_shift) {
+    add_block(n_out, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0], n_in, out, n_out);
+    return;
+  }
   const bool window8 = ax.window8;
-
-  // The x pass reads input columns [c_lo, c_lo + width); row[c - c_lo] holds column c.
-  const int c_lo = ax.k_min;
-  const int width = ax.k_max + 2 - c_lo;
-  const int width_padded = (width + 7) / 8 * 8;
-  alignas(32) float row[kMaxRow + 16];
-  // A window load may reach 6 lanes past the last column (lanes it never selects): keep them 0.
-  _mm256_store_ps(row + width_padded, _mm256_setzero_ps());
-  const __m256i width_tail = lane_range(0, width - (width_padded - 8));
+  const int full_end = n_out / 8 * 8;  // samples [0, full_end) in whole blocks
+  // The rest: one block ending at n_out that overlaps the last whole one, its first lanes off.
+  const int last_block = n_out - 8;
+  const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
 
   for (int i = 0; i < n_out; ++i) {
     if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;  // a row off the input grid adds nothing
     const __m256 a = _mm256_set1_ps(wy0[i]);
     const __m256 b = _mm256_set1_ps(wy1[i]);
-    const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in + c_lo;
+    const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in;
     const float* row1 = row0 + n_in;
-    // y pass
-    int c = 0;
-    for (; c + 8 <= width; c += 8)
-      _mm256_store_ps(row + c, _mm256_fmadd_ps(b, _mm256_loadu_ps(row1 + c),
-                                               _mm256_mul_ps(a, _mm256_loadu_ps(row0 + c))));
-    if (c < width)  // masked-off lanes load as 0
-      _mm256_store_ps(row + c,
-                      _mm256_fmadd_ps(b, _mm256_maskload_ps(row1 + c, width_tail),
-                                      _mm256_mul_ps(a, _mm256_maskload_ps(row0 + c, width_tail))));
-    // x pass
     float* out_row = out + static_cast<std::size_t>(i) * n_out;
-    for (int j = 0; j < n_out; j += 8) {
-      const __m256i k = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kx + j));
-      __m256 v0, v1;  // row[kx[j]], row[kx[j] + 1]
-      if (window8) {
-        const int base = kx[j] - c_lo;
-        const __m256i lane = _mm256_sub_epi32(k, _mm256_set1_epi32(kx[j]));
-        v0 = _mm256_permutevar8x32_ps(_mm256_loadu_ps(row + base), lane);
-        v1 = _mm256_permutevar8x32_ps(_mm256_loadu_ps(row + base + 1), lane);
-      } else {
-        const __m256i index = _mm256_sub_epi32(k, _mm256_set1_epi32(c_lo));
-        v0 = _mm256_i32gather_ps(row, index, 4);
-        v1 = _mm256_i32gather_ps(row + 1, index, 4);
-      }
-      const __m256 sum = _mm256_fmadd_ps(_mm256_loadu_ps(wx1 + j), v1,
-                                         _mm256_mul_ps(_mm256_loadu_ps(wx0 + j), v0));
-      if (j + 8 <= n_out) {
-        _mm256_storeu_ps(out_row + j, _mm256_add_ps(_mm256_loadu_ps(out_row + j), sum));
-      } else {
-        const __m256i tail = lane_range(0, n_out - j);
-        _mm256_maskstore_ps(out_row + j, tail,
-                            _mm256_add_ps(_mm256_maskload_ps(out_row + j, tail), sum));
-      }
+    for (int j = 0; j < full_end; j += 8) {
+      const __m256 sum = output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, j);
+      _mm256_storeu_ps(out_row + j, _mm256_add_ps(_mm256_loadu_ps(out_row + j), sum));
     }
+    if (full_end == n_out) continue;
+    if (last_block >= 0) {
+      const __m256 sum = keep_lanes(
+          output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, last_block), last_new_lanes);
+      _mm256_storeu_ps(out_row + last_block,
+                       _mm256_add_ps(_mm256_loadu_ps(out_row + last_block), sum));
+    } else {
+      const __m256 sum = output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, full_end);
+      const __m256i tail = lane_range(0, n_out - full_end);
+      _mm256_maskstore_ps(out_row + full_end, tail,
+                          _mm256_add_ps(_mm256_maskload_ps(out_row + full_end, tail), sum));
+    }
+  }
+}
+
+// Adds the 8 x 8 block tile[q] (lane p: row r0 + p, column c + q) of U^T to in[r0 + p][c + q]
+// for rows p < rows, columns with lanes in `columns` (all 8 when `all_columns`).
+inline void add_transposed_block(__m256 tile[8], float* in, std::size_t n_in, int r0, int rows,
+                                 int c, bool all_columns, __m256i columns) {
+  transpose8x8(tile);  // tile[p] lane q: row r0 + p, column c + q
+  for (int p = 0; p < rows; ++p) {
+    float* dst = in + (r0 + p) * n_in + c;
+    if (all_columns)
+      _mm256_storeu_ps(dst, _mm256_add_ps(_mm256_loadu_ps(dst), tile[p]));
+    else
+      _mm256_maskstore_ps(dst, columns, _mm256_add_ps(_mm256_maskload_ps(dst, columns), tile[p]));
   }
 }
 
 // in += P^T out
 void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float* in) {
-  if (!plan_ready(plan)) {
+  if (!plan_ready(plan) || plan.out_n > kMaxOut) {
     kernels::bilinear_adjoint_add<float>(plan, out, in);
     return;
   }
-  const int n_in = plan.in_n;
+  const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
   const int n_out = plan.out_n;
   const Interp1D& ax = plan.x;
   const Interp1D& ay = plan.y;
@@ -132,52 +216,66 @@ void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float
   const int* x_sample = ax.adj_sample.data();
   const float* x_weight = ax.adj_weight.data();
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
-  const int x_taps = ax.adj_taps;
-  // Columns with taps are [x_begin, x_end); blocks start 8-aligned so they stay inside a tap row.
-  const int x_begin = ax.adj_begin;
-  const int x_end = ax.adj_end;
-  const int x_first_block = x_begin / 8 * 8;
-  alignas(32) float v[kMaxRow + 8];
+  const int x_taps = ax.adj_taps;  // unused taps have weight 0: a fixed trip count
+  if (ax.unit_shift && ay.unit_shift) {
+    add_block(n_out, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
+    return;
+  }
   const __m256i out_tail = lane_range(0, n_out % 8);
 
-  for (int r = ay.adj_begin; r < ay.adj_end; ++r) {
-    const int y_taps = y_count[r];
-    if (y_taps == 0) continue;
-    // y pass transposed: v = sum_t w_t out[i_t]
-    int j = 0;
-    for (; j + 8 <= n_out; j += 8) {
-      __m256 acc = _mm256_setzero_ps();
-      for (int t = 0; t < y_taps; ++t) {
-        const std::size_t at = t * y_stride + r;
-        const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out + j;
-        acc = _mm256_fmadd_ps(_mm256_set1_ps(y_weight[at]), _mm256_loadu_ps(src), acc);
+  alignas(32) float vt[kMaxOut * 8];            // V^T: vt[8 j + p] = V[r0 + p][j]
+  alignas(32) float ut[(kColumnChunk + 8) * 8];  // U^T: ut[8 (c - c0) + p] = U[r0 + p][c]
+
+  for (int r0 = ay.adj_begin; r0 < ay.adj_end; r0 += 8) {
+    const int rows = ay.adj_end - r0 < 8 ? ay.adj_end - r0 : 8;
+    // y pass transposed, then V^T by 8 x 8 blocks
+    for (int j = 0; j < n_out; j += 8) {
+      const bool tail = j + 8 > n_out;
+      __m256 v[8];
+      for (int p = 0; p < 8; ++p) {
+        v[p] = _mm256_setzero_ps();
+        if (p >= rows) continue;
+        for (int t = 0; t < y_count[r0 + p]; ++t) {
+          const std::size_t at = t * y_stride + r0 + p;
+          const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out + j;
+          const __m256 o = tail ? _mm256_maskload_ps(src, out_tail) : _mm256_loadu_ps(src);
+          v[p] = _mm256_fmadd_ps(_mm256_set1_ps(y_weight[at]), o, v[p]);
+        }
       }
-      _mm256_store_ps(v + j, acc);
+      transpose8x8(v);
+      for (int q = 0; q < 8; ++q) _mm256_store_ps(vt + 8 * (j + q), v[q]);
     }
-    if (j < n_out) {
-      __m256 acc = _mm256_setzero_ps();
-      for (int t = 0; t < y_taps; ++t) {
-        const std::size_t at = t * y_stride + r;
-        const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out + j;
-        acc = _mm256_fmadd_ps(_mm256_set1_ps(y_weight[at]), _mm256_maskload_ps(src, out_tail), acc);
+    // x pass transposed, 8 rows per column, then back into `in` by 8 x 8 blocks
+    for (int c0 = ax.adj_begin; c0 < ax.adj_end; c0 += kColumnChunk) {
+      const int c1 = ax.adj_end - c0 < kColumnChunk ? ax.adj_end : c0 + kColumnChunk;
+      for (int c = c0; c < c1; ++c) {
+        __m256 acc = _mm256_setzero_ps();
+        for (int t = 0; t < x_taps; ++t) {
+          const std::size_t at = t * x_stride + c;
+          acc = _mm256_fmadd_ps(_mm256_set1_ps(x_weight[at]),
+                                _mm256_load_ps(vt + 8 * x_sample[at]), acc);
+        }
+        _mm256_store_ps(ut + 8 * (c - c0), acc);
       }
-      _mm256_store_ps(v + j, acc);
-    }
-    // x pass transposed: in[r][c] += sum_t wx_t[c] v[sample_t[c]]; only columns with taps are
-    // stored (other lanes of a block are masked off).
-    float* dst = in + static_cast<std::size_t>(r) * n_in;
-    for (int c = x_first_block; c < x_end; c += 8) {
-      __m256 acc = _mm256_setzero_ps();
-      for (int t = 0; t < x_taps; ++t) {
-        const std::size_t at = t * x_stride + c;
-        const __m256i sample = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(x_sample + at));
-        acc = _mm256_fmadd_ps(_mm256_loadu_ps(x_weight + at), _mm256_i32gather_ps(v, sample, 4), acc);
+      for (int q = c1 - c0; q < (c1 - c0 + 7) / 8 * 8; ++q)
+        _mm256_store_ps(ut + 8 * q, _mm256_setzero_ps());
+      const int width = c1 - c0;
+      const int full_end = width / 8 * 8;
+      __m256 tile[8];
+      for (int cb = 0; cb < full_end; cb += 8) {
+        for (int q = 0; q < 8; ++q) tile[q] = _mm256_load_ps(ut + 8 * (cb + q));
+        add_transposed_block(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
       }
-      if (c >= x_begin && c + 8 <= x_end) {
-        _mm256_storeu_ps(dst + c, _mm256_add_ps(_mm256_loadu_ps(dst + c), acc));
+      if (full_end == width) continue;
+      if (width >= 8) {  // last block ends at c1, overlapping the previous: first lanes off
+        const int cb = width - 8;
+        const __m256 zero = _mm256_setzero_ps();
+        for (int q = 0; q < 8; ++q)
+          tile[q] = cb + q < full_end ? zero : _mm256_load_ps(ut + 8 * (cb + q));
+        add_transposed_block(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
       } else {
-        const __m256i lanes = lane_range(x_begin - c, x_end - c);
-        _mm256_maskstore_ps(dst + c, lanes, _mm256_add_ps(_mm256_maskload_ps(dst + c, lanes), acc));
+        for (int q = 0; q < 8; ++q) tile[q] = _mm256_load_ps(ut + 8 * q);
+        add_transposed_block(tile, in, n_in, r0, rows, c0, false, lane_range(0, width));
       }
     }
   }

@@ -166,22 +166,32 @@ void shack_hartmann_adjoint_avx2(const ShackHartmannPlan& plan, const float* slo
   }
 }
 
-// Sum of v[index[0 .. n)], 8 partial sums.
-inline float gathered_sum(const float* v, const int* index, int n) {
+// True when index[0 .. 8) = first, first + 1, ..., first + 7: members of one fine row (the
+// common case in a big subaperture) are consecutive active indices, so plain loads replace
+// gathers (slow on this project's machines).
+inline bool consecutive8(const int* index) {
+  const __m256i want = _mm256_add_epi32(_mm256_set1_epi32(index[0]),
+                                        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  const __m256i got = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index));
+  return _mm256_movemask_epi8(_mm256_cmpeq_epi32(got, want)) == -1;
+}
+
+// Sum of v[index[0 .. n)]: 8 partial sums, then the rest.
+inline float member_sum(const float* v, const int* index, int n) {
   __m256 acc = _mm256_setzero_ps();
   int q = 0;
-  for (; q + 8 <= n; q += 8)
-    acc = _mm256_add_ps(acc, _mm256_i32gather_ps(
-                                 v, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index + q)), 4));
-  if (q < n) {
-    const __m256i tail = first_lanes(n - q);
-    const __m256i idx = _mm256_maskload_epi32(index + q, tail);
-    acc = _mm256_add_ps(acc, _mm256_mask_i32gather_ps(_mm256_setzero_ps(), v, idx,
-                                                      _mm256_castsi256_ps(tail), 4));
+  for (; q + 8 <= n; q += 8) {
+    const int* at = index + q;
+    const __m256 block = consecutive8(at) ? _mm256_loadu_ps(v + at[0])
+                                          : _mm256_setr_ps(v[at[0]], v[at[1]], v[at[2]], v[at[3]],
+                                                           v[at[4]], v[at[5]], v[at[6]], v[at[7]]);
+    acc = _mm256_add_ps(acc, block);
   }
   const __m128 half_sum = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
   const __m128 pair_sum = _mm_add_ps(half_sum, _mm_movehl_ps(half_sum, half_sum));
-  return _mm_cvtss_f32(_mm_add_ss(pair_sum, _mm_shuffle_ps(pair_sum, pair_sum, 1)));
+  float sum = _mm_cvtss_f32(_mm_add_ss(pair_sum, _mm_shuffle_ps(pair_sum, pair_sum, 1)));
+  for (; q < n; ++q) sum += v[index[q]];
+  return sum;
 }
 
 // coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
@@ -192,9 +202,24 @@ void ngs_bin_avx2(const NgsBinningPlan& plan, const float* fine, float* coarse) 
     const int n = static_cast<int>(plan.members[b].size());
     const int* members = plan.members[b].data();
     const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
-    coarse[b] = gathered_sum(fine, members, n) * inv;
-    coarse[n_big + b] = gathered_sum(fine_y, members, n) * inv;
+    coarse[b] = member_sum(fine, members, n) * inv;
+    coarse[n_big + b] = member_sum(fine_y, members, n) * inv;
   }
+}
+
+// v[index[0 .. n)] += value (an index may in principle repeat: add, do not store).
+inline void member_add(float* v, const int* index, int n, float value) {
+  const __m256 value8 = _mm256_set1_ps(value);
+  int q = 0;
+  for (; q + 8 <= n; q += 8) {
+    const int* at = index + q;
+    if (consecutive8(at)) {
+      _mm256_storeu_ps(v + at[0], _mm256_add_ps(_mm256_loadu_ps(v + at[0]), value8));
+    } else {
+      for (int p = 0; p < 8; ++p) v[at[p]] += value;
+    }
+  }
+  for (; q < n; ++q) v[index[q]] += value;
 }
 
 // fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count.
@@ -204,19 +229,14 @@ void ngs_bin_adjoint_avx2(const NgsBinningPlan& plan, const float* coarse, float
   const __m256 zero = _mm256_setzero_ps();
   int q = 0;
   for (; q + 8 <= 2 * n_fine; q += 8) _mm256_storeu_ps(fine + q, zero);
-  if (q < 2 * n_fine) _mm256_maskstore_ps(fine + q, first_lanes(2 * n_fine - q), zero);
-  float* fine_y = fine + n_fine;
+  for (; q < 2 * n_fine; ++q) fine[q] = 0.0f;
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
     if (n == 0) continue;
     const int* members = plan.members[b].data();
     const float inv = 1.0f / static_cast<float>(n);
-    const float cx = coarse[b] * inv;
-    const float cy = coarse[n_big + b] * inv;
-    for (int m = 0; m < n; ++m) {  // no scatter in AVX2; members may in principle repeat: add
-      fine[members[m]] += cx;
-      fine_y[members[m]] += cy;
-    }
+    member_add(fine, members, n, coarse[b] * inv);
+    member_add(fine + n_fine, members, n, coarse[n_big + b] * inv);
   }
 }
 

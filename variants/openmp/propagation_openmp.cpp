@@ -37,15 +37,16 @@ void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float*
   const float* wy1 = plan.y.w1f.data();
 #pragma omp parallel for schedule(static)
   for (int i = 0; i < n_out; ++i) {
-    if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;  // row outside the input grid
+    const float a = wy0[i], b = wy1[i];  // locals: `out` could alias the weights for the compiler
+    if (a == 0.0f && b == 0.0f) continue;  // row outside the input grid
     const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in;
     const float* row1 = row0 + n_in;
-    float* out_row = out + static_cast<std::size_t>(i) * n_out;
+    float* __restrict out_row = out + static_cast<std::size_t>(i) * n_out;
     for (int j = 0; j < n_out; ++j) {
       const int k = kx[j];
       const float v0 = wx0[j] * row0[k] + wx1[j] * row0[k + 1];
       const float v1 = wx0[j] * row1[k] + wx1[j] * row1[k + 1];
-      out_row[j] += wy0[i] * v0 + wy1[i] * v1;
+      out_row[j] += a * v0 + b * v1;
     }
   }
 }
@@ -74,9 +75,11 @@ void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, flo
       const float wy = y_weight[t * y_stride + r];
       const float* out_row = out + static_cast<std::size_t>(y_sample[t * y_stride + r]) * n_out;
       for (int j = 0; j < n_out; ++j) {
+        const int k = kx[j];  // read everything before the stores into `row`
         const float v = wy * out_row[j];
-        row[kx[j]] += wx0[j] * v;
-        row[kx[j] + 1] += wx1[j] * v;
+        const float a = wx0[j] * v, b = wx1[j] * v;
+        row[k] += a;
+        row[k + 1] += b;
       }
     }
   }
