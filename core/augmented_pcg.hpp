@@ -37,6 +37,8 @@ class AugmentedPcg {
 
   // n unknowns; up to `capacity` stored directions (the iterations per frame).
   AugmentedPcg(std::size_t n, int capacity, const KernelTable<T>& kernels);
+  // The same solver state (stored directions) driven by another variant's kernels.
+  AugmentedPcg(const AugmentedPcg& state, const KernelTable<T>& kernels);
 
   // Solves M c = b given the warm start c and its residual r = b - M c (both updated in place).
   // Stops after max_iterations or when |r| <= rel_tol |r_initial|. With `augment` the stored
@@ -56,7 +58,7 @@ class AugmentedPcg {
 
   std::size_t n_;
   int capacity_;
-  const KernelTable<T>& k_;
+  const KernelTable<T>* k_;
   int stored_ = 0;
   std::vector<T> P_, Q_;          // stored directions, column i at i * n
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)

@@ -4,6 +4,10 @@
 // Vectors: coefficients and nodal layer values concatenate the layers (LayerGrid::offset);
 // slopes concatenate the WFSs (WavefrontSensor::slope_offset); actuators concatenate the DMs.
 // Every kernel is called through a KernelTable, so one Tomography serves every variant.
+// With KernelTable::parallel_over_wfs_and_layers (the hybrid variant) the operators run the
+// paper's global decomposition: OpenMP tasks over the WFSs (forward model, noise weight and
+// adjoint of one guide star per task, adjoints summed in per-thread accumulators with a static
+// schedule, so a fixed thread count gives bitwise the same result) and over the layers (DWTs).
 #pragma once
 
 #include <cstddef>
@@ -58,11 +62,23 @@ class Tomography {
   std::size_t workspace_bytes() const;
 
  private:
+  // Per-task pieces of the operators above: one WFS (with its own pupil buffers) or one layer.
+  void wfs_forward(int g, const T* f, T* slopes_g, const T* dm = nullptr);
+  void wfs_adjoint_add(int g, const T* slopes_g, T* f);
+  void layer_to_nodal(int l, const T* c, T* f);
+  void layer_to_wavelet(int l, const T* f, T* c);
+  // f = sum_g P_g^T Gamma_g^T w_g over all WFSs, w = weighted slopes (the adjoint half of A).
+  void adjoint_all(const T* w, T* f);
+  bool parallel() const { return k_.parallel_over_wfs_and_layers; }
+
   const System& sys_;
   const KernelTable<T>& k_;
   std::vector<T> prior_;
   double alpha_;
-  std::vector<T> nodal_, slopes_, pupil_, fine_slopes_, dwt_work_;
+  std::vector<T> nodal_, slopes_;
+  std::vector<std::vector<T>> pupil_, fine_slopes_;  // per WFS
+  std::vector<std::vector<T>> dwt_work_;             // per layer
+  std::vector<std::vector<T>> accumulators_;         // per thread: partial A^T sums
 };
 
 extern template class Tomography<float>;

@@ -1,0 +1,220 @@
+// The composite operators (A, A^T, M, b, the DM slopes and the fitting) and the full PCG step
+// of every variant this CPU runs, against the float64 reference, on tiny and on MAORY.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <memory>
+#include <vector>
+
+#include "core/augmented_pcg.hpp"
+#include "core/config.hpp"
+#include "core/preconditioner.hpp"
+#include "core/prior.hpp"
+#include "core/reconstructor.hpp"
+#include "core/system.hpp"
+#include "core/tomography.hpp"
+#include "sim/model_stream.hpp"
+#include "tests/variant_test_support.hpp"
+
+namespace fewha {
+namespace {
+
+using testing::relative_error;
+
+struct Fixture {
+  explicit Fixture(const std::string& config) : sys(build_system(load_config(config))) {
+    prior = make_prior(sys);
+  }
+  System sys;
+  std::vector<double> prior;
+};
+
+// Built once per configuration: MAORY's system takes a moment.
+Fixture& fixture(const std::string& config) {
+  static std::map<std::string, std::unique_ptr<Fixture>> cache;
+  auto& f = cache[config];
+  if (!f) f = std::make_unique<Fixture>(config);
+  return *f;
+}
+
+class VariantOperator : public ::testing::TestWithParam<std::tuple<std::string, std::string>> {
+ protected:
+  const std::string& variant() const { return std::get<0>(GetParam()); }
+  Fixture& fx() const { return fixture(std::get<1>(GetParam())); }
+};
+
+// Every operator of one variant in float32 against the float64 reference. A chain of up to eight
+// float32 kernels rounds more than one kernel does; 1e-5 relative still holds with margin.
+TEST_P(VariantOperator, MatchesFloat64Reference) {
+  const System& sys = fx().sys;
+  const double alpha = sys.config.reconstructor.alpha;
+  Tomography<double> ref(sys, fx().prior, alpha, reference_kernels<double>());
+  Tomography<float> op(sys, fx().prior, alpha, select_variant(variant()));
+  const auto c = testing::random_values<double>(sys.n_coeffs, 1);
+  const auto s = testing::random_values<double>(sys.n_slopes, 2);
+  const auto a = testing::random_values<double>(sys.n_actuators, 3);
+  const std::vector<float> cf(c.begin(), c.end()), sf(s.begin(), s.end()), af(a.begin(), a.end());
+
+  std::vector<double> want(sys.n_coeffs), want_s(sys.n_slopes), want_a(sys.n_actuators);
+  std::vector<float> got = testing::poisoned(sys.n_coeffs), got_s = testing::poisoned(sys.n_slopes),
+                     got_a = testing::poisoned(sys.n_actuators);
+  const double tol = 1e-5;
+
+  ref.apply_M(c.data(), want.data());
+  op.apply_M(cf.data(), got.data());
+  EXPECT_LT(relative_error(got, want), tol) << "apply_M";
+
+  got = testing::poisoned(sys.n_coeffs);
+  ref.rhs(s.data(), want.data());
+  op.rhs(sf.data(), got.data());
+  EXPECT_LT(relative_error(got, want), tol) << "rhs";
+
+  ref.tomography(c.data(), want_s.data());
+  op.tomography(cf.data(), got_s.data());
+  EXPECT_LT(relative_error(got_s, want_s), tol) << "tomography A";
+
+  got = testing::poisoned(sys.n_coeffs);
+  ref.tomography_adjoint(s.data(), want.data());
+  op.tomography_adjoint(sf.data(), got.data());
+  EXPECT_LT(relative_error(got, want), tol) << "tomography adjoint A^T";
+
+  got_s = testing::poisoned(sys.n_slopes);
+  ref.dm_slopes(a.data(), want_s.data());
+  op.dm_slopes(af.data(), got_s.data());
+  EXPECT_LT(relative_error(got_s, want_s), tol) << "DM slopes";
+
+  ref.fit_dms(c.data(), want_a.data());
+  op.fit_dms(cf.data(), got_a.data());
+  EXPECT_LT(relative_error(got_a, want_a), tol) << "fitting F";
+}
+
+// 1, 2 and 3 threads give the same M c up to the rounding of reordered sums (the hybrid variant
+// adds per-thread partial adjoints; the others do not depend on the thread count at all).
+TEST_P(VariantOperator, SameResultForOneTwoThreeThreads) {
+  const System& sys = fx().sys;
+  const auto c = testing::random_values<double>(sys.n_coeffs, 5);
+  const std::vector<float> cf(c.begin(), c.end());
+  std::vector<std::vector<float>> results;
+  const int saved = thread_count();
+  for (int threads : testing::determinism_thread_counts()) {
+    set_threads(threads);
+    Tomography<float> op(sys, fx().prior, sys.config.reconstructor.alpha, select_variant(variant()));
+    std::vector<float> out(sys.n_coeffs);
+    op.apply_M(cf.data(), out.data());
+    results.push_back(out);
+  }
+  set_threads(saved);
+  const std::vector<double> first(results[0].begin(), results[0].end());
+  for (std::size_t k = 1; k < results.size(); ++k)
+    EXPECT_LT(relative_error(results[k], first), 1e-6)
+        << testing::determinism_thread_counts()[k] << " threads vs 1";
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    AllAvailable, VariantOperator,
+    ::testing::Combine(::testing::ValuesIn(testing::available_variants()),
+                       ::testing::Values(std::string("tiny"), std::string("maory"))),
+    [](const auto& info) {
+      std::string name = std::get<0>(info.param) + "_" + std::get<1>(info.param);
+      for (char& ch : name)
+        if (ch == '-') ch = '_';
+      return name;
+    });
+
+// The full PCG step on MAORY against the scalar variant. Two views:
+// (1) one per-frame solve as the real-time loop runs it (warm start, projection onto the stored
+//     directions, 4 iterations), from the same state: the solution agrees with scalar's to 1e-4.
+//     (Over many frames the trajectories of two variants drift apart by ~1 % in the poorly
+//     determined components: a truncated Krylov solve amplifies float32 rounding through the
+//     stored directions. Both stay equally good; see README "Determinism".)
+// (2) a solve to convergence (relative residual 3e-3, about 60 iterations): the same number of
+//     iterations. Its solution agrees to 1e-3 relative, not 1e-4: over 60 float32 iterations the
+//     per-kernel rounding differences (~1e-7) are amplified by the conditioning of M, and the
+//     scalar float32 solve itself differs from a float64 run of the same iterations by the same
+//     order (the test measures and prints that floor).
+class VariantPcg : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
+  const Fixture& f = fixture("maory");
+  const System& sys = f.sys;
+  Tomography<double> ref(sys, f.prior, sys.config.reconstructor.alpha, reference_kernels<double>());
+  const JacobiPreconditioner jacobi(ref, sys.config.reconstructor.tau);
+  const std::vector<float> inv_j(jacobi.inverse_diagonal().begin(), jacobi.inverse_diagonal().end());
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  const int iterations = 4;
+
+  // Three frames of the scalar solver give a warm start and stored directions...
+  const KernelTable<float>& scalar = reference_kernels<float>();
+  Tomography<float> op_scalar(sys, f.prior, sys.config.reconstructor.alpha, scalar);
+  AugmentedPcg<float> pcg_scalar(sys.n_coeffs, iterations, scalar);
+  auto apply_scalar = [&](const float* in, float* out) { op_scalar.apply_M(in, out); };
+  std::vector<float> s(sys.n_slopes), b(sys.n_coeffs), b_prev(sys.n_coeffs, 0.f),
+      c(sys.n_coeffs, 0.f), r(sys.n_coeffs, 0.f);
+  for (int i = 0; i < 4; ++i) {
+    stream.open_loop_slopes(i, s.data());
+    op_scalar.rhs(s.data(), b.data());
+    for (std::size_t k = 0; k < b.size(); ++k) r[k] += b[k] - b_prev[k];  // Algorithm 1, line 7
+    b_prev = b;
+    if (i == 3) break;
+    pcg_scalar.solve(apply_scalar, inv_j.data(), c.data(), r.data(), iterations);
+  }
+  // ... from which both variants take the same augmented step (projection + 4 iterations).
+  const KernelTable<float>& k = select_variant(GetParam());
+  Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
+  AugmentedPcg<float> pcg(pcg_scalar, k);
+  auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
+  std::vector<float> c_ref = c, r_ref = r;
+  const PcgStats st_ref = pcg_scalar.solve(apply_scalar, inv_j.data(), c_ref.data(), r_ref.data(), iterations);
+  const PcgStats st = pcg.solve(apply, inv_j.data(), c.data(), r.data(), iterations);
+  EXPECT_EQ(pcg.stored_directions(), iterations);
+  EXPECT_EQ(st.iterations, st_ref.iterations);
+  const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
+  std::printf("%s: augmented step, solution vs scalar %.3g\n", GetParam().c_str(), diff);
+  EXPECT_LT(diff, 1e-4) << GetParam() << ": one augmented PCG step from the same state";
+}
+
+TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
+  const Fixture& f = fixture("maory");
+  const System& sys = f.sys;
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  std::vector<float> s(sys.n_slopes);
+  stream.open_loop_slopes(0, s.data());
+  Tomography<double> ref(sys, f.prior, sys.config.reconstructor.alpha, reference_kernels<double>());
+  const JacobiPreconditioner jacobi(ref, sys.config.reconstructor.tau);
+  const std::vector<float> inv_j(jacobi.inverse_diagonal().begin(), jacobi.inverse_diagonal().end());
+  const double tol = 3e-3;
+
+  auto solve = [&](const KernelTable<float>& k, PcgStats& st) {
+    Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
+    std::vector<float> b(sys.n_coeffs), c(sys.n_coeffs, 0.f);
+    op.rhs(s.data(), b.data());
+    AugmentedPcg<float> pcg(sys.n_coeffs, 4, k);
+    auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
+    st = pcg.solve(apply, inv_j.data(), c.data(), b.data(), 500, tol, false);
+    return c;
+  };
+  PcgStats st_ref, st;
+  const std::vector<float> c_ref = solve(reference_kernels<float>(), st_ref);
+  const std::vector<float> c = solve(select_variant(GetParam()), st);
+  EXPECT_EQ(st.iterations, st_ref.iterations) << GetParam() << " vs scalar";
+
+  // The float32 floor: the same iterations in float64.
+  std::vector<double> s64(s.begin(), s.end()), b(sys.n_coeffs), c64(sys.n_coeffs, 0.0);
+  ref.rhs(s64.data(), b.data());
+  AugmentedPcg<double> pcg64(sys.n_coeffs, 4, reference_kernels<double>());
+  auto apply64 = [&](const double* in, double* out) { ref.apply_M(in, out); };
+  pcg64.solve(apply64, jacobi.inverse_diagonal().data(), c64.data(), b.data(), st_ref.iterations,
+              0.0, false);
+  const double floor = relative_error(c_ref, c64);
+  const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
+  std::printf("%s: %d iterations (scalar %d); solution vs scalar %.3g; scalar float32 vs float64 %.3g\n",
+              GetParam().c_str(), st.iterations, st_ref.iterations, diff, floor);
+  EXPECT_LT(diff, 1e-3) << GetParam() << " after " << st.iterations << " iterations";
+}
+
+INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantPcg,
+                         ::testing::ValuesIn(testing::available_variants()));
+
+}  // namespace
+}  // namespace fewha
