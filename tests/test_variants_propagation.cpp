@@ -94,6 +94,13 @@ std::vector<NamedPlan> synthetic_plans() {
   tiny.x = make_interp_1d(5, 0.3, 0.9, 6, 0.0, 1.0, true);
   tiny.y = make_interp_1d(5, 0.1, 1.2, 6, 0.0, 1.0, true);
   plans.push_back({"tiny5_on_6", tiny});
+  // Rows wider than the avx2 kernels' scratch (1024 samples): their general paths.
+  BilinearPlan wide;
+  wide.in_n = 700;
+  wide.out_n = 1030;
+  wide.x = make_interp_1d(1030, -300.0, 0.58, 700, -349.0, 1.0, true);
+  wide.y = make_interp_1d(1030, -301.3, 0.581, 700, -349.0, 1.0, true);
+  plans.push_back({"wide1030_on_700", wide});
   // Ground-layer-like unit shifts (w0 = 1, w1 = 0), and one with only x a unit shift.
   plans.push_back({"unit_shift_pupil39_on_64", layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5)});
   BilinearPlan half = layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5);

@@ -1,11 +1,13 @@
 // Bilinear propagation P and its adjoint P^T of the `avx2` variant (DESIGN.md 2.2), float only.
 //
 // The map is separable, P = Wy (x) Wx, so both kernels run as two 1-D passes, 8 floats wide:
-//   P:   per output row i and 8 samples j at a time: blend the two input rows along y,
-//        t(c) = wy0[i] in[ky[i]][c] + wy1[i] in[ky[i]+1][c], then along x,
-//        out[i][j] += wx0[j] t(kx[j]) + wx1[j] t(kx[j]+1). When kx moves by at most one node per
-//        sample (Interp1D::window8), 8 samples read 9 consecutive columns: unaligned loads and a
-//        lane permutation replace gathers.
+//   P:   out += Wy in Wx^T. When kx moves by at most one node per sample
+//        (Interp1D::window8, every MAORY plan), 8 samples read 9 consecutive columns, so an
+//        input row is interpolated along x with unaligned loads and a lane permutation instead
+//        of gathers; consecutive output rows mostly read the same input rows, so the last two
+//        x-interpolated rows are kept, and each output row is out[i] += wy0 X[ky] + wy1 X[ky+1].
+//        Otherwise (or rows over kMaxOut) per output row and 8 samples: blend the two input
+//        rows along y, then along x, with gathers unless window8.
 //   P^T: in += Wy^T out Wx. Eight input rows r at a time: the y pass transposed,
 //        V[r][j] = sum over the output rows i reading r of wy out[i][j], is contiguous over j and
 //        is transposed in registers into V^T[j][r]; then the x pass transposed,
@@ -15,8 +17,8 @@
 // A plan that only shifts (the ground layer on its own grid) is a block copy-add.
 // Tails of rows not a multiple of 8 are handled exactly: masked loads, or a last block that
 // overlaps the previous one with the lanes already done set to zero (masked stores are slow on
-// AMD). Scratch lives on the stack; plans without the derived data of finalize_interp_1d, or
-// larger than the scratch, go to the reference. Raw pointers only (variants/README.md).
+// AMD). Scratch lives on the stack; plans without the derived data of finalize_interp_1d, and
+// P^T with rows over kMaxOut, go to the reference. Raw pointers only (variants/README.md).
 #include <immintrin.h>
 
 #include <cstddef>
@@ -133,6 +135,94 @@ void add_block(int n, const float* src, std::size_t src_stride, float* dst, std:
   }
 }
 
+// xr[j] = wx0[j] row[kx[j]] + wx1[j] row[kx[j] + 1] for j < n_padded (a multiple of 8; padded
+// samples have zero weights): one input row interpolated along x, for a window8 axis.
+void x_interpolate_row(const float* row, int n_in, const int* kx, const float* wx0,
+                       const float* wx1, int n_padded, float* xr) {
+  for (int j = 0; j < n_padded; j += 8) {
+    const int base = kx[j];
+    const __m256i lane = _mm256_sub_epi32(
+        _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kx + j)), _mm256_set1_epi32(base));
+    __m256 a0, a1;  // columns base .. base + 8; lanes past the row end are not loaded
+    if (base + 9 <= n_in) {
+      a0 = _mm256_loadu_ps(row + base);
+      a1 = _mm256_loadu_ps(row + base + 1);
+    } else {
+      a0 = _mm256_maskload_ps(row + base, lane_range(0, n_in - base));
+      a1 = _mm256_maskload_ps(row + base + 1, lane_range(0, n_in - base - 1));
+    }
+    _mm256_store_ps(xr + j, _mm256_fmadd_ps(_mm256_loadu_ps(wx1 + j), _mm256_permutevar8x32_ps(a1, lane),
+                                            _mm256_mul_ps(_mm256_loadu_ps(wx0 + j),
+                                                          _mm256_permutevar8x32_ps(a0, lane))));
+  }
+}
+
+// The last two input rows interpolated along x: consecutive output rows mostly read the same
+// input rows (the cone scale maps ~2 pupil rows onto one layer row), so each is done once.
+struct XRowCache {
+  alignas(32) float rows[2][kMaxOut + 8];
+  int tag[2] = {-1, -1};
+  // Row r interpolated, computed unless cached; never evicts row `keep`.
+  const float* get(int r, int keep, const float* in, int n_in, const int* kx, const float* wx0,
+                   const float* wx1, int n_padded) {
+    if (tag[0] == r) return rows[0];
+    if (tag[1] == r) return rows[1];
+    const int slot = tag[0] == keep ? 1 : 0;
+    x_interpolate_row(in + static_cast<std::size_t>(r) * n_in, n_in, kx, wx0, wx1, n_padded,
+                      rows[slot]);
+    tag[slot] = r;
+    return rows[slot];
+  }
+};
+
+// out += P in for a window8 x axis: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1], X the input
+// rows interpolated along x (XRowCache).
+void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out) {
+  const int n_in = plan.in_n;
+  const int n_out = plan.out_n;
+  const int n_padded = (n_out + 7) / 8 * 8;
+  const int* kx = plan.x.k_padded.data();
+  const float* wx0 = plan.x.w0f.data();
+  const float* wx1 = plan.x.w1f.data();
+  const int* ky = plan.y.k.data();
+  const float* wy0 = plan.y.w0f.data();
+  const float* wy1 = plan.y.w1f.data();
+  const int full_end = n_out / 8 * 8;
+  const int last_block = n_out - 8;  // see bilinear_apply_add_avx2
+  const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
+  const __m256i tail = lane_range(0, n_out - full_end);
+  XRowCache cache;
+  const __m256 zero = _mm256_setzero_ps();
+  for (int i = 0; i < n_out; ++i) {
+    if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;
+    // A zero weight's row is not needed: 0 * x adds exactly nothing.
+    const float* x0 = wy0[i] != 0.0f ? cache.get(ky[i], ky[i] + 1, in, n_in, kx, wx0, wx1, n_padded)
+                                     : nullptr;
+    const float* x1 = wy1[i] != 0.0f ? cache.get(ky[i] + 1, ky[i], in, n_in, kx, wx0, wx1, n_padded)
+                                     : nullptr;
+    const __m256 a = _mm256_set1_ps(wy0[i]);
+    const __m256 b = _mm256_set1_ps(wy1[i]);
+    float* out_row = out + static_cast<std::size_t>(i) * n_out;
+    const auto blend = [&](int j) {
+      const __m256 v0 = x0 ? _mm256_mul_ps(a, _mm256_load_ps(x0 + j)) : zero;
+      return x1 ? _mm256_fmadd_ps(b, _mm256_load_ps(x1 + j), v0) : v0;
+    };
+    for (int j = 0; j < full_end; j += 8)
+      _mm256_storeu_ps(out_row + j, _mm256_add_ps(_mm256_loadu_ps(out_row + j), blend(j)));
+    if (full_end == n_out) continue;
+    if (last_block >= 0) {
+      // x rows are 8-aligned: the overlapping block reads them unaligned.
+      const __m256 v0 = x0 ? _mm256_mul_ps(a, _mm256_loadu_ps(x0 + last_block)) : zero;
+      const __m256 v = x1 ? _mm256_fmadd_ps(b, _mm256_loadu_ps(x1 + last_block), v0) : v0;
+      _mm256_storeu_ps(out_row + last_block, _mm256_add_ps(_mm256_loadu_ps(out_row + last_block),
+                                                           keep_lanes(v, last_new_lanes)));
+    } else {
+      _mm256_maskstore_ps(out_row + full_end, tail,
+                          _mm256_add_ps(_mm256_maskload_ps(out_row + full_end, tail), blend(full_end)));
+    }
+  }
+}
+
 // out += P in
 void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* out) {
   if (!plan_ready(plan)) {
@@ -151,6 +241,10 @@ void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* o
   const float* wy1 = ay.w1f.data();
   if (ax.unit_shift && ay.unit_shift) {
     add_block(n_out, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0], n_in, out, n_out);
+    return;
+  }
+  if (ax.window8 && n_out <= kMaxOut) {
+    apply_add_x_first(plan, in, out);
     return;
   }
   const bool window8 = ax.window8;

@@ -1,8 +1,13 @@
 // Bilinear propagation P and its adjoint P^T of the `openmp` variant (DESIGN.md 2.2): OpenMP
-// threads over plain loops. P splits the output rows between threads. P^T would scatter into
-// shared input rows if split the same way, so it splits the input rows instead and gathers each
-// from the output rows that read it (the transposed plan Interp1D::adj_*). Every element is
-// written by one thread in a fixed order: the results do not depend on the thread count.
+// threads over plain loops, two 1-D passes through a row buffer on each thread's stack.
+//   P splits the output rows between threads: per row, blend the two input rows along y over the
+//   columns the row reads (a contiguous loop the compiler vectorises), then interpolate along x.
+//   P^T would scatter into shared input rows if split the same way, so it splits the input rows
+//   instead: row r first sums the output rows that read it (the transposed y plan,
+//   Interp1D::adj_*) into a buffer, then scatters that one buffer along x into row r only.
+// Every element is written by one thread in a fixed order: the results do not depend on the
+// thread count. Rows wider than the buffer, or plans without the derived data of
+// finalize_interp_1d, go to the reference.
 #include <cstddef>
 
 #include "variants/openmp/openmp_kernels.hpp"
@@ -14,14 +19,16 @@ namespace {
 using kernels::BilinearPlan;
 using kernels::Interp1D;
 
+constexpr int kMaxRow = 4096;  // row buffer, floats (16 KB of each thread's stack)
+
 bool plan_ready(const BilinearPlan& plan) {
   const auto ready = [&](const Interp1D& a) {
     return a.derived_for_size == plan.out_n && a.in_n == plan.in_n;
   };
-  return ready(plan.x) && ready(plan.y);
+  return ready(plan.x) && ready(plan.y) && plan.in_n <= kMaxRow && plan.out_n <= kMaxRow;
 }
 
-// out += P in, one output row per iteration (the reference's arithmetic, float weights).
+// out += P in, one output row per iteration.
 void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float* out) {
   if (!plan_ready(plan)) {
     kernels::bilinear_apply_add<float>(plan, in, out);
@@ -35,24 +42,25 @@ void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float*
   const int* ky = plan.y.k.data();
   const float* wy0 = plan.y.w0f.data();
   const float* wy1 = plan.y.w1f.data();
+  const int c_lo = plan.x.k_min;  // the x pass reads columns [c_lo, c_lo + width)
+  const int width = plan.x.k_max + 2 - c_lo;
 #pragma omp parallel for schedule(static)
   for (int i = 0; i < n_out; ++i) {
-    const float a = wy0[i], b = wy1[i];  // locals: `out` could alias the weights for the compiler
+    const float a = wy0[i], b = wy1[i];
     if (a == 0.0f && b == 0.0f) continue;  // row outside the input grid
-    const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in;
+    const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in + c_lo;
     const float* row1 = row0 + n_in;
-    float* __restrict out_row = out + static_cast<std::size_t>(i) * n_out;
+    float t[kMaxRow];  // t[c - c_lo] = a in[ky][c] + b in[ky + 1][c]
+    for (int c = 0; c < width; ++c) t[c] = a * row0[c] + b * row1[c];
+    float* out_row = out + static_cast<std::size_t>(i) * n_out;
     for (int j = 0; j < n_out; ++j) {
-      const int k = kx[j];
-      const float v0 = wx0[j] * row0[k] + wx1[j] * row0[k + 1];
-      const float v1 = wx0[j] * row1[k] + wx1[j] * row1[k + 1];
-      out_row[j] += a * v0 + b * v1;
+      const int k = kx[j] - c_lo;
+      out_row[j] += wx0[j] * t[k] + wx1[j] * t[k + 1];
     }
   }
 }
 
-// in += P^T out, one input row r per iteration: the output rows i reading r (taps of the
-// transposed y plan, weight wy) scatter along x into row r only.
+// in += P^T out, one input row r per iteration.
 void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, float* in) {
   if (!plan_ready(plan)) {
     kernels::bilinear_adjoint_add<float>(plan, out, in);
@@ -70,17 +78,20 @@ void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, flo
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
 #pragma omp parallel for schedule(static)
   for (int r = ay.adj_begin; r < ay.adj_end; ++r) {
-    float* row = in + static_cast<std::size_t>(r) * n_in;
+    if (y_count[r] == 0) continue;
+    float v[kMaxRow];  // v[j] = sum over the taps t of row r of wy_t out[i_t][j]
+    for (int j = 0; j < n_out; ++j) v[j] = 0.0f;
     for (int t = 0; t < y_count[r]; ++t) {
       const float wy = y_weight[t * y_stride + r];
       const float* out_row = out + static_cast<std::size_t>(y_sample[t * y_stride + r]) * n_out;
-      for (int j = 0; j < n_out; ++j) {
-        const int k = kx[j];  // read everything before the stores into `row`
-        const float v = wy * out_row[j];
-        const float a = wx0[j] * v, b = wx1[j] * v;
-        row[k] += a;
-        row[k + 1] += b;
-      }
+      for (int j = 0; j < n_out; ++j) v[j] += wy * out_row[j];
+    }
+    float* row = in + static_cast<std::size_t>(r) * n_in;
+    for (int j = 0; j < n_out; ++j) {
+      const int k = kx[j];  // read everything before the stores into `row`
+      const float a = wx0[j] * v[j], b = wx1[j] * v[j];
+      row[k] += a;
+      row[k + 1] += b;
     }
   }
 }

@@ -1,8 +1,8 @@
 // Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `openmp` variant (DESIGN.md 2.3):
 // OpenMP threads over plain loops. Gamma splits the active subapertures; Gamma^T, which scatters
 // onto shared corners, splits the corner rows and gathers each row from the runs of
-// subapertures above and below it (finalize_plan), in the reference's order. The binning splits
-// big subapertures and slope components. Every element is written by one thread in a fixed
+// subapertures above and below it (finalize_plan), in the reference's order. B splits the big
+// subapertures, B^T the two slope components. Every element is written by one thread in a fixed
 // order: the results do not depend on the thread count.
 #include <cstddef>
 #include <vector>
@@ -76,20 +76,24 @@ void shack_hartmann_adjoint_openmp(const ShackHartmannPlan& plan, const float* s
   }
 }
 
-// coarse = B fine, one (component, big subaperture) pair per iteration.
+// coarse = B fine, one big subaperture per iteration (its x and y sums side by side, as the
+// reference: two independent chains of additions).
 void ngs_bin_openmp(const NgsBinningPlan& plan, const float* fine, float* coarse) {
   const int n_big = plan.n_big_active();
-  const int n_fine = plan.n_fine_active;
+  const float* fine_y = fine + plan.n_fine_active;
   const std::vector<int>* members = plan.members.data();
 #pragma omp parallel for schedule(static)
-  for (int item = 0; item < 2 * n_big; ++item) {
-    const int b = item % n_big;
-    const float* component = fine + (item < n_big ? 0 : n_fine);
+  for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(members[b].size());
     const int* index = members[b].data();
-    float sum = 0.0f;
-    for (int m = 0; m < n; ++m) sum += component[index[m]];
-    coarse[item] = sum * (n == 0 ? 0.0f : 1.0f / static_cast<float>(n));
+    float sum_x = 0.0f, sum_y = 0.0f;
+    for (int m = 0; m < n; ++m) {
+      sum_x += fine[index[m]];
+      sum_y += fine_y[index[m]];
+    }
+    const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
+    coarse[b] = sum_x * inv;
+    coarse[n_big + b] = sum_y * inv;
   }
 }
 
