@@ -1,3 +1,14 @@
 find_package(benchmark REQUIRED)
-add_executable(bench_fewha bench_fewha.cpp)
+
+# bench_fewha: the main job (Algorithm 1 on a frozen-flow stream; sweeps over variants, threads,
+# iterations). Sources in bench/fewha/.
+file(GLOB FEWHA_BENCH_FEWHA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fewha/*.cpp)
+add_executable(bench_fewha ${FEWHA_BENCH_FEWHA_SOURCES})
 target_link_libraries(bench_fewha PRIVATE fewha)
+
+# bench_kernels: Google Benchmark micro-benchmarks of every kernel family x variant.
+file(GLOB FEWHA_BENCH_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cpp)
+if(FEWHA_BENCH_KERNEL_SOURCES)
+  add_executable(bench_kernels ${FEWHA_BENCH_KERNEL_SOURCES})
+  target_link_libraries(bench_kernels PRIVATE fewha benchmark::benchmark)
+endif()
