@@ -101,6 +101,7 @@ void build_pupil(System& sys) {
         sys.sh.active.push_back(i * t.n_sub + j);
       }
   if (sys.sh.active.empty()) throw ConfigError("telescope: no active subaperture");
+  kernels::finalize_plan(sys.sh);  // per-row runs of active subapertures for the SIMD kernels
 }
 
 void build_ngs_binning(System& sys) {
