@@ -12,3 +12,11 @@ if(FEWHA_BENCH_KERNEL_SOURCES)
   add_executable(bench_kernels ${FEWHA_BENCH_KERNEL_SOURCES})
   target_link_libraries(bench_kernels PRIVATE fewha benchmark::benchmark)
 endif()
+
+# perf_gate: the CI performance gate (ratios measured in one run, deterministic figures) against
+# results/baseline.json. Sources in bench/gate/.
+file(GLOB FEWHA_PERF_GATE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gate/*.cpp)
+if(FEWHA_PERF_GATE_SOURCES)
+  add_executable(perf_gate ${FEWHA_PERF_GATE_SOURCES})
+  target_link_libraries(perf_gate PRIVATE fewha)
+endif()
