@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <vector>
@@ -211,6 +212,32 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
   std::printf("%s: %d iterations (scalar %d); solution vs scalar %.3g; scalar float32 vs float64 %.3g\n",
               GetParam().c_str(), st.iterations, st_ref.iterations, diff, floor);
   EXPECT_LT(diff, 1e-3) << GetParam() << " after " << st.iterations << " iterations";
+}
+
+// At a fixed thread count a variant is bitwise reproducible from run to run (no unordered
+// reductions): the commands of two identical runs are equal to the bit.
+TEST_P(VariantPcg, BitwiseReproducibleRunToRun) {
+  const System& sys = fixture("elt-half").sys;
+  const int saved = thread_count();
+  set_threads(2);
+  auto run = [&]() {
+    Reconstructor rec(sys, select_variant(GetParam()), ReconstructorOptions::from_config(sys.config));
+    ModelSlopeStream stream(sys, ModelStreamOptions{});
+    CommandDelayLine mirror(sys.n_actuators, sys.config.loop.delay_frames);
+    std::vector<float> s(sys.n_slopes), a(sys.n_actuators), all;
+    for (int i = 0; i < 8; ++i) {
+      stream.closed_loop_slopes(i, mirror.applied().data(), s.data());
+      rec.reconstruct_frame(s.data(), a.data());
+      mirror.push(a.data());
+      all.insert(all.end(), a.begin(), a.end());
+    }
+    return all;
+  };
+  const std::vector<float> first = run(), second = run();
+  set_threads(saved);
+  ASSERT_EQ(first.size(), second.size());
+  EXPECT_EQ(0, std::memcmp(first.data(), second.data(), first.size() * sizeof(float)))
+      << GetParam() << ": two identical runs at 2 threads differ";
 }
 
 INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantPcg,
