@@ -111,27 +111,35 @@ void Tomography<T>::adjoint_all(const T* w, T* f) {
     for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, f);
     return;
   }
-  // One accumulator per thread; grows only when the thread count grows (not per frame).
-  const int threads = std::max(1, omp_get_max_threads());
+  ensure_accumulators();
   const std::size_t n = sys_.n_coeffs;
-  if (accumulators_.size() < static_cast<std::size_t>(threads))
-    accumulators_.resize(threads, std::vector<T>(n));
-#pragma omp parallel num_threads(threads)
+#pragma omp parallel
   {
-    // Each thread sums the adjoints of its WFSs (a static partition: deterministic) privately...
-    std::vector<T>& acc = accumulators_[omp_get_thread_num()];
-    std::fill(acc.begin(), acc.end(), T(0));
+    // Each thread sums the adjoints of its WFSs (a static partition: deterministic), thread 0
+    // straight into f, the others into their accumulators...
+    const int tid = omp_get_thread_num();
+    T* acc = tid == 0 ? f : accumulators_[tid].data();
+    std::fill(acc, acc + n, T(0));
 #pragma omp for schedule(static)
-    for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, acc.data());
+    for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, acc);
     // ... and the partial sums are added in thread order.
     const int team = omp_get_num_threads();
+    if (team > 1) {
 #pragma omp for schedule(static)
-    for (std::size_t i = 0; i < n; ++i) {
-      T sum = accumulators_[0][i];
-      for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
-      f[i] = sum;
+      for (std::size_t i = 0; i < n; ++i) {
+        T sum = f[i];
+        for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
+        f[i] = sum;
+      }
     }
   }
+}
+
+template <class T>
+void Tomography<T>::ensure_accumulators() {
+  // One accumulator per thread; grows only when the thread count grows (not per frame).
+  const std::size_t threads = static_cast<std::size_t>(std::max(1, omp_get_max_threads()));
+  if (accumulators_.size() < threads) accumulators_.resize(threads, std::vector<T>(sys_.n_coeffs));
 }
 
 template <class T>
@@ -164,33 +172,105 @@ void Tomography<T>::fit_dms(const T* f, T* a) {
 }
 
 template <class T>
-void Tomography<T>::apply_data_term(const T* c, T* out) {
-  wavelet_to_nodal(c, nodal_.data());  // W^-1 c
+void Tomography<T>::apply_operator(const T* c, T* out, bool with_prior) {
+  const int n_layers = static_cast<int>(sys_.layers.size());
   const int n_wfs = static_cast<int>(sys_.wfs.size());
-  // A W^-1 c and C^-1 A W^-1 c, one guide star per task.
-#pragma omp parallel for schedule(static) if (parallel())
-  for (int g = 0; g < n_wfs; ++g) {
-    T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
-    wfs_forward(g, nodal_.data(), s_g);
-    k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
+  const T a = static_cast<T>(alpha_);
+  // + alpha D c (paper eq. 10), folded into each layer's W^-T task: no extra pass over memory.
+  auto finish_layer = [&](int l) {
+    layer_to_wavelet(l, nodal_.data(), out);
+    if (!with_prior) return;
+    const LayerGrid& g = sys_.layers[l];
+    for (std::size_t i = g.offset; i < g.offset + g.size(); ++i) out[i] += a * prior_[i] * c[i];
+  };
+  if (!parallel()) {
+    for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, nodal_.data());  // W^-1 c
+    for (int g = 0; g < n_wfs; ++g) {                                         // C^-1 A W^-1 c
+      T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
+      wfs_forward(g, nodal_.data(), s_g);
+      k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
+    }
+    adjoint_all(slopes_.data(), nodal_.data());                               // A^T C^-1 A W^-1 c
+    for (int l = 0; l < n_layers; ++l) finish_layer(l);                       // W^-T ... + alpha D c
+    return;
   }
-  adjoint_all(slopes_.data(), nodal_.data());  // A^T C^-1 A W^-1 c
-  nodal_to_wavelet(nodal_.data(), out);        // W^-T A^T C^-1 A W^-1 c
+  // The global decomposition in one parallel region (a fork/join costs microseconds here):
+  // layers, then guide stars (forward, noise weight and adjoint of one WFS per task, summed in
+  // per-thread accumulators over a static partition), then layers again.
+  ensure_accumulators();
+  const std::size_t n = sys_.n_coeffs;
+#pragma omp parallel
+  {
+#pragma omp for schedule(dynamic, 1)
+    for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, nodal_.data());
+    // nodal_ is the forward input until every task is done, so all threads accumulate aside.
+    T* acc = accumulators_[omp_get_thread_num()].data();
+    std::fill(acc, acc + n, T(0));
+#pragma omp for schedule(static)
+    for (int g = 0; g < n_wfs; ++g) {
+      T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
+      wfs_forward(g, nodal_.data(), s_g);
+      k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
+      wfs_adjoint_add(g, s_g, acc);
+    }
+    const int team = omp_get_num_threads();
+#pragma omp for schedule(static)
+    for (std::size_t i = 0; i < n; ++i) {
+      T sum = accumulators_[0][i];
+      for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
+      nodal_[i] = sum;
+    }
+#pragma omp for schedule(dynamic, 1)
+    for (int l = 0; l < n_layers; ++l) finish_layer(l);
+  }
+}
+
+template <class T>
+void Tomography<T>::apply_data_term(const T* c, T* out) {
+  apply_operator(c, out, false);
 }
 
 template <class T>
 void Tomography<T>::apply_M(const T* c, T* out) {
-  apply_data_term(c, out);
-  // + alpha D c (paper eq. 10)
-  const T a = static_cast<T>(alpha_);
-  for (std::size_t i = 0; i < sys_.n_coeffs; ++i) out[i] += a * prior_[i] * c[i];
+  apply_operator(c, out, true);
 }
 
 template <class T>
 void Tomography<T>::rhs(const T* s, T* b) {
-  noise_weight(s, slopes_.data());             // C^-1 s
-  adjoint_all(slopes_.data(), nodal_.data());  // A^T C^-1 s
-  nodal_to_wavelet(nodal_.data(), b);          // W^-T A^T C^-1 s
+  const int n_layers = static_cast<int>(sys_.layers.size());
+  const int n_wfs = static_cast<int>(sys_.wfs.size());
+  if (!parallel()) {
+    noise_weight(s, slopes_.data());             // C^-1 s
+    adjoint_all(slopes_.data(), nodal_.data());  // A^T C^-1 s
+    nodal_to_wavelet(nodal_.data(), b);          // W^-T A^T C^-1 s
+    return;
+  }
+  ensure_accumulators();
+  const std::size_t n = sys_.n_coeffs;
+#pragma omp parallel
+  {
+    // Thread 0 sums straight into the result; the others into their accumulators.
+    const int tid = omp_get_thread_num();
+    T* acc = tid == 0 ? nodal_.data() : accumulators_[tid].data();
+    std::fill(acc, acc + n, T(0));
+#pragma omp for schedule(static)
+    for (int g = 0; g < n_wfs; ++g) {
+      T* w_g = slopes_.data() + sys_.wfs[g].slope_offset;
+      k_.noise_weight(sys_.wfs[g].noise, s + sys_.wfs[g].slope_offset, w_g);
+      wfs_adjoint_add(g, w_g, acc);
+    }
+    const int team = omp_get_num_threads();
+    if (team > 1) {
+#pragma omp for schedule(static)
+      for (std::size_t i = 0; i < n; ++i) {
+        T sum = nodal_[i];
+        for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
+        nodal_[i] = sum;
+      }
+    }
+#pragma omp for schedule(dynamic, 1)
+    for (int l = 0; l < n_layers; ++l) layer_to_wavelet(l, nodal_.data(), b);
+  }
 }
 
 template <class T>

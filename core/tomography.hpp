@@ -69,6 +69,9 @@ class Tomography {
   void layer_to_wavelet(int l, const T* f, T* c);
   // f = sum_g P_g^T Gamma_g^T w_g over all WFSs, w = weighted slopes (the adjoint half of A).
   void adjoint_all(const T* w, T* f);
+  // out = (M - alpha D) c, plus alpha D c when with_prior.
+  void apply_operator(const T* c, T* out, bool with_prior);
+  void ensure_accumulators();
   bool parallel() const { return k_.parallel_over_wfs_and_layers; }
 
   const System& sys_;
