@@ -3,6 +3,25 @@
 // roofline report share. Conventions: a fused multiply-add counts as 2 FLOPs; compulsory bytes
 // are each input element read once and each output element written once (read-for-ownership
 // and accumulate-into-output reads counted where the kernel reads its output: out += ...).
+//
+// Refinements (roofline/kernel_costs.cpp implements exactly these):
+// - FLOPs are the arithmetic operations that the scalar reference (kernels/*.cpp) executes for
+//   the given plan, as its source writes them: +, -, *, /, sqrt count 1 each, a negation folded
+//   into an add or subtract counts 0, casts and comparisons count 0, loop-invariant products
+//   (1 - g) are hoisted. Rows or samples that the reference skips (zero weights) are not
+//   counted; the ones it computes with a zero weight are.
+// - "Each input element once" means each distinct element the kernel touches for this plan
+//   (a guide star's footprint reads part of a layer, the Shack-Hartmann operator reads the
+//   corners of active subapertures only). Outputs the contract overwrites are written once; an
+//   output the kernel accumulates into (P: out +=, P^T: in +=) is read and written.
+// - Plan data that is O(side) or replaceable by a run table (1-D interpolation indices and
+//   weights, active-subaperture lists, NGS member lists) is not counted; per-element
+//   coefficients that are (the 2 x 2 LGS noise weights, the prior D) count 4 bytes each.
+//   Scratch (the DWT's work array) is not compulsory traffic.
+// - Forward and adjoint differ in bytes (P reads a footprint and accumulates into the pupil,
+//   P^T the reverse), so each has its own function.
+// - The composites count the serial path of core/tomography.cpp (what scalar, openmp and avx2
+//   run); the hybrid variant adds per-thread accumulator fills and their reduction on top.
 #pragma once
 
 #include <cstddef>
@@ -29,19 +48,25 @@ inline KernelCost operator*(double k, KernelCost a) { return {k * a.flops, k * a
 
 // float32 element sizes are assumed throughout (the real-time path).
 KernelCost dwt2_cost(int n, int levels);                       // forward or inverse
-KernelCost bilinear_cost(const kernels::BilinearPlan& plan);   // P or P^T
-KernelCost shack_hartmann_cost(const kernels::ShackHartmannPlan& plan);  // Gamma or Gamma^T
-KernelCost ngs_bin_cost(const kernels::NgsBinningPlan& plan);  // binning or its adjoint
+KernelCost bilinear_cost(const kernels::BilinearPlan& plan);   // P (out += P in)
+KernelCost bilinear_adjoint_cost(const kernels::BilinearPlan& plan);  // P^T (in += P^T out)
+KernelCost shack_hartmann_cost(const kernels::ShackHartmannPlan& plan);  // Gamma
+KernelCost shack_hartmann_adjoint_cost(const kernels::ShackHartmannPlan& plan);  // Gamma^T
+KernelCost ngs_bin_cost(const kernels::NgsBinningPlan& plan);  // binning B
+KernelCost ngs_bin_adjoint_cost(const kernels::NgsBinningPlan& plan);  // B^T
 KernelCost noise_weight_cost(const kernels::NoiseWeightPlan& plan);
 KernelCost dot_cost(std::size_t n);
 KernelCost axpy_cost(std::size_t n);
 KernelCost xpay_cost(std::size_t n);
 KernelCost pointwise_mult_cost(std::size_t n);
 KernelCost copy_cost(std::size_t n);
+KernelCost fill_cost(std::size_t n);  // y = value (the operators zero their buffers this way)
 
 // Composite operators (sums of the kernels they call, as core/tomography.cpp calls them).
 KernelCost apply_M_cost(const System& sys);
 KernelCost rhs_cost(const System& sys);
+KernelCost dm_slopes_cost(const System& sys);  // Gamma sum_m P_{g,m} a_m, all WFSs
+KernelCost fit_dms_cost(const System& sys);    // F f, all DMs
 // One frame of Algorithm 1 with `iterations` PCG iterations and `stored` directions.
 KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed_loop);
 

@@ -1,0 +1,283 @@
+// Tests of the per-kernel FLOP and compulsory-byte model (roofline/kernel_costs.hpp) on the tiny
+// configuration, against counts made by hand from the loops of kernels/*.cpp, and sanity
+// figures on MAORY (DESIGN.md 2.7). Bytes are float32 (4 per element).
+#include "roofline/kernel_costs.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <vector>
+
+#include "core/config.hpp"
+#include "kernels/bilinear.hpp"
+#include "kernels/shack_hartmann.hpp"
+
+using namespace fewha;
+
+namespace {
+
+const System& tiny() {
+  static const System sys = build_system(load_config("tiny"));
+  return sys;
+}
+
+const System& maory() {
+  static const System sys = build_system(Config{});
+  return sys;
+}
+
+void expect_cost(const KernelCost& got, double flops, double bytes, const char* what) {
+  EXPECT_EQ(got.flops, flops) << what << ": model " << got.flops << " FLOPs, by hand " << flops;
+  EXPECT_EQ(got.bytes, bytes) << what << ": model " << got.bytes << " bytes, by hand " << bytes;
+}
+
+// Input nodes that a reference P actually reads, measured: a NaN at a node that is read (even
+// with a zero weight) turns some output NaN.
+int measured_read_nodes(const kernels::BilinearPlan& plan) {
+  const int n_in = plan.in_n * plan.in_n, n_out = plan.out_n * plan.out_n;
+  int read = 0;
+  for (int node = 0; node < n_in; ++node) {
+    std::vector<double> in(n_in, 1.0), out(n_out, 0.0);
+    in[node] = std::numeric_limits<double>::quiet_NaN();
+    kernels::bilinear_apply_add(plan, in.data(), out.data());
+    for (double v : out)
+      if (std::isnan(v)) {
+        ++read;
+        break;
+      }
+  }
+  return read;
+}
+
+}  // namespace
+
+// The tiny system (configs/tiny.toml): 8 x 8 subapertures of 0.5 m on a 4 m pupil, 9 x 9 pupil
+// corners; layers 16 x 16 (0.5 m, ground) and 8 x 8 (1 m, 4 km); DMs 9 x 9 (0.5 m) and 5 x 5 (1 m);
+// 4 LGS at 15 arcsec (azimuths 0, 90, 180, 270), 2 NGS at 20 arcsec (45, 225) with 2 x 2 big
+// subapertures. These are the inputs of every hand count below.
+TEST(KernelCosts, TinyGeometryUsedByTheHandCounts) {
+  const System& sys = tiny();
+  // Active mask (>= half the area inside r = 2 m, outside the obstruction r = 0.664 m): the full
+  // 64 minus 3 in each corner (12) minus the 2 x 2 centre (4) = 48.
+  ASSERT_EQ(sys.sh.n_active(), 48);
+  ASSERT_EQ(sys.pupil_n, 9);
+  ASSERT_EQ(sys.n_coeffs, 320u);     // 16^2 + 8^2
+  ASSERT_EQ(sys.n_slopes, 400u);     // 4 LGS x 96 + 2 NGS x 8
+  ASSERT_EQ(sys.n_actuators, 106u);  // 9^2 + 5^2
+  ASSERT_EQ(sys.ngs_binning.n_big_active(), 4);
+  for (const auto& m : sys.ngs_binning.members) ASSERT_EQ(m.size(), 12u);  // 48 / 4 by symmetry
+  ASSERT_EQ(sys.wfs.size(), 6u);
+}
+
+TEST(KernelCosts, DwtByHand) {
+  // dwt2 on 16 x 16, 4 levels: per level m the rows pass is m rows x m/2 outputs x 2 filters x
+  // 6 taps x 2 FLOP = 12 m^2, the columns pass m/2 output rows x 2 filters x 6 taps x m x 2 =
+  // 12 m^2; m = 16, 8, 4, 2: 24 (256 + 64 + 16 + 4) = 24 x 340 = 8160 FLOPs.
+  // Bytes: 256 read + 256 written = 512 x 4 = 2048.
+  expect_cost(dwt2_cost(16, 4), 8160, 2048, "dwt2 16/4");
+  // 8 x 8, 3 levels: 24 (64 + 16 + 4) = 2016; (64 + 64) x 4 = 512.
+  expect_cost(dwt2_cost(8, 3), 2016, 512, "dwt2 8/3");
+  // MAORY 128 / 7: 24 (128^2 + 64^2 + ... + 2^2) = 32 (128^2 - 1) = 524,256; 2 x 16384 x 4 bytes.
+  expect_cost(dwt2_cost(128, 7), 524256, 131072, "dwt2 128/7");
+  expect_cost(dwt2_cost(64, 6), 32.0 * (64 * 64 - 1), 32768, "dwt2 64/6");
+}
+
+TEST(KernelCosts, BilinearByHand) {
+  const System& sys = tiny();
+  // Fitting F of the ground layer, out_n = 9: DM0 actuators x = -2 + 0.5 i on the layer nodes
+  // -4 + 0.5 k, so u = 4 + i: k = 4..12, w0 = 1, w1 = 0. All 9 rows are computed (w0 != 0):
+  // 9 rows x 9 columns x 10 FLOPs = 810. Nodes read: rows {4..13} x columns {4..13} = 10 x 10 =
+  // 100 (k and k + 1 are both read even with w1 = 0). P: 100 read + 81 out read + 81 out written
+  // = 262 x 4 = 1048 bytes; P^T: 81 read + 100 read + 100 written = 281 x 4 = 1124.
+  const auto& fit0 = sys.layer_to_dm[0];
+  ASSERT_EQ(fit0.out_n, 9);
+  expect_cost(bilinear_cost(fit0), 810, 1048, "F ground layer");
+  expect_cost(bilinear_adjoint_cost(fit0), 810, 1124, "F^T ground layer");
+
+  // LGS1 (azimuth 0: theta_x = 15 arcsec) on the 4 km layer (8 nodes of 1 m from -4): cone scale
+  // 1 - 4/90, x shifted by 4000 m x 15 arcsec = 0.291 m. x: u = 0.956 (-2 + 0.5 p) + 0.291 + 4
+  // runs 2.38 .. 6.20, k = 2..6, nodes {2..7} = 6; y (no shift): u = 2.09 .. 5.91, k = 2..5,
+  // nodes {2..6} = 5. All rows computed: 810 FLOPs; P bytes (30 + 2 x 81) x 4 = 768.
+  expect_cost(bilinear_cost(sys.layer_to_pupil[0][1]), 810, 768, "P LGS1 layer 4 km");
+  // NGS1 (45 deg, 20 arcsec: 0.274 m shift in x and y, scale 1): u = 2.27 .. 6.27 on both axes,
+  // nodes {2..7} x {2..7} = 36: P^T bytes (81 + 2 x 36) x 4 = 612.
+  expect_cost(bilinear_adjoint_cost(sys.layer_to_pupil[4][1]), 810, 612, "P^T NGS1 layer 4 km");
+
+  // LGS4 (azimuth 270: y shifted by -0.291 m) onto DM1 (5 actuators of 1 m from -2, zero beyond):
+  // pupil corner p = 0 lands at y = -1.911 - 0.291 = -2.20 m, outside: both weights zero, so
+  // the reference skips that row; rows p = 1..8 are computed: 8 x 9 x 10 = 720 FLOPs. Their k
+  // are 0,0,1,1,2,2,3,3 -> rows {0..4} = 5; x (no shift, u = 0.09 .. 3.91): nodes {0..4} = 5.
+  // P: (25 + 2 x 72) x 4 = 676; P^T: (72 + 2 x 25) x 4 = 488.
+  const auto& dm_plan = sys.dm_to_pupil[3][1];
+  expect_cost(bilinear_cost(dm_plan), 720, 676, "P_dm LGS4 DM 4 km");
+  expect_cost(bilinear_adjoint_cost(dm_plan), 720, 488, "P_dm^T LGS4 DM 4 km");
+}
+
+TEST(KernelCosts, BilinearReadNodesMatchWhatTheReferenceReads) {
+  // The model's "touched input nodes" against a NaN probe of the reference kernel, on every
+  // plan of the tiny system (P bytes = 4 (touched + 2 computed samples)).
+  const System& sys = tiny();
+  std::vector<const kernels::BilinearPlan*> plans;
+  for (std::size_t g = 0; g < sys.wfs.size(); ++g) {
+    for (const auto& p : sys.layer_to_pupil[g]) plans.push_back(&p);
+    for (const auto& p : sys.dm_to_pupil[g]) plans.push_back(&p);
+  }
+  for (const auto& p : sys.layer_to_dm) plans.push_back(&p);
+  for (std::size_t i = 0; i < plans.size(); ++i) {
+    const kernels::BilinearPlan& p = *plans[i];
+    int rows = 0;
+    for (int r = 0; r < p.out_n; ++r)
+      rows += static_cast<float>(p.y.w0[r]) != 0.0f || static_cast<float>(p.y.w1[r]) != 0.0f;
+    const double touched = bilinear_cost(p).bytes / 4 - 2.0 * rows * p.out_n;
+    EXPECT_EQ(touched, measured_read_nodes(p)) << "plan " << i << " (in_n " << p.in_n << ")";
+  }
+}
+
+TEST(KernelCosts, ShackHartmannAndBinningByHand) {
+  const System& sys = tiny();
+  // Gamma: 48 active x (4 + 4) FLOPs = 384. Corners read, per corner row r (subaperture rows
+  // r - 1 and r; active columns by row: 2-5, 1-6, 0-7, 0-2 5-7, 0-2 5-7, 0-7, 1-6, 2-5):
+  // r0: 2..6 = 5, r1: 1..7 = 7, r2: 9, r3: 9, r4: 0..3 and 5..8 = 8, r5: 9, r6: 9, r7: 7, r8: 5;
+  // total 68. Bytes (68 + 96 slopes) x 4 = 656.
+  expect_cost(shack_hartmann_cost(sys.sh), 384, 656, "Gamma");
+  // Gamma^T: 48 x (2 + 8) = 480 FLOPs; 96 slopes read, 81 corners written: 177 x 4 = 708.
+  expect_cost(shack_hartmann_adjoint_cost(sys.sh), 480, 708, "Gamma^T");
+  // NGS binning, 4 big subapertures of 12 members: 4 x (2 x 12 + 1 division + 2 products) = 108;
+  // reads x and y of the 48 fine = 96, writes 8: 104 x 4 = 416. The adjoint: same FLOPs, reads
+  // 8 and writes all 96 fine slopes: 416.
+  expect_cost(ngs_bin_cost(sys.ngs_binning), 108, 416, "B");
+  expect_cost(ngs_bin_adjoint_cost(sys.ngs_binning), 108, 416, "B^T");
+}
+
+TEST(KernelCosts, NoiseWeightAndVectorOpsByHand) {
+  const System& sys = tiny();
+  // LGS, n = 48, weighted, tip-tilt removed: means 2 x 48 + 2; per subaperture 2 subtracts and
+  // s (wxx x + wxy y), s (wxy x + wyy y) = 2 + 8; means again 98; 2 x 48 subtracts:
+  // 98 + 480 + 98 + 96 = 772. Bytes: 96 in + 96 out + 3 x 48 weights = 336 x 4 = 1344.
+  expect_cost(noise_weight_cost(sys.wfs[0].noise), 772, 1344, "C^-1 LGS");
+  // NGS, n = 4 big subapertures, identity, no tip-tilt removal: s (in - 0) per slope, 2 x 8 = 16;
+  // (8 + 8) x 4 = 64 bytes.
+  expect_cost(noise_weight_cost(sys.wfs[4].noise), 16, 64, "C^-1 NGS");
+  // On n = 320: dot 640 FLOPs, 2 x 320 x 4 = 2560 bytes; axpy/xpay 640, 3 x 1280 = 3840;
+  // pointwise 320, 3840; copy 0, 2560; fill 0, 1280.
+  expect_cost(dot_cost(320), 640, 2560, "dot");
+  expect_cost(axpy_cost(320), 640, 3840, "axpy");
+  expect_cost(xpay_cost(320), 640, 3840, "xpay");
+  expect_cost(pointwise_mult_cost(320), 320, 3840, "pointwise_mult");
+  expect_cost(copy_cost(320), 0, 2560, "copy");
+  expect_cost(fill_cost(320), 0, 1280, "fill");
+}
+
+// Pieces of the composites, from the tests above (FLOPs / bytes):
+//   W^-1 or W^-T of both layers: DWTs 8160 + 2016 and the 1/delta scaling 256 + 64 (one multiply,
+//     a read and a write per node): 10496 FLOPs; 2048 + 2048 + 512 + 512 = 5120 bytes.
+//   P of the ground layer (any guide star: no shift, scale 1, same as F above): 810 / 1048;
+//     P^T 810 / 1124. P of the 4 km layer: 810 / 768 for the LGS (30 nodes), 810 / 792 for the
+//     NGS (36 nodes); P^T 810 / 564 (LGS) and 810 / 612 (NGS).
+TEST(KernelCosts, ApplyMAndRhsByHand) {
+  const System& sys = tiny();
+  // Forward per LGS: fill pupil 81 (324 B), P 810 + 810 (1048 + 768), Gamma 384 (656), C^-1 772
+  // (1344): 2776 FLOPs, 4140 bytes; x 4 = 11104 / 16560.
+  // Forward per NGS: fill 324 B, P (1048 + 792), Gamma 384 (656), B 108 (416), C^-1 16 (64):
+  // 2128 / 3300; x 2 = 4256 / 6600.
+  // Adjoint: fill 320 (1280 B); per LGS Gamma^T 480 (708), P^T 1620 (1124 + 564): 2100 / 2396,
+  // x 4 = 8400 / 9584; per NGS B^T 108 (416), Gamma^T 480 (708), P^T 1620 (1124 + 612):
+  // 2208 / 2860, x 2 = 4416 / 5720.
+  // Prior: out += a D c, 3 FLOPs and 4 elements per coefficient: 960 / 5120.
+  // apply_M = 10496 + 11104 + 4256 + 8400 + 4416 + 10496 + 960 = 50128 FLOPs;
+  //           5120 + 16560 + 6600 + 1280 + 9584 + 5720 + 5120 + 5120 = 55104 bytes.
+  expect_cost(apply_M_cost(sys), 50128, 55104, "apply_M tiny");
+  // rhs: C^-1 of all WFSs 4 x 772 + 2 x 16 = 3120 (4 x 1344 + 2 x 64 = 5504), the adjoint
+  // 12816 (16584), W^-T 10496 (5120): 26432 FLOPs, 27208 bytes.
+  expect_cost(rhs_cost(sys), 26432, 27208, "rhs tiny");
+}
+
+TEST(KernelCosts, DmSlopesAndFittingByHand) {
+  const System& sys = tiny();
+  // DM0 (9 x 9 of 0.5 m, ground) onto the pupil: k = 0..7, 7 (last sample w1 = 1), all rows:
+  // 810 FLOPs, nodes 9 x 9: (81 + 162) x 4 = 972 bytes, for every WFS.
+  // DM1 (5 x 5, 4 km): 9 computed rows for LGS1 and LGS3 (x shifts only; a zero-weight column is
+  // still computed): 810 / (25 + 162) x 4 = 748; 8 rows for LGS2, LGS4 (y shifts push one corner
+  // row off the DM), NGS1, NGS2 (0.274 m diagonal shifts, 0.274 + 4 > 4 at p = 8 or
+  // -0.274 + 0 < 0 at p = 0): 720 / 676.
+  // dm_slopes = fills 6 x 324 = 1944 B; DM0 6 x 810 = 4860 (6 x 972 = 5832 B); DM1 2 x 810 +
+  // 4 x 720 = 4500 (2 x 748 + 4 x 676 = 4200 B); Gamma 6 x 384 = 2304 (6 x 656 = 3936 B);
+  // B 2 x 108 = 216 (2 x 416 = 832 B): 11880 FLOPs, 16744 bytes.
+  expect_cost(dm_slopes_cost(sys), 11880, 16744, "dm_slopes tiny");
+  // fit_dms: fill 81 (324 B) + F ground 810 (1048); fill 25 (100 B) + F at 4 km, out_n 5 with
+  // actuators -2..2 on nodes -4..3: k = 2..6, 5 rows x 5 x 10 = 250 FLOPs, nodes {2..7}^2 = 36,
+  // (36 + 50) x 4 = 344 B: 1060 FLOPs, 1816 bytes.
+  expect_cost(fit_dms_cost(sys), 1060, 1816, "fit_dms tiny");
+}
+
+TEST(KernelCosts, FrameByHand) {
+  const System& sys = tiny();
+  // Closed loop, 2 iterations, 2 stored directions; n_s = 400, n_c = 320, n_a = 106.
+  double f = 0, b = 0;
+  f += 0;       b += 1600;       // finiteness check reads the slopes
+  f += 11880;   b += 16744;      // Gamma P_dm a^(i-1)
+  f += 0;       b += 3200;       // copy the slopes
+  f += 800;     b += 4800;       // axpy on 400
+  f += 26432;   b += 27208;      // rhs
+  f += 641;     b += 2560;       // |b|: dot + sqrt
+  f += 1280;    b += 7680;       // r += b, r -= b_prev
+  f += 641;     b += 2560;       // |r| on entry
+  // Projection with m = 2: 2 dots (1280 / 5120), triangular solves 2 m^2 = 8, 4 axpys
+  // (2560 / 15360).
+  f += 1288 + 2560; b += 5120 + 15360;
+  f += 641;     b += 2560;       // |r| after the projection
+  // Iteration 0: z = J^-1 r 320 (3840), r^T z 640 (2560), p = z 0 (2560), p -= P G^-1 Q^T p
+  // 1288 (5120) + 2 axpys 1280 (7680), M p 50128 (55104), p^T q and alpha 641 (2560), 2 axpys
+  // 1280 (7680), |r| 641 (2560), keep p and q 0 (5120): 56218 / 94784.
+  f += 56218;   b += 94784;
+  // Iteration 1: p = z + beta p is xpay 640 (3840) plus the division for beta, instead of the
+  // copy: 56859 / 96064.
+  f += 56859;   b += 96064;
+  // Gram matrix of the 2 new directions: 3 entries x (2 dots + add + multiply) = 3 x 1282 = 3846
+  // (3 x 5120 = 15360 B); Cholesky 2 x 2: sqrt, division; subtract a square, sqrt = 5.
+  f += 3851;    b += 15360;
+  f += 10496;   b += 5120;       // W^-1 c
+  f += 1060;    b += 1816;       // F
+  f += 318;     b += 1696;       // a + g (a~ - a_seen): 3 FLOPs, 4 elements per actuator
+  f += 0;       b += 848;        // copy into the delay line
+  expect_cost(frame_cost(sys, 2, 2, true), f, b, "frame tiny, 2 iterations, closed loop");
+  // Open loop without stored directions and 1 iteration: no Gamma P_dm a, no projection, no
+  // orthogonalisation; control law (1 - g) a + g a~ reads 2 elements; Gram 1 x 1 (2 dots, add,
+  // multiply, sqrt = 1283 / 5120).
+  const double open_f = 26432 + 641 + 1280 + 641 + 641 +
+                        (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1283 + 10496 + 1060 + 318;
+  const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 + 2560 +
+                        (3840 + 2560 + 2560 + 55104 + 2560 + 7680 + 2560 + 5120) + 5120 + 5120 +
+                        1816 + 1272 + 848;
+  expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
+}
+
+TEST(KernelCosts, MaorySanity) {
+  const System& sys = maory();
+  const KernelCost m = apply_M_cost(sys);
+  // DESIGN.md 2.7: about 5 MFLOP per M apply, two DWT sets of about 0.8 MFLOP each.
+  KernelCost dwts;
+  for (const LayerGrid& l : sys.layers) dwts += dwt2_cost(l.n, l.levels);
+  EXPECT_NEAR(dwts.flops, 32.0 * (16384 - 1 + 2 * (4096 - 1)), 0.5);  // 786,336
+  EXPECT_GT(m.flops, 3e6) << "apply_M " << m.flops << " FLOP, DESIGN.md 2.7 says about 5e6";
+  EXPECT_LT(m.flops, 8e6) << "apply_M " << m.flops << " FLOP, DESIGN.md 2.7 says about 5e6";
+  // Gamma on 3836 active subapertures: 8 FLOPs each.
+  EXPECT_EQ(shack_hartmann_cost(sys.sh).flops, 8.0 * 3836);
+  // LGS onto the ground layer: the full 75 x 75 pupil computed, 10 FLOPs per sample.
+  EXPECT_EQ(bilinear_cost(sys.layer_to_pupil[0][0]).flops, 10.0 * 75 * 75);
+  // A frame with 2 iterations is about 3 M-apply equivalents (DESIGN.md 2.7).
+  const KernelCost frame2 = frame_cost(sys, 2, 2, true);
+  const double ratio = frame2.flops / m.flops;
+  EXPECT_GT(ratio, 2.5) << "frame(2) / apply_M = " << ratio;
+  EXPECT_LT(ratio, 4.0) << "frame(2) / apply_M = " << ratio;
+  // Intensities: the DWT is compute-heavy for a float stream (32 FLOP per 8 bytes ~ 4), the
+  // vector ops are not (dot 0.25).
+  EXPECT_NEAR(dwt2_cost(128, 7).intensity(), 4.0, 0.01);
+  EXPECT_DOUBLE_EQ(dot_cost(24576).intensity(), 0.25);
+  std::printf("MAORY apply_M %.3f MFLOP, %.3f MB (%.2f FLOP/B); rhs %.3f MFLOP; frame(2) %.3f "
+              "MFLOP (%.2f x apply_M), frame(4) %.3f MFLOP\n",
+              m.flops / 1e6, m.bytes / 1e6, m.intensity(), rhs_cost(sys).flops / 1e6,
+              frame2.flops / 1e6, ratio, frame_cost(sys, 4, 4, true).flops / 1e6);
+}
