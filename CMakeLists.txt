@@ -90,6 +90,7 @@ target_link_libraries(fewha_cli PRIVATE fewha)
 
 if(FEWHA_BUILD_BENCH)
   add_subdirectory(bench)
+  add_subdirectory(roofline)
 endif()
 
 if(FEWHA_BUILD_TESTS)
