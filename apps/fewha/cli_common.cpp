@@ -1,5 +1,9 @@
 #include "apps/fewha/cli_common.hpp"
 
+#include <cstdio>
+
+#include "core/threads.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -169,6 +173,21 @@ double median(std::vector<double> v) {
   if (v.size() % 2) return v[mid];
   const double upper_half = v[mid];
   return 0.5 * (upper_half + *std::max_element(v.begin(), v.begin() + mid));
+}
+
+void ThreadOptions::add_to(CLI::App& app) {
+  app.add_option("--threads", threads,
+                 "OpenMP threads, pinned to cores with hwloc (default: the physical cores, " +
+                     std::to_string(machine_topology().physical_cores) + " here)")
+      ->check(CLI::Range(1, 1024));
+  app.add_flag("--show-binding", show_binding, "Print the thread-to-core binding used (stderr)");
+}
+
+void ThreadOptions::apply() const {
+  const int n = threads > 0 ? threads : machine_topology().physical_cores;
+  const std::vector<std::string> binding = set_threads(n);
+  if (show_binding)
+    for (const std::string& line : binding) std::fprintf(stderr, "binding: %s\n", line.c_str());
 }
 
 }  // namespace fewha::cli

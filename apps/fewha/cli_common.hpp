@@ -3,6 +3,7 @@
 // either all of them appear or none does.
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <cstddef>
 #include <functional>
 #include <string>
@@ -59,6 +60,16 @@ class StagedOutputs {
 
  private:
   std::vector<std::string> paths_;  // final paths; staged under path + ".partial"
+};
+
+// --threads N (default: the physical cores) and --show-binding, shared by every sub-command that
+// runs kernels. apply() sets the OpenMP thread count, pins the threads with hwloc and prints the
+// binding on request (stderr).
+struct ThreadOptions {
+  int threads = 0;  // 0: the physical cores
+  bool show_binding = false;
+  void add_to(CLI::App& app);
+  void apply() const;
 };
 
 // Median of a sample (0 when empty).

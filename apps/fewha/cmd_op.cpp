@@ -370,6 +370,7 @@ std::string shapes_footer(std::string config) {
 
 Runner register_op_command(CLI::App& app) {
   struct Args {
+    ThreadOptions threads;
     std::string name, config, in, out, variant = "scalar", wfs, nodal_out;
     int layer = -1;
     SolveSettings solve;
@@ -398,6 +399,7 @@ Runner register_op_command(CLI::App& app) {
   CLI::Option* nodal = app.add_option("--nodal-out", a->nodal_out,
                                       "solve: also write the nodal layers W^-1 c (n_coeffs,)");
   app.footer([a] { return shapes_footer(a->config); });
+  a->threads.add_to(app);
 
   return [a, wfs, layer, tol, max_iters, nodal]() -> int {
     const OperatorSpec& spec = find_operator(a->name);
@@ -411,6 +413,7 @@ Runner register_op_command(CLI::App& app) {
         if (o->count())
           throw std::invalid_argument(o->get_name() + " is only used by operator solve");
     const KernelTable<float>& variant_kernels = select_variant(a->variant);
+    a->threads.apply();
     require_writable_path(a->out, "--out");
     if (nodal->count()) {
       require_writable_path(a->nodal_out, "--nodal-out");

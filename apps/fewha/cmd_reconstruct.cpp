@@ -100,6 +100,7 @@ class Progress {
 
 Runner register_reconstruct_command(CLI::App& app) {
   struct Args {
+    ThreadOptions threads;
     std::string config, slopes, out, variant = "scalar", loop, residuals;
     int iterations = 0;
     double gain = 0;
@@ -121,6 +122,7 @@ Runner register_reconstruct_command(CLI::App& app) {
   app.add_option("--variant", a->variant, "Kernel variant (" + variant_names() + ")")
       ->capture_default_str();
   app.add_option("--residuals", a->residuals, "Also write per-frame PCG statistics as CSV");
+  a->threads.add_to(app);
   app.footer(
       "The slopes may be float32 or float64 (converted to float32: the frame path is float32). "
       "Every value is checked before the first frame; on any error no output file is written. "
@@ -128,6 +130,7 @@ Runner register_reconstruct_command(CLI::App& app) {
 
   return [a, iters, loop, gain]() -> int {
     const KernelTable<float>& kernels = select_variant(a->variant);
+    a->threads.apply();
     require_writable_path(a->out, "--out");
     if (!a->residuals.empty()) {
       require_writable_path(a->residuals, "--residuals");
