@@ -1,9 +1,4 @@
 #include "apps/fewha/cli_common.hpp"
-
-#include <cstdio>
-
-#include "core/threads.hpp"
-
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -13,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
+
+#include "core/threads.hpp"
 
 namespace fewha::cli {
 
