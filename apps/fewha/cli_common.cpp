@@ -1,4 +1,5 @@
 #include "apps/fewha/cli_common.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
