@@ -112,26 +112,13 @@ void Tomography<T>::adjoint_all(const T* w, T* f) {
     return;
   }
   ensure_accumulators();
-  const std::size_t n = sys_.n_coeffs;
 #pragma omp parallel
   {
-    // Each thread sums the adjoints of its WFSs (a static partition: deterministic), thread 0
-    // straight into f, the others into their accumulators...
-    const int tid = omp_get_thread_num();
-    T* acc = tid == 0 ? f : accumulators_[tid].data();
-    std::fill(acc, acc + n, T(0));
+    // Each thread sums the adjoints of its WFSs (a static partition: deterministic).
+    T* acc = partial_sum_buffer(f);
 #pragma omp for schedule(static)
     for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, acc);
-    // ... and the partial sums are added in thread order.
-    const int team = omp_get_num_threads();
-    if (team > 1) {
-#pragma omp for schedule(static)
-      for (std::size_t i = 0; i < n; ++i) {
-        T sum = f[i];
-        for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
-        f[i] = sum;
-      }
-    }
+    combine_partial_sums(f, true);
   }
 }
 
@@ -140,6 +127,27 @@ void Tomography<T>::ensure_accumulators() {
   // One accumulator per thread; grows only when the thread count grows (not per frame).
   const std::size_t threads = static_cast<std::size_t>(std::max(1, omp_get_max_threads()));
   if (accumulators_.size() < threads) accumulators_.resize(threads, std::vector<T>(sys_.n_coeffs));
+}
+
+template <class T>
+T* Tomography<T>::partial_sum_buffer(T* target) {
+  const int tid = omp_get_thread_num();
+  T* acc = (tid == 0 && target) ? target : accumulators_[tid].data();
+  std::fill(acc, acc + sys_.n_coeffs, T(0));
+  return acc;
+}
+
+template <class T>
+void Tomography<T>::combine_partial_sums(T* target, bool thread0_in_target) {
+  const int team = omp_get_num_threads();
+  if (thread0_in_target && team == 1) return;
+  const std::size_t n = sys_.n_coeffs;
+#pragma omp for schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    T sum = thread0_in_target ? target[i] : accumulators_[0][i];
+    for (int t = 1; t < team; ++t) sum += accumulators_[t][i];  // in thread order
+    target[i] = sum;
+  }
 }
 
 template <class T>
@@ -198,14 +206,12 @@ void Tomography<T>::apply_operator(const T* c, T* out, bool with_prior) {
   // layers, then guide stars (forward, noise weight and adjoint of one WFS per task, summed in
   // per-thread accumulators over a static partition), then layers again.
   ensure_accumulators();
-  const std::size_t n = sys_.n_coeffs;
 #pragma omp parallel
   {
 #pragma omp for schedule(dynamic, 1)
     for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, nodal_.data());
     // nodal_ is the forward input until every task is done, so all threads accumulate aside.
-    T* acc = accumulators_[omp_get_thread_num()].data();
-    std::fill(acc, acc + n, T(0));
+    T* acc = partial_sum_buffer(nullptr);
 #pragma omp for schedule(static)
     for (int g = 0; g < n_wfs; ++g) {
       T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
@@ -213,13 +219,7 @@ void Tomography<T>::apply_operator(const T* c, T* out, bool with_prior) {
       k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
       wfs_adjoint_add(g, s_g, acc);
     }
-    const int team = omp_get_num_threads();
-#pragma omp for schedule(static)
-    for (std::size_t i = 0; i < n; ++i) {
-      T sum = accumulators_[0][i];
-      for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
-      nodal_[i] = sum;
-    }
+    combine_partial_sums(nodal_.data(), false);
 #pragma omp for schedule(dynamic, 1)
     for (int l = 0; l < n_layers; ++l) finish_layer(l);
   }
@@ -246,28 +246,16 @@ void Tomography<T>::rhs(const T* s, T* b) {
     return;
   }
   ensure_accumulators();
-  const std::size_t n = sys_.n_coeffs;
 #pragma omp parallel
   {
-    // Thread 0 sums straight into the result; the others into their accumulators.
-    const int tid = omp_get_thread_num();
-    T* acc = tid == 0 ? nodal_.data() : accumulators_[tid].data();
-    std::fill(acc, acc + n, T(0));
+    T* acc = partial_sum_buffer(nodal_.data());
 #pragma omp for schedule(static)
     for (int g = 0; g < n_wfs; ++g) {
       T* w_g = slopes_.data() + sys_.wfs[g].slope_offset;
       k_.noise_weight(sys_.wfs[g].noise, s + sys_.wfs[g].slope_offset, w_g);
       wfs_adjoint_add(g, w_g, acc);
     }
-    const int team = omp_get_num_threads();
-    if (team > 1) {
-#pragma omp for schedule(static)
-      for (std::size_t i = 0; i < n; ++i) {
-        T sum = nodal_[i];
-        for (int t = 1; t < team; ++t) sum += accumulators_[t][i];
-        nodal_[i] = sum;
-      }
-    }
+    combine_partial_sums(nodal_.data(), true);
 #pragma omp for schedule(dynamic, 1)
     for (int l = 0; l < n_layers; ++l) layer_to_wavelet(l, nodal_.data(), b);
   }

@@ -72,6 +72,11 @@ class Tomography {
   // out = (M - alpha D) c, plus alpha D c when with_prior.
   void apply_operator(const T* c, T* out, bool with_prior);
   void ensure_accumulators();
+  // Inside a parallel region: this thread's zeroed buffer for partial adjoint sums; thread 0 sums
+  // straight into `target` when given (only when nothing reads target before the sums are done).
+  T* partial_sum_buffer(T* target);
+  // Inside a parallel region, after the partial sums: target = their sum, in thread order.
+  void combine_partial_sums(T* target, bool thread0_in_target);
   bool parallel() const { return k_.parallel_over_wfs_and_layers; }
 
   const System& sys_;
