@@ -11,6 +11,12 @@
 // decays, and treating P^T Q as diagonal then makes the projection diverge. So the small m x m
 // Gram matrix G = P^T Q is formed in full (m^2 dot products per frame, m = 2..4 in real time) and
 // solved by Cholesky; if G is not positive definite the stored directions are dropped.
+//
+// Safeguards (docs/reliability.md), each reported in PcgStats with its numbers: a breakdown
+// (p^T M p <= 0 or not finite) stops before the step and drops the directions; directions whose
+// normalised Gram off-diagonal exceeds a bound are dropped like a non-SPD G; a projection that
+// gives non-finite coefficients or grows |r| by more than a bound is undone; a non-finite
+// residual on entry is left alone (the caller, which knows b, restores the state).
 #pragma once
 
 #include <cstddef>
@@ -21,13 +27,42 @@
 
 namespace fewha {
 
+// Why the stored directions were dropped after (or during) a solve.
+enum class DirectionDrop {
+  none,
+  gram_not_spd,         // G = P^T Q not positive definite (Cholesky pivot <= 0)
+  gram_coupling,        // an off-diagonal |G_ij| / sqrt(G_ii G_jj) above the bound: P nearly dependent
+  breakdown,            // p^T M p <= 0 or not finite during the solve
+  projection_rejected,  // the projection onto span(P) gave non-finite coefficients or grew |r|
+  non_finite_residual,  // r was not finite on entry: nothing was done
+};
+const char* to_string(DirectionDrop reason);
+
 struct PcgStats {
   int iterations = 0;
   double initial_residual = 0;    // |r| on entry, before the projection
   double projected_residual = 0;  // |r| after the projection onto the stored directions
   double final_residual = 0;      // |r| on exit (the recursively updated residual)
   bool breakdown = false;         // p^T M p <= 0 or not finite: stopped early
-  bool directions_dropped = false;  // the stored directions had lost conjugacy (G not SPD)
+  bool directions_dropped = false;  // the stored directions were dropped (drop_reason says why)
+  // Safeguards (PcgSafeguards): what was detected, with the numbers.
+  DirectionDrop drop_reason = DirectionDrop::none;
+  int breakdown_iteration = -1;     // iteration (0-based) whose direction broke down
+  double breakdown_curvature = 0;   // its p^T M p
+  double gram_coupling = 0;         // max off-diagonal |G_ij| / sqrt(G_ii G_jj) of the new P
+  bool projection_rejected = false;  // projection undone (non-finite or |r| grew by > bound)
+  double projection_growth = 0;      // |r| after / before the projection (before any undo)
+  bool residual_grew = false;        // final |r| > max_residual_growth x initial |r|
+  bool non_finite_residual = false;  // r on entry was not finite: c, r left untouched
+};
+
+// Bounds of the solver's safeguards. Defaults are far outside what a healthy MAORY or elt-half
+// run shows (docs/reliability.md: coupling below 0.1, projection growth below 1.1), so they
+// only act on a broken state or configuration.
+struct PcgSafeguards {
+  double max_gram_coupling = 0.9;       // drop P when two stored directions are this M-parallel
+  double max_projection_growth = 10.0;  // undo the projection if |r| grows by more than this
+  double max_residual_growth = 10.0;    // flag residual_grew above this final / initial ratio
 };
 
 template <class T>
@@ -43,8 +78,12 @@ class AugmentedPcg {
   // Solves M c = b given the warm start c and its residual r = b - M c (both updated in place).
   // Stops after max_iterations or when |r| <= rel_tol |r_initial|. With `augment` the stored
   // directions are used and replaced by this solve's; without, they are left untouched.
+  // c and r stay finite whenever they are finite on entry (a breakdown stops before its step).
   PcgStats solve(const Operator& apply_M, const T* inv_jacobi, T* c, T* r, int max_iterations,
                  double rel_tol = 0.0, bool augment = true);
+
+  void set_safeguards(const PcgSafeguards& g) { guards_ = g; }
+  const PcgSafeguards& safeguards() const { return guards_; }
 
   int stored_directions() const { return stored_; }
   void forget_directions() { stored_ = 0; }
@@ -53,13 +92,16 @@ class AugmentedPcg {
  private:
   // y = G^-1 (B^T x) for B = P or Q: the coefficients of the projections above.
   void project_coefficients(const std::vector<T>& B, const T* x, double* y) const;
-  // Forms G = P^T Q of the stored directions and its Cholesky factor; false if not SPD.
-  bool factor_gram();
+  // Forms G = P^T Q of the stored directions and its Cholesky factor; `coupling` gets the
+  // largest normalised off-diagonal. Returns none, gram_not_spd or gram_coupling.
+  DirectionDrop factor_gram(double& coupling);
+  void drop(PcgStats& stats, DirectionDrop why);  // forget the stored directions, say why
 
   std::size_t n_;
   int capacity_;
   const KernelTable<T>* k_;
   int stored_ = 0;
+  PcgSafeguards guards_;
   std::vector<T> P_, Q_;          // stored directions, column i at i * n
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
   std::vector<T> newP_, newQ_;
