@@ -166,6 +166,19 @@ void blocked_cholesky_lower(Eigen::MatrixXd& a, int block, const MvmProgressFn& 
   }
 }
 
+void solve_cholesky_multiple_rhs(const Eigen::MatrixXd& l, Eigen::MatrixXd& rhs, int chunk,
+                                 const MvmProgressFn& progress) {
+  if (l.rows() != l.cols() || rhs.rows() != l.rows())
+    throw std::invalid_argument("solve_cholesky_multiple_rhs: shapes do not match");
+  const std::size_t m = rhs.cols(), w = std::max(1, chunk), chunks = (m + w - 1) / w;
+  parallel_for_with_progress(chunks, "solves Y = M^-1 H", progress, [&](int, std::size_t c) {
+    const std::size_t c0 = c * w, width = std::min(w, m - c0);
+    Eigen::Ref<Eigen::MatrixXd> block = rhs.middleCols(c0, width);
+    l.triangularView<Eigen::Lower>().solveInPlace(block);              // L z = h
+    l.triangularView<Eigen::Lower>().transpose().solveInPlace(block);  // L^T y = z
+  });
+}
+
 MvmReconstructor MvmReconstructor::build(const System& sys, const MvmProgressFn& progress) {
   const std::size_t n = sys.n_coeffs, n_act = sys.n_actuators, n_s = sys.n_slopes;
   if (sys.dms.size() != sys.layers.size())
@@ -222,18 +235,9 @@ MvmReconstructor MvmReconstructor::build(const System& sys, const MvmProgressFn&
   }
   r.timings_.rhs = seconds_since(t0);
 
-  // 4. Y = L^-T L^-1 H, blocks of right-hand sides in parallel.
+  // 4. Y = L^-T L^-1 H.
   t0 = clock_type::now();
-  {
-    const std::size_t chunk = 64, chunks = (n_act + chunk - 1) / chunk;
-    const Eigen::MatrixXd& l = m_dense;
-    parallel_for_with_progress(chunks, "solves Y = M^-1 H", progress, [&](int, std::size_t c) {
-      const std::size_t c0 = c * chunk, w = std::min(chunk, n_act - c0);
-      Eigen::Ref<Eigen::MatrixXd> rhs = h.middleCols(c0, w);
-      l.triangularView<Eigen::Lower>().solveInPlace(rhs);                // L z = h
-      l.triangularView<Eigen::Lower>().transpose().solveInPlace(rhs);    // L^T y = z
-    });
-  }
+  solve_cholesky_multiple_rhs(m_dense, h, 64, progress);
   r.timings_.solve = seconds_since(t0);
   m_dense.resize(0, 0);  // free L before R is allocated
 
