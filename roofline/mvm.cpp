@@ -174,7 +174,20 @@ void solve_cholesky_multiple_rhs(const Eigen::MatrixXd& l, Eigen::MatrixXd& rhs,
   parallel_for_with_progress(chunks, "solves Y = M^-1 H", progress, [&](int, std::size_t c) {
     const std::size_t c0 = c * w, width = std::min(w, m - c0);
     Eigen::Ref<Eigen::MatrixXd> block = rhs.middleCols(c0, width);
-    l.triangularView<Eigen::Lower>().solveInPlace(block);              // L z = h
+    // Rows above the block's first non-zero stay zero in L z = h, so the forward solve starts
+    // there (an actuator of DM l only reaches layer l's coefficients).
+    Eigen::Index first = block.rows();
+    for (Eigen::Index j = 0; j < block.cols(); ++j)
+      for (Eigen::Index i = 0; i < first; ++i)
+        if (block(i, j) != 0.0) {
+          first = i;
+          break;
+        }
+    if (first < block.rows()) {
+      const Eigen::Index tail = block.rows() - first;
+      Eigen::Ref<Eigen::MatrixXd> lower_rows = block.bottomRows(tail);
+      l.bottomRightCorner(tail, tail).triangularView<Eigen::Lower>().solveInPlace(lower_rows);
+    }                                                                   // L z = h
     l.triangularView<Eigen::Lower>().transpose().solveInPlace(block);  // L^T y = z
   });
 }

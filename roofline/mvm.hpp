@@ -51,7 +51,8 @@ void blocked_cholesky_lower(Eigen::MatrixXd& a, int block = 384,
                             const MvmProgressFn& progress = nullptr);
 
 // rhs = (L L^T)^-1 rhs with L the lower triangle of `l`: two triangular solves per block of
-// `chunk` right-hand sides, the blocks in parallel (Eigen serial inside each).
+// `chunk` right-hand sides, the blocks in parallel (Eigen serial inside each). The forward solve
+// of a block starts at its first non-zero row.
 void solve_cholesky_multiple_rhs(const Eigen::MatrixXd& l, Eigen::MatrixXd& rhs, int chunk = 64,
                                  const MvmProgressFn& progress = nullptr);
 

@@ -114,6 +114,27 @@ TEST(Mvm, BlockedCholeskyMatchesEigen) {
   EXPECT_THROW(blocked_cholesky_lower(indefinite, 16), std::runtime_error);
 }
 
+TEST(Mvm, MultipleRightHandSidesWithLeadingZeros) {
+  const int n = 157, m = 37;
+  std::mt19937 rng(6);
+  std::normal_distribution<double> g;
+  Eigen::MatrixXd x(n, n), rhs(n, m);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) x(i, j) = g(rng);
+  const Eigen::MatrixXd spd = x * x.transpose() + n * Eigen::MatrixXd::Identity(n, n);
+  for (int j = 0; j < m; ++j)
+    for (int i = 0; i < n; ++i) rhs(i, j) = i < 3 * j ? 0.0 : g(rng);  // zeros above row 3 j
+  const Eigen::MatrixXd want = spd.llt().solve(rhs);
+  Eigen::MatrixXd l = spd;
+  blocked_cholesky_lower(l, 32);
+  for (int chunk : {1, 5, 64}) {
+    Eigen::MatrixXd y = rhs;
+    solve_cholesky_multiple_rhs(l, y, chunk);
+    const double err = (y - want).norm() / want.norm();
+    EXPECT_LT(err, 1e-12) << "chunk " << chunk << ": |Y - M^-1 H| / |M^-1 H| = " << err;
+  }
+}
+
 TEST(Mvm, CacheRoundTripAndRefusals) {
   const System sys = build_system(load_config("tiny"));
   const MvmReconstructor mvm = MvmReconstructor::build(sys);

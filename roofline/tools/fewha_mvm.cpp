@@ -46,7 +46,7 @@ struct Options {
   std::vector<int> threads = {1, 2};
   std::vector<int> iterations = {2, 4};
   int frames = 50, warmup = 10;
-  bool estimate_only = false, build_only = false, exact_check = true;
+  bool estimate_only = false, build_only = false, exact_check = true, estimate = true;
   int exact_max_iterations = 20000;
 };
 
@@ -383,7 +383,7 @@ int run(const Options& o) {
   j["warmup"] = o.warmup;
 
   const bool cached = std::filesystem::exists(cache);
-  if (!cached || o.estimate_only) {
+  if (o.estimate || o.estimate_only) {
     j["estimate"] = estimate_build(sys, cores);
     print_estimate(j["estimate"]);
     if (o.estimate_only) {
@@ -514,6 +514,7 @@ int main(int argc, char** argv) {
   app.add_option("--frames", o.frames, "timed frames")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--warmup", o.warmup, "untimed first frames")->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_flag("--estimate", o.estimate_only, "estimate the build cost and exit");
+  app.add_flag("!--no-estimate", o.estimate, "skip the up-front build estimate (~1 min on MAORY)");
   app.add_flag("--build-only", o.build_only, "build (or load) the cache and exit");
   app.add_flag("!--no-exact-check", o.exact_check, "skip the converged-PCG check of R");
   app.add_option("--exact-max-iters", o.exact_max_iterations, "iteration cap of that check")
