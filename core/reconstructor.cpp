@@ -49,6 +49,16 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   if (opt_.delay_frames < 1)
     throw ConfigError("loop.delay_frames = " + std::to_string(opt_.delay_frames) +
                       ": must be >= 1 for the reconstructor's control law");
+  if (!(opt_.saturation_limit > 0))
+    throw ConfigError("saturation_limit = " + std::to_string(opt_.saturation_limit) +
+                      ": must be > 0 (infinity for no check)");
+  if (opt_.residual_refresh_interval < 0)
+    throw ConfigError("residual_refresh_interval = " +
+                      std::to_string(opt_.residual_refresh_interval) + ": must be >= 0 (0 = never)");
+  if (sys.wfs.size() > static_cast<std::size_t>(kMaxWfsInMask))
+    throw ConfigError(std::to_string(sys.wfs.size()) + " WFSs: the frame report holds at most " +
+                      std::to_string(kMaxWfsInMask));
+  pcg_.set_safeguards(opt_.safeguards);
   const auto& inv = jacobi_.inverse_diagonal();
   inv_jacobi_.assign(inv.begin(), inv.end());
   c_.assign(sys.n_coeffs, 0.f);
@@ -63,18 +73,112 @@ void Reconstructor::reset() {
   std::fill(c_.begin(), c_.end(), 0.f);
   std::fill(b_prev_.begin(), b_prev_.end(), 0.f);
   std::fill(r_.begin(), r_.end(), 0.f);
+  std::fill(nodal_.begin(), nodal_.end(), 0.f);
   for (auto& a : history_) std::fill(a.begin(), a.end(), 0.f);
   pcg_.forget_directions();
+  frames_ = 0;
 }
 
-FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* commands) {
-  const std::size_t n_s = sys_.n_slopes, n_c = sys_.n_coeffs, n_a = sys_.n_actuators;
-  const std::size_t bad = first_non_finite(slopes, n_s);
-  if (bad < n_s)
-    throw std::invalid_argument("slope " + std::to_string(bad) + " is not finite (" +
-                                std::to_string(slopes[bad]) + ")");
+void Reconstructor::check_frame(const float* slopes, const FrameValidity* validity,
+                                FrameReport& report) const {
+  const int n_wfs = static_cast<int>(sys_.wfs.size());
+  if (validity && !validity->delivered.empty() && validity->delivered.size() != sys_.wfs.size())
+    throw std::invalid_argument("frame validity lists " +
+                                std::to_string(validity->delivered.size()) +
+                                " WFSs, the system has " + std::to_string(n_wfs));
+  if (opt_.bad_frames == BadFramePolicy::strict) {
+    for (int g = 0; g < n_wfs; ++g)
+      if (validity && !validity->is_delivered(g))
+        throw std::invalid_argument("WFS " + sys_.wfs[g].label +
+                                    " delivered no slopes (bad-frame policy strict)");
+    const std::size_t bad = first_non_finite(slopes, sys_.n_slopes);
+    if (bad < sys_.n_slopes)
+      throw std::invalid_argument("slope " + std::to_string(bad) + " is not finite (" +
+                                  std::to_string(slopes[bad]) + ")");
+    return;
+  }
+  const SlopeLimits limits{opt_.saturation_limit, opt_.detect_dead_wfs};
+  for (int g = 0; g < n_wfs; ++g) {
+    const WfsCheck check = check_wfs(sys_, g, slopes, validity, limits);
+    const std::uint64_t bit = wfs_bit(g);
+    switch (check.fault) {
+      case WfsFault::none: continue;
+      case WfsFault::missing: report.missing_wfs |= bit; break;
+      case WfsFault::non_finite: report.non_finite_wfs |= bit; break;
+      case WfsFault::saturated: report.saturated_wfs |= bit; break;
+      case WfsFault::dead: report.dead_wfs |= bit; break;
+    }
+    report.replaced_wfs |= bit;
+    if (check.fault == WfsFault::non_finite || check.fault == WfsFault::saturated)
+      report.bad_slopes += check.bad_slopes;
+  }
+}
+
+void Reconstructor::refresh_residual(FrameReport& report) {
   const KernelTable<float>& k = op_.kernels();
+  const std::size_t n_c = sys_.n_coeffs;
+  // b_ is free between the swap of line 7 and the next frame's rhs: use it for M c.
+  op_.apply_M(c_.data(), b_.data());
+  k.copy(n_c, b_prev_.data(), r_.data());
+  k.axpy(n_c, -1.f, b_.data(), r_.data());
+  report.residual_refreshed = true;
+  report.recursive_residual = report.pcg.final_residual;
+  report.true_residual = std::sqrt(k.dot(n_c, r_.data(), r_.data()));
+}
+
+void Reconstructor::cold_restart(FrameReport& report) {
+  // c = 0 is always a consistent state: its residual is b itself, without an M application.
+  std::fill(c_.begin(), c_.end(), 0.f);
+  std::fill(nodal_.begin(), nodal_.end(), 0.f);
+  op_.kernels().copy(sys_.n_coeffs, b_prev_.data(), r_.data());
+  pcg_.forget_directions();
+  report.state_reset = true;
+  report.true_residual = report.rhs_norm;
+}
+
+void Reconstructor::recover_after_solve(FrameReport& report) {
+  const KernelTable<float>& k = op_.kernels();
+  const PcgStats& st = report.pcg;
+  const bool periodic = opt_.residual_refresh_interval > 0 &&
+                        (frames_ + 1) % opt_.residual_refresh_interval == 0;
+  // A non-finite c cannot be repaired from b alone.
+  if (!std::isfinite(k.dot(sys_.n_coeffs, c_.data(), c_.data()))) {
+    cold_restart(report);
+    return;
+  }
+  if (!(st.residual_grew || st.non_finite_residual || periodic)) return;
+  // The recursive residual may have drifted from (or been corrupted away from) b - M c: the true
+  // one decides. A c whose residual is larger than that of c = 0 (|b|) is worse than nothing.
+  refresh_residual(report);
+  if (!(report.true_residual <= report.rhs_norm)) cold_restart(report);
+}
+
+ResidualCheck Reconstructor::check_residual() {
+  const std::size_t n_c = sys_.n_coeffs;
+  op_.apply_M(c_.data(), b_.data());  // b_ is scratch between frames
+  ResidualCheck rc;
+  double rr = 0, tt = 0, dd = 0, bb = 0;
+  for (std::size_t i = 0; i < n_c; ++i) {
+    const double t = double(b_prev_[i]) - double(b_[i]);  // b_prev_ is the last frame's b
+    const double d = double(r_[i]) - t;
+    rr += double(r_[i]) * r_[i];
+    tt += t * t;
+    dd += d * d;
+    bb += double(b_prev_[i]) * b_prev_[i];
+  }
+  rc.recursive = std::sqrt(rr);
+  rc.true_norm = std::sqrt(tt);
+  rc.difference = std::sqrt(dd);
+  rc.rhs_norm = std::sqrt(bb);
+  return rc;
+}
+
+FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* commands,
+                                             const FrameValidity* validity) {
+  const std::size_t n_s = sys_.n_slopes, n_c = sys_.n_coeffs, n_a = sys_.n_actuators;
   FrameReport report;
+  check_frame(slopes, validity, report);  // throws in strict mode, before any state changes
+  const KernelTable<float>& k = op_.kernels();
 
   // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
   const float* s = slopes;
@@ -83,6 +187,19 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     k.copy(n_s, slopes, s_pol_.data());
     k.axpy(n_s, 1.f, dm_slopes_.data(), s_pol_.data());
     s = s_pol_.data();
+  }
+  // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_
+  // holds W^-1 c^(i) from line 9 of the last frame). In closed loop this is the measurement
+  // "prediction minus the DM contribution" with the DM added back by line 4.
+  if (report.replaced_wfs != 0) {
+    if (opt_.loop == LoopMode::open) {
+      k.copy(n_s, slopes, s_pol_.data());
+      s = s_pol_.data();
+    }
+    for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
+      if (report.replaced(static_cast<int>(g)))
+        op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
+                           s_pol_.data() + sys_.wfs[g].slope_offset);
   }
   // Line 6: b = W^-T A^T C^-1 s.
   op_.rhs(s, b_.data());
@@ -95,6 +212,7 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
   report.pcg = pcg_.solve(apply_M, inv_jacobi_.data(), c_.data(), r_.data(), opt_.iterations,
                           0.0, opt_.augment);
+  recover_after_solve(report);
   // Line 9: a~ = F W^-1 c.
   op_.wavelet_to_nodal(c_.data(), nodal_.data());
   op_.fit_dms(nodal_.data(), a_fit_.data());
@@ -107,9 +225,16 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   } else {
     for (std::size_t i = 0; i < n_a; ++i) commands[i] = (1.f - g) * a_now[i] + g * a_fit_[i];
   }
+  // Never emit a non-finite command: repeat the last ones and restart the solver from c = 0.
+  if (first_non_finite(commands, n_a) < n_a) {
+    k.copy(n_a, a_now.data(), commands);
+    report.commands_held = true;
+    cold_restart(report);
+  }
   // The oldest entry becomes a^(i+1).
   newest_ = (newest_ + 1) % history_.size();
   k.copy(n_a, commands, history_[newest_].data());
+  ++frames_;
   return report;
 }
 

@@ -10,15 +10,25 @@
 // The paper's loop has a 2-frame delay: the slopes of frame i+1 saw a^(i-1). For a delay of d
 // frames (loop.delay_frames) we use a^(i+1-d) in both places; d = 2 is the paper's algorithm
 // and d = 1 is the textbook pseudo-open-loop integrator.
+//
+// Bad frames and solver trouble (docs/reliability.md): with BadFramePolicy::predict a WFS that
+// is missing, non-finite, saturated or dead for a frame has its slopes replaced by the model's
+// prediction from the current estimate, A_g W^-1 c^(i) (as pseudo-open-loop slopes), so it brings
+// no new information while M, the preconditioner and the stored directions stay valid. After the
+// solve, a residual that grew or a non-finite state is repaired from b (r = b - M c, or c = 0,
+// r = b); an optional periodic refresh r = b - M c bounds the drift of the line-7 recursion.
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
 #include "core/augmented_pcg.hpp"
+#include "core/frame_check.hpp"
 #include "core/preconditioner.hpp"
 #include "core/system.hpp"
 #include "core/tomography.hpp"
@@ -28,12 +38,29 @@ namespace fewha {
 enum class LoopMode { open, closed };
 LoopMode parse_loop_mode(const std::string& text);  // "open" / "closed", else ConfigError
 
+// What reconstruct_frame does with a bad WFS (core/frame_check.hpp).
+enum class BadFramePolicy {
+  strict,   // throw std::invalid_argument on a non-finite slope or a missing WFS (state unchanged);
+            // saturated and all-zero slopes are used as delivered
+  predict,  // replace the bad WFS's slopes for this frame by the prediction A_g W^-1 c^(i)
+};
+
 struct ReconstructorOptions {
   int iterations = 2;
   int delay_frames = 2;
   LoopMode loop = LoopMode::closed;
   double gain = 0.8;
   bool augment = true;  // reuse the previous frame's search directions
+  // Bad frames.
+  BadFramePolicy bad_frames = BadFramePolicy::strict;
+  // |slope| above which a WFS counts as saturated (rad of 500 nm phase difference across the
+  // subaperture; 1 arcsec of tilt = 30.5 rad at d = 0.5 m); infinite = no check. predict only.
+  double saturation_limit = std::numeric_limits<double>::infinity();
+  bool detect_dead_wfs = true;  // all-zero slopes count as a dead WFS (predict only)
+  // Solver: every this many frames replace the recursive residual by r = b - M c (one extra M
+  // application); 0 = never. The soak (docs/reliability.md) measured the drift it bounds.
+  int residual_refresh_interval = 0;
+  PcgSafeguards safeguards;  // bounds of the solver's safeguards (core/augmented_pcg.hpp)
   // Options from the configuration's [loop] and [reconstructor] tables.
   static ReconstructorOptions from_config(const Config& cfg);
 };
@@ -41,6 +68,27 @@ struct ReconstructorOptions {
 struct FrameReport {
   PcgStats pcg;
   double rhs_norm = 0;
+  // Bad frames (BadFramePolicy::predict): bit g (wfs_bit(g)) set when WFS g was replaced by the
+  // prediction this frame; the other masks say why (exactly one of them per replaced WFS).
+  std::uint64_t replaced_wfs = 0;
+  std::uint64_t missing_wfs = 0, non_finite_wfs = 0, saturated_wfs = 0, dead_wfs = 0;
+  int bad_slopes = 0;  // non-finite or saturated slopes in the replaced WFSs
+  // Solver recovery after the solve.
+  bool residual_refreshed = false;   // r was recomputed as b - M c (growth, bad state or periodic)
+  double recursive_residual = 0;     // |r| before that refresh (the PCG's final |r|)
+  double true_residual = 0;          // |b - M c| after the refresh
+  bool state_reset = false;          // c, r not usable: cold restart c = 0, r = b, P dropped
+  bool commands_held = false;        // the new commands were not finite: the last ones repeated
+  bool replaced(int g) const { return (replaced_wfs & wfs_bit(g)) != 0; }
+  bool recovered() const { return residual_refreshed || state_reset || commands_held; }
+};
+
+// The solver's residual against the true one, without changing the state (for the soak).
+struct ResidualCheck {
+  double recursive = 0;   // |r| kept by the recursion (line 7 and the PCG updates)
+  double true_norm = 0;   // |b - M c| for the b of the last frame
+  double difference = 0;  // |r - (b - M c)|
+  double rhs_norm = 0;    // |b|
 };
 
 // Bytes the reconstructor allocated, by component (for the memory report).
@@ -52,9 +100,14 @@ class Reconstructor {
   Reconstructor(const System& sys, const KernelTable<float>& kernels, ReconstructorOptions opt);
 
   // One frame: slopes (sys.n_slopes, as measured: closed-loop residual slopes in closed loop)
-  // -> commands (sys.n_actuators). Throws std::invalid_argument naming the first non-finite
-  // slope; the state is then unchanged.
-  FrameReport reconstruct_frame(const float* slopes, float* commands);
+  // -> commands (sys.n_actuators). `validity` (may be null: all delivered) says which WFSs sent
+  // nothing; their slopes are not read. BadFramePolicy::strict throws std::invalid_argument
+  // naming the first non-finite slope or the missing WFS, the state then unchanged;
+  // BadFramePolicy::predict replaces bad WFSs and reports them. The commands are always finite.
+  FrameReport reconstruct_frame(const float* slopes, float* commands,
+                                const FrameValidity* validity = nullptr);
+  // |r| against |b - M c| (one M application into a scratch buffer; the state is unchanged).
+  ResidualCheck check_residual();
 
   void reset();  // back to the state before the first frame
   const ReconstructorOptions& options() const { return opt_; }
@@ -63,6 +116,7 @@ class Reconstructor {
   Tomography<float>& tomography() { return op_; }
   const JacobiPreconditioner& preconditioner() const { return jacobi_; }
   const std::vector<float>& coefficients() const { return c_; }
+  const std::vector<float>& residual() const { return r_; }  // the recursive r = b - M c
   const std::vector<float>& inverse_jacobi() const { return inv_jacobi_; }
   MemoryReport memory_report() const;
 
@@ -76,6 +130,13 @@ class Reconstructor {
   std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
+  long long frames_ = 0;                        // frames since construction or reset()
+  // Which WFSs of this frame are bad (into report); throws in strict mode.
+  void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
+  // Line 9 preconditions after the solve: repairs r or the whole state when needed.
+  void recover_after_solve(FrameReport& report);
+  void refresh_residual(FrameReport& report);  // r = b - M c, b = b_prev_ (this frame's b)
+  void cold_restart(FrameReport& report);      // c = 0, r = b, directions forgotten
   // a^(i), a^(i-1), ..., a^(i+1-d): history_[(newest_ + d - k) % d] is a^(i-k).
   std::vector<std::vector<float>> history_;
   std::size_t newest_ = 0;
