@@ -69,13 +69,15 @@ KernelCost projection_coefficients_cost(std::size_t n, int m) {
 }
 
 // factor_gram: the m (m + 1) / 2 entries G_ij = (p_i^T q_j + p_j^T q_i) / 2 (two dots, an add
-// and a multiply each), then Cholesky: column j subtracts j squares (2 j), takes a sqrt, and
-// each of the m - 1 - j rows below subtracts j products (2 j) and divides (1).
+// and a multiply each); the coupling |G_ij| / sqrt(G_ii G_jj) of the m (m - 1) / 2 pairs (a
+// multiply, a sqrt and a division each); then Cholesky: column j subtracts j squares (2 j),
+// takes a sqrt, and each of the m - 1 - j rows below subtracts j products (2 j) and divides (1).
 KernelCost factor_gram_cost(std::size_t n, int m) {
   KernelCost c;
   const double entries = 0.5 * m * (m + 1);
   c += (2 * entries) * dot_cost(n);
   c.flops += 2 * entries;
+  c.flops += 3 * 0.5 * m * (m - 1);
   for (int j = 0; j < m; ++j) c.flops += 2.0 * j + 1 + (m - 1 - j) * (2.0 * j + 1);
   return c;
 }
@@ -237,9 +239,11 @@ KernelCost fit_dms_cost(const System& sys) {
   return c;
 }
 
-// Reconstructor::reconstruct_frame and AugmentedPcg::solve (augment on, rel_tol 0, no breakdown):
-// the solve's own directions replace the stored ones, min(iterations, capacity) = iterations of
-// them (the reconstructor's capacity is its iteration count), and their Gram matrix is factored.
+// Reconstructor::reconstruct_frame and AugmentedPcg::solve on a healthy frame with the default
+// options (strict bad-frame policy, no periodic residual refresh; augment on, rel_tol 0): the
+// projection is accepted, nothing breaks down, no recovery is needed. The solve's own directions
+// replace the stored ones, min(iterations, capacity) = iterations of them (the reconstructor's
+// capacity is its iteration count), and their Gram matrix is factored.
 KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed_loop) {
   const std::size_t n_s = sys.n_slopes, n_c = sys.n_coeffs, n_a = sys.n_actuators;
   KernelCost c{0, kFloat * n_s};  // first_non_finite reads the slopes (no FLOPs)
@@ -250,9 +254,10 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
   c += 2.0 * axpy_cost(n_c);                           // line 7: r += b, r -= b_prev
   const KernelCost norm = dot_cost(n_c) + KernelCost{1, 0};
   c += norm;                                           // |r| on entry
-  if (stored > 0)                                      // c += P y, r -= Q y
+  if (stored > 0) {                                    // c += P y, r -= Q y
     c += projection_coefficients_cost(n_c, stored) + (2.0 * stored) * axpy_cost(n_c);
-  c += norm;                                           // |r| after the projection
+    c += norm + KernelCost{2, 0};                      // |r|, its growth and the growth bound
+  }
   for (int it = 0; it < iterations; ++it) {
     c += pointwise_mult_cost(n_c) + dot_cost(n_c);     // z = J^-1 r, r^T z
     if (it == 0)
@@ -267,11 +272,14 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
     c += norm;                                         // |r|
     c += 2.0 * copy_cost(n_c);                         // keep p and q as new directions
   }
+  c += KernelCost{1, 0};                               // the residual growth bound
   if (iterations > 0) c += factor_gram_cost(n_c, iterations);
+  c += dot_cost(n_c);                                  // recover_after_solve: is c finite?
   c += all_layers_dwt_cost(sys) + fit_dms_cost(sys);   // line 9: a~ = F W^-1 c
   // Control law, per actuator: closed a + g (a~ - a_seen) reads 3 and writes 1, 3 FLOPs; open
   // (1 - g) a + g a~ reads 2 and writes 1, 3 FLOPs with (1 - g) hoisted.
   c += closed_loop ? KernelCost{3.0 * n_a, 4 * kFloat * n_a} : KernelCost{3.0 * n_a, 3 * kFloat * n_a};
+  c += KernelCost{0, kFloat * n_a};                    // are the commands finite?
   c += copy_cost(n_a);                                 // into the delay line
   return c;
 }

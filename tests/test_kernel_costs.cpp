@@ -11,8 +11,11 @@
 #include <vector>
 
 #include "core/config.hpp"
+#include "core/reconstructor.hpp"
 #include "kernels/bilinear.hpp"
+#include "kernels/kernel_table.hpp"
 #include "kernels/shack_hartmann.hpp"
+#include "sim/model_stream.hpp"
 
 using namespace fewha;
 
@@ -49,6 +52,75 @@ int measured_read_nodes(const kernels::BilinearPlan& plan) {
       }
   }
   return read;
+}
+
+// A kernel table that adds the model cost of every call it dispatches (with that call's own
+// plan or size) to `tally`, then runs the reference: the cost of what the code really calls.
+KernelCost tally;
+const KernelTable<float>& ref() { return reference_kernels<float>(); }
+const KernelTable<float>& tallying_kernels() {
+  static const KernelTable<float> t = [] {
+    KernelTable<float> k = ref();
+    k.name = "tally";
+    k.dwt2_forward = [](int n, int l, const float* in, float* out, float* w) {
+      tally += dwt2_cost(n, l);
+      ref().dwt2_forward(n, l, in, out, w);
+    };
+    k.dwt2_inverse = [](int n, int l, const float* in, float* out, float* w) {
+      tally += dwt2_cost(n, l);
+      ref().dwt2_inverse(n, l, in, out, w);
+    };
+    k.bilinear_apply_add = [](const kernels::BilinearPlan& p, const float* in, float* out) {
+      tally += bilinear_cost(p);
+      ref().bilinear_apply_add(p, in, out);
+    };
+    k.bilinear_adjoint_add = [](const kernels::BilinearPlan& p, const float* out, float* in) {
+      tally += bilinear_adjoint_cost(p);
+      ref().bilinear_adjoint_add(p, out, in);
+    };
+    k.shack_hartmann = [](const kernels::ShackHartmannPlan& p, const float* ph, float* s) {
+      tally += shack_hartmann_cost(p);
+      ref().shack_hartmann(p, ph, s);
+    };
+    k.shack_hartmann_adjoint = [](const kernels::ShackHartmannPlan& p, const float* s, float* ph) {
+      tally += shack_hartmann_adjoint_cost(p);
+      ref().shack_hartmann_adjoint(p, s, ph);
+    };
+    k.ngs_bin = [](const kernels::NgsBinningPlan& p, const float* f, float* c) {
+      tally += ngs_bin_cost(p);
+      ref().ngs_bin(p, f, c);
+    };
+    k.ngs_bin_adjoint = [](const kernels::NgsBinningPlan& p, const float* c, float* f) {
+      tally += ngs_bin_adjoint_cost(p);
+      ref().ngs_bin_adjoint(p, c, f);
+    };
+    k.noise_weight = [](const kernels::NoiseWeightPlan& p, const float* in, float* out) {
+      tally += noise_weight_cost(p);
+      ref().noise_weight(p, in, out);
+    };
+    k.dot = [](std::size_t n, const float* x, const float* y) {
+      tally += dot_cost(n);
+      return ref().dot(n, x, y);
+    };
+    k.axpy = [](std::size_t n, float a, const float* x, float* y) {
+      tally += axpy_cost(n);
+      ref().axpy(n, a, x, y);
+    };
+    k.xpay = [](std::size_t n, const float* x, float a, float* y) {
+      tally += xpay_cost(n);
+      ref().xpay(n, x, a, y);
+    };
+    k.pointwise_mult = [](std::size_t n, const float* d, const float* x, float* y) {
+      tally += pointwise_mult_cost(n);
+      ref().pointwise_mult(n, d, x, y);
+    };
+    k.copy = [](std::size_t n, const float* x, float* y) {
+      tally += copy_cost(n);
+      ref().copy(n, x, y);
+    };
+    return k;
+  }();
+  return t;
 }
 
 }  // namespace
@@ -214,6 +286,7 @@ TEST(KernelCosts, DmSlopesAndFittingByHand) {
 
 TEST(KernelCosts, FrameByHand) {
   const System& sys = tiny();
+  // A healthy frame with the default options (core/reconstructor.cpp, core/augmented_pcg.cpp).
   // Closed loop, 2 iterations, 2 stored directions; n_s = 400, n_c = 320, n_a = 106.
   double f = 0, b = 0;
   f += 0;       b += 1600;       // finiteness check reads the slopes
@@ -227,7 +300,7 @@ TEST(KernelCosts, FrameByHand) {
   // Projection with m = 2: 2 dots (1280 / 5120), triangular solves 2 m^2 = 8, 4 axpys
   // (2560 / 15360).
   f += 1288 + 2560; b += 5120 + 15360;
-  f += 641;     b += 2560;       // |r| after the projection
+  f += 643;     b += 2560;       // |r| after the projection (641), its growth ratio and bound
   // Iteration 0: z = J^-1 r 320 (3840), r^T z 640 (2560), p = z 0 (2560), p -= P G^-1 Q^T p
   // 1288 (5120) + 2 axpys 1280 (7680), M p 50128 (55104), p^T q and alpha 641 (2560), 2 axpys
   // 1280 (7680), |r| 641 (2560), keep p and q 0 (5120): 56218 / 94784.
@@ -235,23 +308,64 @@ TEST(KernelCosts, FrameByHand) {
   // Iteration 1: p = z + beta p is xpay 640 (3840) plus the division for beta, instead of the
   // copy: 56859 / 96064.
   f += 56859;   b += 96064;
+  f += 1;                        // the residual growth bound
   // Gram matrix of the 2 new directions: 3 entries x (2 dots + add + multiply) = 3 x 1282 = 3846
-  // (3 x 5120 = 15360 B); Cholesky 2 x 2: sqrt, division; subtract a square, sqrt = 5.
-  f += 3851;    b += 15360;
+  // (3 x 5120 = 15360 B); coupling of the one pair: multiply, sqrt, division = 3; Cholesky 2 x 2:
+  // sqrt, division; subtract a square, sqrt = 5.
+  f += 3854;    b += 15360;
+  f += 640;     b += 2560;       // c^T c: is c finite?
   f += 10496;   b += 5120;       // W^-1 c
   f += 1060;    b += 1816;       // F
   f += 318;     b += 1696;       // a + g (a~ - a_seen): 3 FLOPs, 4 elements per actuator
+  f += 0;       b += 424;        // are the 106 commands finite?
   f += 0;       b += 848;        // copy into the delay line
   expect_cost(frame_cost(sys, 2, 2, true), f, b, "frame tiny, 2 iterations, closed loop");
-  // Open loop without stored directions and 1 iteration: no Gamma P_dm a, no projection, no
-  // orthogonalisation; control law (1 - g) a + g a~ reads 2 elements; Gram 1 x 1 (2 dots, add,
-  // multiply, sqrt = 1283 / 5120).
-  const double open_f = 26432 + 641 + 1280 + 641 + 641 +
-                        (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1283 + 10496 + 1060 + 318;
-  const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 + 2560 +
-                        (3840 + 2560 + 2560 + 55104 + 2560 + 7680 + 2560 + 5120) + 5120 + 5120 +
-                        1816 + 1272 + 848;
+  // Open loop without stored directions and 1 iteration: no Gamma P_dm a, no projection (so no
+  // second |r|), no orthogonalisation; control law (1 - g) a + g a~ reads 2 elements; Gram 1 x 1
+  // (2 dots, add, multiply, no pair, sqrt = 1283 / 5120).
+  const double open_f = 26432 + 641 + 1280 + 641 +
+                        (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 1283 + 640 + 10496 +
+                        1060 + 318;
+  const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 +
+                        (3840 + 2560 + 2560 + 55104 + 2560 + 7680 + 2560 + 5120) + 5120 + 2560 +
+                        5120 + 1816 + 1272 + 424 + 848;
   expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
+}
+
+TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
+  // A closed loop on the tiny model stream; the third frame (2 stored directions at entry) is
+  // tallied through the table. frame_cost must equal that tally plus the work done outside the
+  // table, counted by hand (n_c = 320: layers 256 + 64; 6 WFSs with 81-node pupils):
+  //   FLOPs: W^-1 / W^-T scaling 320 in rhs, in each of 2 M applies twice, in line 9: 6 x 320;
+  //     the prior term 2 x 960; control law 318; scalars 49 (sqrt of |b| and of 4 residual norms,
+  //     growth ratio and bound 2, alpha 2, beta 1, triangular solves 3 x 8, residual bound 1,
+  //     Gram 6 + 3 + 5 less the 2 dots per entry). 1920 + 1920 + 318 + 49 = 4207.
+  //   bytes: slope check 1600; pupil fills 81 x 4 x 6 = 1944 in dm_slopes and in each M apply;
+  //     coefficient fills 1280 in rhs and each M apply; scaling 2560 each of 6 times; prior 2 x
+  //     5120; actuator fills 424; control law 1696; command check 424:
+  //     1600 + 3 x 1944 + 3 x 1280 + 6 x 2560 + 10240 + 424 + 1696 + 424 = 39416.
+  const System& sys = tiny();
+  ReconstructorOptions opt = ReconstructorOptions::from_config(sys.config);
+  opt.iterations = 2;
+  opt.loop = LoopMode::closed;
+  Reconstructor rec(sys, tallying_kernels(), opt);
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  CommandDelayLine delay(sys.n_actuators, opt.delay_frames);
+  std::vector<float> slopes(sys.n_slopes), commands(sys.n_actuators);
+  for (int frame = 0; frame < 3; ++frame) {
+    stream.closed_loop_slopes(frame, delay.applied().data(), slopes.data());
+    tally = {};
+    const FrameReport r = rec.reconstruct_frame(slopes.data(), commands.data());
+    delay.push(commands.data());
+    ASSERT_EQ(r.pcg.iterations, 2) << "frame " << frame;
+    ASSERT_FALSE(r.pcg.directions_dropped || r.pcg.breakdown || r.recovered())
+        << "frame " << frame << " left the healthy path the model counts";
+  }
+  const KernelCost model = frame_cost(sys, 2, 2, true);
+  EXPECT_EQ(model.flops, tally.flops + 4207)
+      << "model " << model.flops << " FLOPs, table calls " << tally.flops << " + 4207 by hand";
+  EXPECT_EQ(model.bytes, tally.bytes + 39416)
+      << "model " << model.bytes << " bytes, table calls " << tally.bytes << " + 39416 by hand";
 }
 
 TEST(KernelCosts, MaorySanity) {

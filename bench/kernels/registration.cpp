@@ -34,7 +34,8 @@ void register_one(const BenchmarkSpec& spec, const VariantInfo& v, int threads,
   std::string region = name;
   std::replace(region.begin(), region.end(), '/', '_');
   region.erase(std::remove(region.begin(), region.end(), ':'), region.end());
-  benchmark::RegisterBenchmark(name.c_str(), [spec, v, threads, label, region](benchmark::State& state) {
+  auto* b = benchmark::RegisterBenchmark(name.c_str(), [spec, v, threads, label,
+                                                     region](benchmark::State& state) {
     if (!v.available) {
       state.SkipWithError(("variant " + v.name + " is unavailable: this CPU lacks " +
                            v.missing_feature).c_str());
@@ -48,7 +49,11 @@ void register_one(const BenchmarkSpec& spec, const VariantInfo& v, int threads,
         benchmark::Counter(spec.cost.bytes, benchmark::Counter::kIsIterationInvariantRate);
     state.counters["FLOP/byte"] = spec.cost.intensity();
     if (!label.empty()) state.SetLabel(label);
-  })->UseRealTime()->Unit(benchmark::kMicrosecond);
+  });
+  b->Unit(benchmark::kMicrosecond);
+  // A threaded run needs wall time (the CPU time is the main thread's alone); one thread is
+  // timed by its CPU time, which the other jobs of a shared machine disturb far less.
+  if (threads > 1) b->UseRealTime();
 }
 
 }  // namespace

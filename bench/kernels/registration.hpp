@@ -1,7 +1,7 @@
 // How bench_kernels names, configures and registers its benchmarks (docs/benchmarks.md):
 //   <family>/<size>/<variant>/threads:<t>     e.g. dwt2_forward/128/avx2/threads:1
-// every one with real time (threaded and single-threaded alike, so that rates compare on one
-// clock), microseconds, and the FLOP/s and bytes/s counters of roofline/kernel_costs.hpp.
+// in microseconds, with the FLOP/s and bytes/s counters of roofline/kernel_costs.hpp; runs with
+// more than one thread use real time (Google Benchmark appends /real_time to their names).
 #pragma once
 
 #include <benchmark/benchmark.h>
