@@ -128,12 +128,20 @@ void Reconstructor::refresh_residual(FrameReport& report) {
 
 void Reconstructor::cold_restart(FrameReport& report) {
   // c = 0 is always a consistent state: its residual is b itself, without an M application.
+  // A b that is not finite itself (slopes large enough to overflow float32) is forgotten too:
+  // b = 0, r = 0, so that the next frame's line 7 starts again from r0 = b_next.
   std::fill(c_.begin(), c_.end(), 0.f);
   std::fill(nodal_.begin(), nodal_.end(), 0.f);
-  op_.kernels().copy(sys_.n_coeffs, b_prev_.data(), r_.data());
+  if (std::isfinite(report.rhs_norm)) {
+    op_.kernels().copy(sys_.n_coeffs, b_prev_.data(), r_.data());
+    report.true_residual = report.rhs_norm;
+  } else {
+    std::fill(b_prev_.begin(), b_prev_.end(), 0.f);
+    std::fill(r_.begin(), r_.end(), 0.f);
+    report.true_residual = 0;
+  }
   pcg_.forget_directions();
   report.state_reset = true;
-  report.true_residual = report.rhs_norm;
 }
 
 void Reconstructor::recover_after_solve(FrameReport& report) {
@@ -150,7 +158,8 @@ void Reconstructor::recover_after_solve(FrameReport& report) {
   // The recursive residual may have drifted from (or been corrupted away from) b - M c: the true
   // one decides. A c whose residual is larger than that of c = 0 (|b|) is worse than nothing.
   refresh_residual(report);
-  if (!(report.true_residual <= report.rhs_norm)) cold_restart(report);
+  if (!(report.true_residual <= report.rhs_norm) || !std::isfinite(report.rhs_norm))
+    cold_restart(report);
 }
 
 ResidualCheck Reconstructor::check_residual() {
@@ -175,10 +184,21 @@ ResidualCheck Reconstructor::check_residual() {
 
 FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* commands,
                                              const FrameValidity* validity) {
-  const std::size_t n_s = sys_.n_slopes, n_c = sys_.n_coeffs, n_a = sys_.n_actuators;
+  const std::size_t n_s = sys_.n_slopes, n_c = sys_.n_coeffs;
   FrameReport report;
   check_frame(slopes, validity, report);  // throws in strict mode, before any state changes
   const KernelTable<float>& k = op_.kernels();
+
+  // A frame in which no WFS delivered anything usable carries no information at all: skip it
+  // (c, r, b and the stored directions untouched) and run only the control law on a~ of the
+  // last frame. Replacing every WFS by the prediction instead would solve M c' = (M - alpha D) c
+  // and shrink c towards 0 in the prior-dominated components for nothing.
+  const std::uint64_t every_wfs =
+      sys_.wfs.size() >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << sys_.wfs.size()) - 1;
+  if (report.replaced_wfs == every_wfs) {
+    report.frame_skipped = true;
+    return finish_frame(commands, report);
+  }
 
   // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
   const float* s = slopes;
@@ -201,9 +221,15 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
         op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
                            s_pol_.data() + sys_.wfs[g].slope_offset);
   }
-  // Line 6: b = W^-T A^T C^-1 s.
+  // Line 6: b = W^-T A^T C^-1 s (into b_, which is free: b_prev_ holds the last frame's b).
   op_.rhs(s, b_.data());
   report.rhs_norm = std::sqrt(k.dot(n_c, b_.data(), b_.data()));
+  if (!std::isfinite(report.rhs_norm)) {
+    // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
+    report.rhs_not_finite = true;
+    report.frame_skipped = true;
+    return finish_frame(commands, report);
+  }
   // Line 7: r0 = (b - b_prev) + r_prev.
   k.axpy(n_c, 1.f, b_.data(), r_.data());
   k.axpy(n_c, -1.f, b_prev_.data(), r_.data());
@@ -216,6 +242,12 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   // Line 9: a~ = F W^-1 c.
   op_.wavelet_to_nodal(c_.data(), nodal_.data());
   op_.fit_dms(nodal_.data(), a_fit_.data());
+  return finish_frame(commands, report);
+}
+
+FrameReport Reconstructor::finish_frame(float* commands, FrameReport& report) {
+  const std::size_t n_a = sys_.n_actuators;
+  const KernelTable<float>& k = op_.kernels();
   // Lines 10-14: control law.
   const float g = static_cast<float>(opt_.gain);
   const std::vector<float>& a_now = newest();
@@ -230,6 +262,7 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     k.copy(n_a, a_now.data(), commands);
     report.commands_held = true;
     cold_restart(report);
+    std::fill(a_fit_.begin(), a_fit_.end(), 0.f);
   }
   // The oldest entry becomes a^(i+1).
   newest_ = (newest_ + 1) % history_.size();

@@ -73,6 +73,10 @@ struct FrameReport {
   std::uint64_t replaced_wfs = 0;
   std::uint64_t missing_wfs = 0, non_finite_wfs = 0, saturated_wfs = 0, dead_wfs = 0;
   int bad_slopes = 0;  // non-finite or saturated slopes in the replaced WFSs
+  // No usable data at all (every WFS bad, or b not finite: slopes that overflow float32): the
+  // frame was skipped, c, r, b and P left as they were, the control law run on the last a~.
+  bool frame_skipped = false;
+  bool rhs_not_finite = false;
   // Solver recovery after the solve.
   bool residual_refreshed = false;   // r was recomputed as b - M c (growth, bad state or periodic)
   double recursive_residual = 0;     // |r| before that refresh (the PCG's final |r|)
@@ -80,7 +84,9 @@ struct FrameReport {
   bool state_reset = false;          // c, r not usable: cold restart c = 0, r = b, P dropped
   bool commands_held = false;        // the new commands were not finite: the last ones repeated
   bool replaced(int g) const { return (replaced_wfs & wfs_bit(g)) != 0; }
-  bool recovered() const { return residual_refreshed || state_reset || commands_held; }
+  bool recovered() const {
+    return frame_skipped || residual_refreshed || state_reset || commands_held;
+  }
 };
 
 // The solver's residual against the true one, without changing the state (for the soak).
@@ -137,6 +143,8 @@ class Reconstructor {
   void recover_after_solve(FrameReport& report);
   void refresh_residual(FrameReport& report);  // r = b - M c, b = b_prev_ (this frame's b)
   void cold_restart(FrameReport& report);      // c = 0, r = b, directions forgotten
+  // Lines 10-14 (control law on a_fit_), the non-finite guard and the delay line.
+  FrameReport finish_frame(float* commands, FrameReport& report);
   // a^(i), a^(i-1), ..., a^(i+1-d): history_[(newest_ + d - k) % d] is a^(i-k).
   std::vector<std::vector<float>> history_;
   std::size_t newest_ = 0;

@@ -285,8 +285,8 @@ TEST(BadFramesPolicy, StrictRefusesMissingWfsAndKeepsState) {
                std::invalid_argument);
 }
 
-// Every WFS missing for a frame: the estimate is carried over (no new information), the
-// commands stay finite and the loop continues.
+// Every WFS missing for a frame: the frame is skipped (no new information, the estimate held),
+// the commands stay finite and the loop continues.
 TEST(BadFramesPolicy, AllWfsMissingForOneFrame) {
   Fixture& fx = fixture();
   Reconstructor rec = fx.predict;
@@ -295,11 +295,16 @@ TEST(BadFramesPolicy, AllWfsMissingForOneFrame) {
   FrameValidity none;
   none.delivered.assign(fx.sys.wfs.size(), 0);
   std::vector<float> garbage(fx.sys.n_slopes, std::numeric_limits<float>::quiet_NaN());
+  const std::vector<float> c_before = rec.coefficients();
   const FrameReport rep = rec.reconstruct_frame(garbage.data(), a.data(), &none);
   EXPECT_EQ(rep.replaced_wfs, (std::uint64_t{1} << fx.sys.wfs.size()) - 1);
+  EXPECT_TRUE(rep.frame_skipped);
   EXPECT_TRUE(all_finite(a));
-  EXPECT_TRUE(all_finite(rec.coefficients()));
+  EXPECT_EQ(rec.coefficients(), c_before) << "a frame without data leaves the estimate alone";
   EXPECT_FALSE(rep.state_reset);
+  // The next good frame continues from the held estimate.
+  rec.reconstruct_frame(fx.open_loop[7].data(), a.data());
+  EXPECT_TRUE(all_finite(a));
 }
 
 // The classification itself, on hand-made slopes.
