@@ -29,21 +29,29 @@ std::size_t first_non_finite(const float* x, std::size_t n) {
   return n;
 }
 
-namespace {
 // The preconditioner is set up once per configuration in double precision (exact diagonal).
-JacobiPreconditioner make_jacobi(const System& sys, const std::vector<double>& prior) {
-  Tomography<double> op(sys, prior, sys.config.reconstructor.alpha, reference_kernels<double>());
+JacobiPreconditioner make_reconstructor_preconditioner(const System& sys) {
+  Tomography<double> op(sys, make_prior(sys), sys.config.reconstructor.alpha,
+                        reference_kernels<double>());
   return JacobiPreconditioner(op, sys.config.reconstructor.tau);
 }
-}  // namespace
 
 Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernels,
                              ReconstructorOptions opt)
+    : Reconstructor(sys, kernels, opt, make_reconstructor_preconditioner(sys)) {}
+
+Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernels,
+                             ReconstructorOptions opt, const JacobiPreconditioner& jacobi)
     : sys_(sys),
       opt_(opt),
       op_(sys, make_prior(sys), sys.config.reconstructor.alpha, kernels),
-      jacobi_(make_jacobi(sys, make_prior(sys))),
+      jacobi_(jacobi),
       pcg_(sys.n_coeffs, std::max(1, opt.iterations), kernels) {
+  if (jacobi_.inverse_diagonal().size() != sys.n_coeffs)
+    throw std::invalid_argument("Reconstructor: the preconditioner has " +
+                                std::to_string(jacobi_.inverse_diagonal().size()) +
+                                " entries, the system " + std::to_string(sys.n_coeffs) +
+                                " unknowns (set up for another configuration?)");
   if (opt_.iterations < 1)
     throw ConfigError("loop.iterations = " + std::to_string(opt_.iterations) + ": must be >= 1");
   if (opt_.delay_frames < 1)

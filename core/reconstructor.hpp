@@ -104,6 +104,11 @@ class Reconstructor {
  public:
   // Sets up the prior, the operator and the preconditioner (computed once, in double).
   Reconstructor(const System& sys, const KernelTable<float>& kernels, ReconstructorOptions opt);
+  // The same with a preconditioner set up before by make_reconstructor_preconditioner(sys)
+  // (copied), so that many reconstructors of one system (benchmark sweeps) share the costly
+  // set-up. Throws std::invalid_argument if its size does not match sys.n_coeffs.
+  Reconstructor(const System& sys, const KernelTable<float>& kernels, ReconstructorOptions opt,
+                const JacobiPreconditioner& jacobi);
 
   // One frame: slopes (sys.n_slopes, as measured: closed-loop residual slopes in closed loop)
   // -> commands (sys.n_actuators). `validity` (may be null: all delivered) says which WFSs sent
@@ -151,6 +156,10 @@ class Reconstructor {
   const std::vector<float>& newest() const { return history_[newest_]; }
   const std::vector<float>& oldest() const { return history_[(newest_ + 1) % history_.size()]; }
 };
+
+// The preconditioner the reconstructor of `sys` uses (eq. 12): set up in double precision with
+// the configuration's prior, alpha and tau (about 0.5 s on MAORY).
+JacobiPreconditioner make_reconstructor_preconditioner(const System& sys);
 
 // Index of the first non-finite value of x[0..n), or n when all are finite.
 std::size_t first_non_finite(const float* x, std::size_t n);

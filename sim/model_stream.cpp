@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 #include "core/prior.hpp"
 
@@ -131,6 +133,36 @@ void ModelSlopeStream::closed_loop_slopes(int frame, const float* applied_comman
   for (std::size_t i = 0; i < sys_.n_slopes; ++i)
     slopes[i] = static_cast<float>(slopes_[i] - dm_slopes_[i]);
   add_noise(slopes);
+}
+
+RecordedSlopeStream::RecordedSlopeStream(const System& sys, ModelStreamOptions opt, int frames,
+                                         const KernelTable<float>& dm_kernels)
+    : sys_(sys),
+      frames_(frames),
+      dm_model_(sys, std::vector<double>(sys.n_coeffs, 0.0), 0.0, dm_kernels),
+      dm_slopes_(sys.n_slopes) {
+  if (frames < 1)
+    throw std::invalid_argument("RecordedSlopeStream: frames = " + std::to_string(frames) +
+                                ", must be >= 1");
+  open_loop_.resize(static_cast<std::size_t>(frames) * sys.n_slopes);
+  ModelSlopeStream stream(sys, opt);
+  // In frame order: the noise generator then gives frame i the draws it gets from `stream`.
+  for (int i = 0; i < frames; ++i)
+    stream.open_loop_slopes(i, open_loop_.data() + static_cast<std::size_t>(i) * sys.n_slopes);
+}
+
+const float* RecordedSlopeStream::open_loop_slopes(int frame) const {
+  if (frame < 0 || frame >= frames_)
+    throw std::out_of_range("RecordedSlopeStream: frame " + std::to_string(frame) +
+                            " outside the recorded 0.." + std::to_string(frames_ - 1));
+  return open_loop_.data() + static_cast<std::size_t>(frame) * sys_.n_slopes;
+}
+
+void RecordedSlopeStream::closed_loop_slopes(int frame, const float* applied_commands,
+                                             float* slopes) {
+  const float* s_ol = open_loop_slopes(frame);
+  dm_model_.dm_slopes(applied_commands, dm_slopes_.data());
+  for (std::size_t i = 0; i < sys_.n_slopes; ++i) slopes[i] = s_ol[i] - dm_slopes_[i];
 }
 
 }  // namespace fewha

@@ -64,4 +64,29 @@ class ModelSlopeStream {
   std::vector<double> chol_xx_, chol_xy_, chol_yy_;  // per LGS subaperture: unit-sigma Cholesky
 };
 
+// The open-loop slopes of frames 0 .. frames-1 of a ModelSlopeStream, computed once (in double,
+// with noise), and closed-loop slopes made from them cheaply:
+//   s_i = s_ol,i - Gamma P_dm a_applied,
+// the DM slopes from a float Tomography with `dm_kernels`. The noise is additive, so this is
+// ModelSlopeStream::closed_loop_slopes up to float rounding, but a sweep of many runs replays the
+// same turbulence and noise at the cost of one DM-slope evaluation per frame.
+class RecordedSlopeStream {
+ public:
+  RecordedSlopeStream(const System& sys, ModelStreamOptions opt, int frames,
+                      const KernelTable<float>& dm_kernels);
+
+  int frames() const { return frames_; }
+  const float* open_loop_slopes(int frame) const;  // sys.n_slopes values
+  // Throws std::out_of_range for a frame outside [0, frames).
+  void closed_loop_slopes(int frame, const float* applied_commands, float* slopes);
+  std::size_t bytes() const { return open_loop_.size() * sizeof(float); }
+
+ private:
+  const System& sys_;
+  int frames_;
+  std::vector<float> open_loop_;  // frames x n_slopes, row-major
+  Tomography<float> dm_model_;
+  std::vector<float> dm_slopes_;
+};
+
 }  // namespace fewha
