@@ -1,0 +1,119 @@
+#include "roofline/call_recorder.hpp"
+
+#include <stdexcept>
+
+namespace fewha::roofline {
+
+namespace {
+
+// The active recorder's state (function pointers in a KernelTable cannot carry any).
+std::vector<RecordedCall>* g_calls = nullptr;
+const KernelTable<float>* g_inner = nullptr;
+
+void record(const char* kernel, const KernelCost& cost) { g_calls->push_back({kernel, cost}); }
+
+void rec_dwt2_forward(int n, int levels, const float* in, float* out, float* work) {
+  record("dwt2_forward", dwt2_cost(n, levels));
+  g_inner->dwt2_forward(n, levels, in, out, work);
+}
+void rec_dwt2_inverse(int n, int levels, const float* in, float* out, float* work) {
+  record("dwt2_inverse", dwt2_cost(n, levels));
+  g_inner->dwt2_inverse(n, levels, in, out, work);
+}
+void rec_bilinear(const kernels::BilinearPlan& p, const float* in, float* out) {
+  record("bilinear_apply_add", bilinear_cost(p));
+  g_inner->bilinear_apply_add(p, in, out);
+}
+void rec_bilinear_adjoint(const kernels::BilinearPlan& p, const float* out, float* in) {
+  record("bilinear_adjoint_add", bilinear_adjoint_cost(p));
+  g_inner->bilinear_adjoint_add(p, out, in);
+}
+void rec_sh(const kernels::ShackHartmannPlan& p, const float* phase, float* slopes) {
+  record("shack_hartmann", shack_hartmann_cost(p));
+  g_inner->shack_hartmann(p, phase, slopes);
+}
+void rec_sh_adjoint(const kernels::ShackHartmannPlan& p, const float* slopes, float* phase) {
+  record("shack_hartmann_adjoint", shack_hartmann_adjoint_cost(p));
+  g_inner->shack_hartmann_adjoint(p, slopes, phase);
+}
+void rec_ngs_bin(const kernels::NgsBinningPlan& p, const float* fine, float* coarse) {
+  record("ngs_bin", ngs_bin_cost(p));
+  g_inner->ngs_bin(p, fine, coarse);
+}
+void rec_ngs_bin_adjoint(const kernels::NgsBinningPlan& p, const float* coarse, float* fine) {
+  record("ngs_bin_adjoint", ngs_bin_adjoint_cost(p));
+  g_inner->ngs_bin_adjoint(p, coarse, fine);
+}
+void rec_noise_weight(const kernels::NoiseWeightPlan& p, const float* in, float* out) {
+  record("noise_weight", noise_weight_cost(p));
+  g_inner->noise_weight(p, in, out);
+}
+double rec_dot(std::size_t n, const float* x, const float* y) {
+  record("dot", dot_cost(n));
+  return g_inner->dot(n, x, y);
+}
+void rec_axpy(std::size_t n, float a, const float* x, float* y) {
+  record("axpy", axpy_cost(n));
+  g_inner->axpy(n, a, x, y);
+}
+void rec_xpay(std::size_t n, const float* x, float a, float* y) {
+  record("xpay", xpay_cost(n));
+  g_inner->xpay(n, x, a, y);
+}
+void rec_pointwise_mult(std::size_t n, const float* d, const float* x, float* y) {
+  record("pointwise_mult", pointwise_mult_cost(n));
+  g_inner->pointwise_mult(n, d, x, y);
+}
+void rec_copy(std::size_t n, const float* x, float* y) {
+  record("copy", copy_cost(n));
+  g_inner->copy(n, x, y);
+}
+
+KernelTable<float> make_recording_table() {
+  KernelTable<float> t;
+  t.name = "recording";
+  t.parallel_over_wfs_and_layers = false;
+  t.dwt2_forward = rec_dwt2_forward;
+  t.dwt2_inverse = rec_dwt2_inverse;
+  t.bilinear_apply_add = rec_bilinear;
+  t.bilinear_adjoint_add = rec_bilinear_adjoint;
+  t.shack_hartmann = rec_sh;
+  t.shack_hartmann_adjoint = rec_sh_adjoint;
+  t.ngs_bin = rec_ngs_bin;
+  t.ngs_bin_adjoint = rec_ngs_bin_adjoint;
+  t.noise_weight = rec_noise_weight;
+  t.dot = rec_dot;
+  t.axpy = rec_axpy;
+  t.xpay = rec_xpay;
+  t.pointwise_mult = rec_pointwise_mult;
+  t.copy = rec_copy;
+  return t;
+}
+
+const KernelTable<float>& recording_table() {
+  static const KernelTable<float> t = make_recording_table();
+  return t;
+}
+
+}  // namespace
+
+CallRecorder::CallRecorder(const KernelTable<float>& forward_to) {
+  if (g_calls) throw std::logic_error("CallRecorder: another recorder is active");
+  g_calls = &calls_;
+  g_inner = &forward_to;
+}
+
+CallRecorder::~CallRecorder() {
+  g_calls = nullptr;
+  g_inner = nullptr;
+}
+
+const KernelTable<float>& CallRecorder::kernels() const { return recording_table(); }
+
+KernelCost CallRecorder::total() const {
+  KernelCost c;
+  for (const auto& call : calls_) c += call.cost;
+  return c;
+}
+
+}  // namespace fewha::roofline

@@ -1,0 +1,57 @@
+// fewha_roofline: this machine's ceilings (peak FLOP/s per ISA and thread count, bandwidth of
+// L1/L2/L3/DRAM from a working-set sweep) as JSON keyed by host: results/<host>/roofline.json.
+// Conventions: roofline/ceilings.hpp and docs/roofline.md. A full run takes about a minute.
+#include <CLI/CLI.hpp>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "roofline/ceilings.hpp"
+#include "roofline/machine_info.hpp"
+
+int main(int argc, char** argv) {
+  fewha::roofline::CeilingOptions o;
+  std::string out;
+  double dram_cap_mb = o.dram_cap_bytes / (1 << 20);
+  CLI::App app{"Peak FLOP/s and memory-level bandwidths of this machine (docs/roofline.md)"};
+  app.add_option("--threads", o.threads, "thread counts (default 1, 2, 4, .. all cores)")
+      ->delimiter(',');
+  app.add_option("--reps", o.repetitions, "repetitions per point (median)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--sample-seconds", o.seconds_per_sample, "target duration of one sample")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--dram-cap-mb", dram_cap_mb, "largest per-thread working set, MiB")
+      ->check(CLI::PositiveNumber)->capture_default_str();
+  app.add_option("--out", out, "output JSON (default <source>/results/<host>/roofline.json)");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    o.dram_cap_bytes = dram_cap_mb * (1 << 20);
+    const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
+    if (out.empty()) out = fewha::default_results_dir() + "/roofline.json";
+    const std::string tmp = out + ".partial";
+    {
+      std::ofstream f(tmp);
+      f << doc.dump(1) << "\n";
+      if (!f) throw std::runtime_error("cannot write " + tmp);
+    }
+    std::filesystem::rename(tmp, out);
+    const auto& entry = doc.begin().value();
+    for (const auto& [threads, roofs] : entry.at("roofs").items()) {
+      std::printf("%s thread(s):", threads.c_str());
+      for (const auto& [isa, g] : roofs.at("peak_GFLOPs").items())
+        std::printf("  %s %.1f", isa.c_str(), g.get<double>());
+      std::printf(" GFLOP/s (float32)\n   ");
+      for (const auto& [level, bw] : roofs.at("bandwidth_GBps").items())
+        std::printf("  %s read %.1f triad %.1f", level.c_str(), bw.value("read", 0.0),
+                    bw.value("triad", 0.0));
+      std::printf(" GB/s\n");
+    }
+    std::printf("wrote %s (%.0f s)\n", out.c_str(), entry.at("seconds_total").get<double>());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fewha_roofline: %s\n", e.what());
+    return 1;
+  }
+}

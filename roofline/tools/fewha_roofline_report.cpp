@@ -1,0 +1,474 @@
+// fewha_roofline_report: every kernel x variant at MAORY size against this machine's roofline
+// (results/<host>/roofline.json from fewha_roofline). For each kernel: arithmetic intensity
+// from roofline/kernel_costs.hpp, achieved GFLOP/s (timed here: median of 7 samples of >= 10 ms),
+// the roof of the memory level that holds its compulsory working set, and the percentage of
+// the attainable performance min(peak, AI x bandwidth) reached. For apply_M, the right-hand side
+// and a whole frame: time against the sum of the floors of the kernel calls they make (recorded
+// through roofline/call_recorder.hpp). Writes roofline_report_<config>.{md,json} and the plot
+// roofline_<config>.png (roofline/plot_roofline.py). docs/roofline.md explains how to read it.
+#include <CLI/CLI.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+
+#include "core/config.hpp"
+#include "core/prior.hpp"
+#include "core/reconstructor.hpp"
+#include "core/threads.hpp"
+#include "core/tomography.hpp"
+#include "kernels/dwt.hpp"
+#include "roofline/call_recorder.hpp"
+#include "roofline/ceilings.hpp"
+#include "roofline/kernel_costs.hpp"
+#include "roofline/machine_info.hpp"
+#include "roofline/timing.hpp"
+#include "sim/model_stream.hpp"
+#include "variants/registry.hpp"
+
+using nlohmann::json;
+
+namespace fewha {
+namespace {
+
+struct Options {
+  std::string config = "maory";
+  std::string ceilings;  // default results/<host>/roofline.json
+  std::string host;      // entry of the ceilings file (default: this host)
+  std::string out_dir;
+  int threads = 0;       // for openmp and hybrid (default: all cores)
+  int iterations = 2;    // PCG iterations of the frame
+  int frames = 30, warmup = 10;
+  std::string python = "/usr/bin/python3";
+};
+
+// Median seconds of one call of f, over 7 samples of at least 10 ms each.
+double time_call(const std::function<void()>& f) {
+  f();  // warm caches and pages
+  const double once = std::max(wall_seconds(f), 1e-7);
+  const long repeats = std::max(1L, static_cast<long>(0.01 / once));
+  return median_seconds(7, [&] {
+           for (long r = 0; r < repeats; ++r) f();
+         }) /
+         repeats;
+}
+
+// The machine model of one variant at one thread count.
+struct Roofline {
+  const json* host = nullptr;
+  std::vector<roofline::CacheLevel> caches;
+  int cores = 1;
+  std::string isa;
+  int threads = 1;
+
+  double peak() const { return roofline::roof_peak_GFLOPs(*host, isa, threads) * 1e9; }
+  std::string level(double bytes) const {
+    return roofline::level_of_working_set(caches, bytes / threads, threads, cores);
+  }
+  double bandwidth(const std::string& lvl) const {
+    return roofline::roof_bandwidth_GBps(*host, lvl, "triad", threads) * 1e9;
+  }
+  double attainable(const KernelCost& c) const {  // FLOP/s
+    return std::min(peak(), c.intensity() * bandwidth(level(c.bytes)));
+  }
+  double floor_seconds(const KernelCost& c) const {
+    return std::max(c.flops / peak(), c.bytes / bandwidth(level(c.bytes)));
+  }
+};
+
+// The variants' ISA as compiled: the default build auto-vectorises plain C++ to SSE2.
+std::string variant_isa(const std::string& name) {
+  return name == "avx2" || name == "hybrid" ? "avx2-fma" : "sse2";
+}
+
+struct KernelCase {
+  std::string kernel, size;
+  KernelCost cost;
+  std::function<void(const KernelTable<float>&)> run;
+};
+
+std::vector<float> random_vector(std::size_t n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.f, 1.f);
+  std::vector<float> v(n);
+  for (float& x : v) x = u(rng);
+  return v;
+}
+
+std::vector<KernelCase> kernel_cases(const System& sys) {
+  std::vector<KernelCase> cases;
+  auto shared = [](std::vector<float> v) { return std::make_shared<std::vector<float>>(std::move(v)); };
+  for (std::size_t l : {std::size_t(0), sys.layers.size() - 1}) {
+    const LayerGrid& g = sys.layers[l];
+    auto in = shared(random_vector(g.size(), 1)), out = shared(random_vector(g.size(), 2)),
+         work = shared(std::vector<float>(kernels::dwt2_work_size(g.n)));
+    const std::string size = std::to_string(g.n) + "^2, J=" + std::to_string(g.levels);
+    cases.push_back({"dwt2_forward", size, dwt2_cost(g.n, g.levels),
+                     [=, &g](const KernelTable<float>& k) {
+                       k.dwt2_forward(g.n, g.levels, in->data(), out->data(), work->data());
+                     }});
+    cases.push_back({"dwt2_inverse", size, dwt2_cost(g.n, g.levels),
+                     [=, &g](const KernelTable<float>& k) {
+                       k.dwt2_inverse(g.n, g.levels, in->data(), out->data(), work->data());
+                     }});
+  }
+  for (std::size_t l : {std::size_t(0), sys.layers.size() - 1}) {
+    const kernels::BilinearPlan& p = sys.layer_to_pupil[0][l];
+    auto layer = shared(random_vector(std::size_t(p.in_n) * p.in_n, 3)),
+         pupil = shared(random_vector(std::size_t(p.out_n) * p.out_n, 4));
+    const std::string size = sys.wfs[0].label + " x layer " + std::to_string(l) + " (" +
+                             std::to_string(p.in_n) + "^2 -> " + std::to_string(p.out_n) + "^2)";
+    cases.push_back({"bilinear_apply_add", size, bilinear_cost(p),
+                     [=, &p](const KernelTable<float>& k) {
+                       k.bilinear_apply_add(p, layer->data(), pupil->data());
+                     }});
+    cases.push_back({"bilinear_adjoint_add", size, bilinear_adjoint_cost(p),
+                     [=, &p](const KernelTable<float>& k) {
+                       k.bilinear_adjoint_add(p, pupil->data(), layer->data());
+                     }});
+  }
+  {
+    const kernels::ShackHartmannPlan& p = sys.sh;
+    auto phase = shared(random_vector(sys.pupil_size(), 5)),
+         slopes = shared(random_vector(2 * std::size_t(p.n_active()), 6));
+    const std::string size = std::to_string(p.n_active()) + " subapertures";
+    cases.push_back({"shack_hartmann", size, shack_hartmann_cost(p),
+                     [=, &p](const KernelTable<float>& k) {
+                       k.shack_hartmann(p, phase->data(), slopes->data());
+                     }});
+    cases.push_back({"shack_hartmann_adjoint", size, shack_hartmann_adjoint_cost(p),
+                     [=, &p](const KernelTable<float>& k) {
+                       k.shack_hartmann_adjoint(p, slopes->data(), phase->data());
+                     }});
+  }
+  if (sys.n_ngs() > 0) {
+    const kernels::NgsBinningPlan& p = sys.ngs_binning;
+    auto fine = shared(random_vector(2 * std::size_t(p.n_fine_active), 7)),
+         coarse = shared(random_vector(2 * std::size_t(p.n_big_active()), 8));
+    const std::string size = std::to_string(p.n_fine_active) + " -> " +
+                             std::to_string(p.n_big_active()) + " subapertures";
+    cases.push_back({"ngs_bin", size, ngs_bin_cost(p), [=, &p](const KernelTable<float>& k) {
+                       k.ngs_bin(p, fine->data(), coarse->data());
+                     }});
+    cases.push_back({"ngs_bin_adjoint", size, ngs_bin_adjoint_cost(p),
+                     [=, &p](const KernelTable<float>& k) {
+                       k.ngs_bin_adjoint(p, coarse->data(), fine->data());
+                     }});
+  }
+  {
+    const kernels::NoiseWeightPlan& p = sys.wfs[0].noise;
+    auto in = shared(random_vector(2 * std::size_t(p.n_active), 9)),
+         out = shared(random_vector(2 * std::size_t(p.n_active), 10));
+    cases.push_back({"noise_weight", sys.wfs[0].label + ", " + std::to_string(2 * p.n_active) +
+                                         " slopes",
+                     noise_weight_cost(p), [=, &p](const KernelTable<float>& k) {
+                       k.noise_weight(p, in->data(), out->data());
+                     }});
+  }
+  const std::size_t n = sys.n_coeffs;
+  auto x = shared(random_vector(n, 11)), y = shared(random_vector(n, 12)),
+       d = shared(random_vector(n, 13));
+  const std::string size = "n = " + std::to_string(n);
+  auto sink = std::make_shared<double>(0.0);
+  cases.push_back({"dot", size, dot_cost(n), [=](const KernelTable<float>& k) {
+                     *sink += k.dot(n, x->data(), y->data());
+                   }});
+  cases.push_back({"axpy", size, axpy_cost(n), [=](const KernelTable<float>& k) {
+                     k.axpy(n, 1e-7f, x->data(), y->data());
+                   }});
+  cases.push_back({"xpay", size, xpay_cost(n), [=](const KernelTable<float>& k) {
+                     k.xpay(n, x->data(), 0.5f, y->data());
+                   }});
+  cases.push_back({"pointwise_mult", size, pointwise_mult_cost(n), [=](const KernelTable<float>& k) {
+                     k.pointwise_mult(n, d->data(), x->data(), y->data());
+                   }});
+  cases.push_back({"copy", size, copy_cost(n), [=](const KernelTable<float>& k) {
+                     k.copy(n, x->data(), y->data());
+                   }});
+  return cases;
+}
+
+// A kernel table's function pointers equal another's (the hybrid variant calls the avx2
+// kernels inside its tasks): its kernel rows would repeat the other's.
+bool same_kernels(const KernelTable<float>& a, const KernelTable<float>& b) {
+  return a.dwt2_forward == b.dwt2_forward && a.dwt2_inverse == b.dwt2_inverse &&
+         a.bilinear_apply_add == b.bilinear_apply_add &&
+         a.bilinear_adjoint_add == b.bilinear_adjoint_add && a.shack_hartmann == b.shack_hartmann &&
+         a.shack_hartmann_adjoint == b.shack_hartmann_adjoint && a.ngs_bin == b.ngs_bin &&
+         a.ngs_bin_adjoint == b.ngs_bin_adjoint && a.noise_weight == b.noise_weight &&
+         a.dot == b.dot && a.axpy == b.axpy && a.xpay == b.xpay &&
+         a.pointwise_mult == b.pointwise_mult && a.copy == b.copy;
+}
+
+json point(const std::string& kernel, const std::string& size, const std::string& variant,
+           const Roofline& roof, const KernelCost& cost, double seconds) {
+  const std::string level = roof.level(cost.bytes);
+  const double achieved = cost.flops / seconds, attainable = roof.attainable(cost);
+  const bool memory_bound = cost.intensity() * roof.bandwidth(level) < roof.peak();
+  return {{"kernel", kernel},           {"size", size},
+          {"variant", variant},         {"threads", roof.threads},
+          {"isa_roof", roof.isa},       {"flops", cost.flops},
+          {"bytes", cost.bytes},        {"intensity", cost.intensity()},
+          {"seconds", seconds},         {"GFLOPs", achieved / 1e9},
+          {"GBps", cost.bytes / seconds / 1e9},
+          {"level", level},             {"bound", memory_bound ? "memory" : "compute"},
+          {"attainable_GFLOPs", attainable / 1e9},
+          {"percent_of_roof", 100.0 * achieved / attainable}};
+}
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+std::string markdown(const json& j) {
+  std::ostringstream md;
+  md << "# Roofline of the FEWHA kernels: " << j["config"].get<std::string>() << "\n\n"
+     << "Machine: " << j["machine_markdown"].get<std::string>() << "\n\n"
+     << "Ceilings: `" << j["ceilings_file"].get<std::string>() << "` (host `"
+     << j["ceilings_host"].get<std::string>() << "`, measured "
+     << j["ceilings_date"].get<std::string>() << "). Roofs used: triad bandwidth of the level "
+     << "that holds the kernel's compulsory bytes per thread, and the float32 peak of the "
+     << "variant's ISA (scalar/openmp: sse2 multiply+add, as the default build compiles plain "
+     << "C++; avx2/hybrid: avx2-fma). Times: median of 7 samples of >= 10 ms, warm caches.\n\n";
+  md << "| roof | 1 thread | " << j["threads"] << " threads |\n|---|---:|---:|\n";
+  for (const auto& [name, v] : j["roofs_summary"].items())
+    md << "| " << name << " | " << fmt("%.1f", v["1"]) << " | " << fmt("%.1f", v["all"])
+       << " |\n";
+  md << "\n(GFLOP/s for peaks, GB/s for bandwidths.)\n\n## Kernels\n\n"
+     << "| kernel | size | variant | thr | FLOP | bytes | FLOP/B | us | GFLOP/s | GB/s | level | "
+        "bound | roof GFLOP/s | % of roof |\n"
+     << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|\n";
+  for (const json& p : j["points"])
+    md << "| " << p["kernel"].get<std::string>() << " | " << p["size"].get<std::string>() << " | "
+       << p["variant"].get<std::string>() << " | " << p["threads"] << " | "
+       << fmt("%.3g", p["flops"]) << " | " << fmt("%.3g", p["bytes"]) << " | "
+       << fmt("%.3f", p["intensity"]) << " | " << fmt("%.1f", 1e6 * p["seconds"].get<double>())
+       << " | " << fmt("%.2f", p["GFLOPs"]) << " | " << fmt("%.1f", p["GBps"]) << " | "
+       << p["level"].get<std::string>() << " | " << p["bound"].get<std::string>() << " | "
+       << fmt("%.2f", p["attainable_GFLOPs"]) << " | " << fmt("%.0f", p["percent_of_roof"])
+       << " |\n";
+  md << "\n" << j["hybrid_note"].get<std::string>() << "\n\n## Operators and the whole frame\n\n"
+     << "Time against the sum of the floors of the kernel calls the operator makes (each call's "
+     << "floor: max(FLOP / peak, bytes / bandwidth of its level), calls recorded on the serial "
+     << "path; work that is not a kernel-table call -- buffer fills, the DWT's 1/delta scaling, "
+     << "the control law, the hybrid variant's accumulator reduction -- is not in the floors).\n\n"
+     << "| operator | variant | thr | time ms | sum of floors ms | floors / time | recorded GFLOP | "
+        "model GFLOP (kernel_costs) | GFLOP/s |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n";
+  for (const json& c : j["composites"])
+    md << "| " << c["operator"].get<std::string>() << " | " << c["variant"].get<std::string>()
+       << " | " << c["threads"] << " | " << fmt("%.3f", 1e3 * c["seconds"].get<double>()) << " | "
+       << fmt("%.3f", 1e3 * c["floor_seconds"].get<double>()) << " | "
+       << fmt("%.0f %%", 100.0 * c["floor_seconds"].get<double>() / c["seconds"].get<double>())
+       << " | " << fmt("%.4f", c["recorded_flops"].get<double>() / 1e9) << " | "
+       << fmt("%.4f", c["model_flops"].get<double>() / 1e9) << " | "
+       << fmt("%.2f", c["GFLOPs"]) << " |\n";
+  md << "\nFrame: closed loop, " << j["iterations"] << " PCG iterations with as many stored "
+     << "directions, median over " << j["frames"] << " frames after " << j["warmup"]
+     << " warm-up frames of the model slope stream.\n";
+  return md.str();
+}
+
+void write_text(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".partial";
+  {
+    std::ofstream out(tmp);
+    out << text;
+    if (!out) throw std::runtime_error("cannot write " + tmp);
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+int run(const Options& o) {
+  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
+  const std::string ceilings_path = o.ceilings.empty() ? dir + "/roofline.json" : o.ceilings;
+  std::ifstream cf(ceilings_path);
+  if (!cf) throw std::runtime_error("cannot read " + ceilings_path + " (run fewha_roofline first)");
+  const json ceilings = json::parse(cf);
+  const std::string host = o.host.empty() ? short_hostname() : o.host;
+  if (!ceilings.contains(host))
+    throw std::runtime_error(ceilings_path + " has no entry for host \"" + host +
+                             "\" (use --host)");
+  const json& entry = ceilings.at(host);
+
+  const Config cfg = load_config(o.config);
+  const System sys = build_system(cfg);
+  const int cores = machine_topology().physical_cores;
+  const int threads = o.threads > 0 ? o.threads : cores;
+  const auto caches = roofline::cache_levels();
+
+  json j;
+  j["config"] = cfg.name;
+  j["machine"] = machine_json();
+  j["machine_markdown"] = machine_markdown();
+  j["ceilings_file"] = std::filesystem::path(ceilings_path).filename().string();
+  j["ceilings_host"] = host;
+  j["ceilings_date"] = entry.at("machine").value("date_utc", "?");
+  j["threads"] = threads;
+  j["iterations"] = o.iterations;
+  j["frames"] = o.frames;
+  j["warmup"] = o.warmup;
+  // Roofs for the plot and the summary table: float32 peaks and triad bandwidths.
+  const std::string all = std::to_string(threads);
+  for (const auto& [isa, g] : entry.at("roofs").at("1").at("peak_GFLOPs").items()) {
+    j["roofs_summary"]["peak " + isa]["1"] = g;
+    j["roofs_summary"]["peak " + isa]["all"] = entry["roofs"][all]["peak_GFLOPs"].value(isa, 0.0);
+  }
+  for (const auto& [lvl, bw] : entry.at("roofs").at("1").at("bandwidth_GBps").items()) {
+    j["roofs_summary"]["triad " + lvl]["1"] = bw.value("triad", 0.0);
+    j["roofs_summary"]["triad " + lvl]["all"] =
+        entry["roofs"][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
+  }
+
+  const auto cases = kernel_cases(sys);
+  const auto variants = fewha::variants();
+  const KernelTable<float>* avx2_table = nullptr;
+  for (const auto& v : variants)
+    if (v.name == "avx2" && v.available) avx2_table = v.kernels;
+  j["hybrid_note"] = "";
+  for (const auto& v : variants) {
+    if (!v.available) {
+      std::fprintf(stderr, "[report] %s: unavailable (%s)\n", v.name.c_str(),
+                   v.missing_feature.c_str());
+      continue;
+    }
+    const KernelTable<float>& k = *v.kernels;
+    const bool threaded_kernels = v.name == "openmp";
+    const bool threaded_operators = threaded_kernels || k.parallel_over_wfs_and_layers;
+    Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1};
+    set_threads(roof.threads);
+    if (avx2_table && v.name != "avx2" && same_kernels(k, *avx2_table)) {
+      j["hybrid_note"] = "Variant `" + v.name + "` calls the `avx2` kernels (single-threaded, "
+                         "inside its OpenMP tasks over WFSs and layers): its kernel rows are the "
+                         "`avx2` rows; it differs in the operators below.";
+    } else {
+      for (const KernelCase& c : cases) {
+        const double s = time_call([&] { c.run(k); });
+        j["points"].push_back(point(c.kernel, c.size, v.name, roof, c.cost, s));
+      }
+    }
+    // Operators and the frame at the variant's operator thread count.
+    Roofline op_roof = roof;
+    op_roof.threads = threaded_operators ? threads : 1;
+    set_threads(op_roof.threads);
+    const std::vector<double> prior = make_prior(sys);
+    Tomography<float> op(sys, prior, cfg.reconstructor.alpha, k);
+    std::vector<float> c = random_vector(sys.n_coeffs, 21), out(sys.n_coeffs),
+                       s = random_vector(sys.n_slopes, 22), b(sys.n_coeffs);
+    auto composite = [&](const std::string& name, double seconds,
+                         const std::vector<roofline::RecordedCall>& calls, const KernelCost& model) {
+      double floor = 0;
+      KernelCost recorded;
+      for (const auto& call : calls) {
+        floor += op_roof.floor_seconds(call.cost);
+        recorded += call.cost;
+      }
+      j["composites"].push_back({{"operator", name},
+                                 {"variant", v.name},
+                                 {"threads", op_roof.threads},
+                                 {"seconds", seconds},
+                                 {"floor_seconds", floor},
+                                 {"recorded_flops", recorded.flops},
+                                 {"recorded_bytes", recorded.bytes},
+                                 {"model_flops", model.flops},
+                                 {"model_bytes", model.bytes},
+                                 {"GFLOPs", model.flops / seconds / 1e9}});
+      j["points"].push_back(point(name, "frame path", v.name, op_roof, model, seconds));
+      j["points"].back()["composite"] = true;
+    };
+    roofline::CallRecorder recorder(reference_kernels<float>());
+    {
+      Tomography<float> rec_op(sys, prior, cfg.reconstructor.alpha, recorder.kernels());
+      rec_op.apply_M(c.data(), out.data());
+      const auto apply_calls = recorder.calls();
+      recorder.clear();
+      rec_op.rhs(s.data(), b.data());
+      const auto rhs_calls = recorder.calls();
+      recorder.clear();
+      composite("apply_M", time_call([&] { op.apply_M(c.data(), out.data()); }), apply_calls,
+                apply_M_cost(sys));
+      composite("rhs", time_call([&] { op.rhs(s.data(), b.data()); }), rhs_calls, rhs_cost(sys));
+    }
+    {
+      // The frame: closed loop on the recorded model stream (as bench_fewha runs it).
+      ReconstructorOptions ro = ReconstructorOptions::from_config(cfg);
+      ro.iterations = o.iterations;
+      ro.loop = LoopMode::closed;
+      static const JacobiPreconditioner jacobi = make_reconstructor_preconditioner(sys);
+      const int total = o.warmup + o.frames;
+      RecordedSlopeStream stream(sys, ModelStreamOptions{}, total, k);
+      std::vector<float> slopes(sys.n_slopes), commands(sys.n_actuators);
+      Reconstructor rec(sys, k, ro, jacobi);
+      Reconstructor recorded(sys, recorder.kernels(), ro, jacobi);
+      CommandDelayLine mirror(sys.n_actuators, ro.delay_frames), mirror2(sys.n_actuators, ro.delay_frames);
+      std::vector<double> times;
+      for (int i = 0; i < total; ++i) {
+        stream.closed_loop_slopes(i, mirror.applied().data(), slopes.data());
+        const double t = wall_seconds([&] { rec.reconstruct_frame(slopes.data(), commands.data()); });
+        mirror.push(commands.data());
+        if (i >= o.warmup) times.push_back(t);
+      }
+      // The recorded frame: a steady-state frame (stored directions present) of the same stream.
+      for (int i = 0; i < 4; ++i) {
+        stream.closed_loop_slopes(i, mirror2.applied().data(), slopes.data());
+        recorder.clear();
+        recorded.reconstruct_frame(slopes.data(), commands.data());
+        mirror2.push(commands.data());
+      }
+      composite("frame", median(times), recorder.calls(),
+                frame_cost(sys, o.iterations, o.iterations, true));
+    }
+    std::fprintf(stderr, "[report] %s done\n", v.name.c_str());
+  }
+
+  std::filesystem::create_directories(dir);
+  const std::string base = dir + "/roofline_report_" + cfg.name;
+  write_text(base + ".json", j.dump(1) + "\n");
+  const std::string md = markdown(j);
+  write_text(base + ".md", md);
+  std::cout << md;
+  const std::string png = dir + "/roofline_" + cfg.name + ".png";
+  const std::string script = std::string(FEWHA_SOURCE_DIR) + "/roofline/plot_roofline.py";
+  const std::string cmd = o.python + " " + script + " " + base + ".json " + png;
+  if (std::filesystem::exists(o.python) && std::system(cmd.c_str()) == 0)
+    std::fprintf(stderr, "[report] wrote %s\n", png.c_str());
+  else
+    std::fprintf(stderr, "[report] plot not made; run: %s\n", cmd.c_str());
+  std::fprintf(stderr, "[report] wrote %s.md and %s.json\n", base.c_str(), base.c_str());
+  return 0;
+}
+
+}  // namespace
+}  // namespace fewha
+
+int main(int argc, char** argv) {
+  fewha::Options o;
+  CLI::App app{"Every kernel x variant against this machine's roofline (docs/roofline.md)"};
+  app.add_option("--config", o.config, "configuration")->capture_default_str();
+  app.add_option("--ceilings", o.ceilings, "ceilings JSON (default results/<host>/roofline.json)");
+  app.add_option("--host", o.host, "host entry of the ceilings file (default this host)");
+  app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
+  app.add_option("--threads", o.threads, "threads of openmp and hybrid (default all cores)");
+  app.add_option("--iters", o.iterations, "PCG iterations of the frame")->capture_default_str();
+  app.add_option("--frames", o.frames, "timed frames")->capture_default_str();
+  app.add_option("--warmup", o.warmup, "untimed first frames")->capture_default_str();
+  app.add_option("--python", o.python, "python with matplotlib for the plot")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  try {
+    return fewha::run(o);
+  } catch (const fewha::ConfigError& e) {
+    std::fprintf(stderr, "fewha_roofline_report: %s\n", e.what());
+    return 2;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "fewha_roofline_report: %s\n", e.what());
+    return 1;
+  }
+}
