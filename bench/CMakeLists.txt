@@ -20,3 +20,11 @@ if(FEWHA_PERF_GATE_SOURCES)
   add_executable(perf_gate ${FEWHA_PERF_GATE_SOURCES})
   target_link_libraries(perf_gate PRIVATE fewha)
 endif()
+
+# fewha_soak: the long closed-loop run (memory growth, residual drift, slow frames;
+# docs/reliability.md, scripts/soak.sh). Sources in bench/soak/.
+file(GLOB FEWHA_SOAK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/soak/*.cpp)
+if(FEWHA_SOAK_SOURCES)
+  add_executable(fewha_soak ${FEWHA_SOAK_SOURCES})
+  target_link_libraries(fewha_soak PRIVATE fewha)
+endif()

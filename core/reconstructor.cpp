@@ -123,12 +123,19 @@ void Reconstructor::check_frame(const float* slopes, const FrameValidity* validi
 }
 
 void Reconstructor::refresh_residual(FrameReport& report) {
-  const KernelTable<float>& k = op_.kernels();
+  const KernelTable<float>& k = op_.kernels();  // for the norm
   const std::size_t n_c = sys_.n_coeffs;
   // b_ is free between the swap of line 7 and the next frame's rhs: use it for M c.
   op_.apply_M(c_.data(), b_.data());
-  k.copy(n_c, b_prev_.data(), r_.data());
-  k.axpy(n_c, -1.f, b_.data(), r_.data());
+  // r = b - M c, measuring on the way how far the recursive r had drifted from it.
+  double correction = 0;
+  for (std::size_t i = 0; i < n_c; ++i) {
+    const float true_r = b_prev_[i] - b_[i];
+    const double d = double(r_[i]) - true_r;
+    correction += d * d;
+    r_[i] = true_r;
+  }
+  report.residual_correction = std::sqrt(correction);
   report.residual_refreshed = true;
   report.recursive_residual = report.pcg.final_residual;
   report.true_residual = std::sqrt(k.dot(n_c, r_.data(), r_.data()));

@@ -81,6 +81,7 @@ struct FrameReport {
   bool residual_refreshed = false;   // r was recomputed as b - M c (growth, bad state or periodic)
   double recursive_residual = 0;     // |r| before that refresh (the PCG's final |r|)
   double true_residual = 0;          // |b - M c| after the refresh
+  double residual_correction = 0;    // |r_recursive - (b - M c)|: the drift the refresh removed
   bool state_reset = false;          // c, r not usable: cold restart c = 0, r = b, P dropped
   bool commands_held = false;        // the new commands were not finite: the last ones repeated
   bool replaced(int g) const { return (replaced_wfs & wfs_bit(g)) != 0; }

@@ -330,6 +330,7 @@ TEST(SolverSafeguards, PeriodicResidualRefresh) {
       EXPECT_NEAR(rep.true_residual, rc.true_norm, 1e-5 * rc.rhs_norm) << "frame " << i;
       EXPECT_LT(rc.difference, 1e-5 * rc.rhs_norm) << "frame " << i;
       EXPECT_NEAR(rep.recursive_residual, rep.pcg.final_residual, 0.0);
+      EXPECT_LT(rep.residual_correction, 1e-4 * rc.rhs_norm) << "drift removed, frame " << i;
     }
     EXPECT_LT(rc.difference, 1e-4 * rc.rhs_norm)
         << "frame " << i << ": |r - (b - Mc)| " << rc.difference << ", |b| " << rc.rhs_norm;
