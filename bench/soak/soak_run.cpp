@@ -142,6 +142,7 @@ void finish_statistics(SoakResult& r) {
 void describe_machine(SoakResult& r) {
   const MachineTopology& t = machine_topology();
   r.cpu_model = t.cpu_model;
+  r.cpu_model.erase(r.cpu_model.find_last_not_of(" \t") + 1);
   r.physical_cores = t.physical_cores;
   r.hardware_threads = t.hardware_threads;
   r.commit = FEWHA_GIT_COMMIT;
