@@ -11,6 +11,7 @@
 #include <cstdlib>
 #include <limits>
 #include <stdexcept>
+#include <tuple>
 
 #include "core/threads.hpp"
 #include "roofline/machine_info.hpp"
@@ -352,6 +353,9 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
   const std::vector<CacheLevel> caches = cache_levels();
   nlohmann::json entry;
   entry["machine"] = machine_json();
+  double load[3] = {0, 0, 0};
+  if (getloadavg(load, 3) == 3)
+    entry["load_average_at_start"] = {load[0], load[1], load[2]};
   entry["conventions"] = {
       {"flop", "a fused multiply-add counts 2 FLOPs, as do a multiply and an add"},
       {"GB", "1e9 bytes"},
@@ -363,7 +367,8 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       {"level_roof", "highest median bandwidth at working sets inside the level's band "
                      "(level_bands in roofline/ceilings.hpp)"},
       {"bandwidth_isa", have_avx2() ? "avx2 (256-bit loads/stores)" : "plain loops (sse2)"},
-      {"statistic", "median over repetitions, wall clock (omp_get_wtime) around a barrier"}};
+      {"statistic", "median over repetitions (the roofs), wall clock (omp_get_wtime) around a "
+                    "barrier; the best repetition is kept as *_best"}};
   nlohmann::json jc = nlohmann::json::array();
   for (const auto& c : caches)
     jc.push_back({{"name", c.name}, {"bytes", c.bytes}, {"instances", c.instances}});
@@ -385,6 +390,7 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
                                  {"precision", dp ? "float64" : "float32"},
                                  {"threads", threads},
                                  {"GFLOPs", gflops},
+                                 {"GFLOPs_best", quantile(samples, 1.0)},
                                  {"samples_GFLOPs", samples},
                                  {"checksum", sink[0]}});
         std::fprintf(stderr, "[roofline] peak %-10s %s %d thread(s): %8.2f GFLOP/s\n",
@@ -423,47 +429,54 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
                                   {"threads", threads},
                                   {"working_set_bytes_per_thread", 4.0 * streams(k) * n},
                                   {"GBps", bytes / seconds / 1e9},
+                                  {"GBps_best", quantile(samples, 1.0)},
                                   {"samples_GBps", samples}});
       }
       std::fprintf(stderr, "[roofline] sweep %-5s %d thread(s) done\n", kernel_name(k), threads);
     }
   }
 
-  // Roofs per thread count.
-  for (int threads : thread_counts) {
-    nlohmann::json roofs;
-    const auto bands = level_bands(caches, threads, cores, options.dram_cap_bytes);
-    for (const auto& band : bands) {
-      roofs["bands"].push_back({{"level", band.level},
-                                {"min_bytes_per_thread", band.min_bytes},
-                                {"max_bytes_per_thread", std::isinf(band.max_bytes) ? -1.0
-                                                                                    : band.max_bytes}});
-      for (const char* kn : {"read", "triad"}) {
-        double best = 0, at = 0;
-        for (const auto& p : entry["sweep"]) {
-          const double ws = p["working_set_bytes_per_thread"];
-          if (p["threads"] == threads && p["kernel"] == kn && ws > band.min_bytes &&
-              ws <= band.max_bytes && p["GBps"].get<double>() > best) {
-            best = p["GBps"];
-            at = ws;
+  // Roofs per thread count, from the medians ("roofs") and from the best repetitions
+  // ("roofs_best", the STREAM / ERT convention; on a loaded machine the two differ).
+  for (const auto& [set, bw_key, peak_key] :
+       {std::tuple<const char*, const char*, const char*>{"roofs", "GBps", "GFLOPs"},
+        {"roofs_best", "GBps_best", "GFLOPs_best"}}) {
+    for (int threads : thread_counts) {
+      nlohmann::json roofs;
+      for (const auto& band : level_bands(caches, threads, cores, options.dram_cap_bytes)) {
+        roofs["bands"].push_back(
+            {{"level", band.level},
+             {"min_bytes_per_thread", band.min_bytes},
+             {"max_bytes_per_thread", std::isinf(band.max_bytes) ? -1.0 : band.max_bytes}});
+        for (const char* kn : {"read", "triad"}) {
+          double best = 0, at = 0;
+          for (const auto& p : entry["sweep"]) {
+            const double ws = p["working_set_bytes_per_thread"];
+            if (p["threads"] == threads && p["kernel"] == kn && ws > band.min_bytes &&
+                ws <= band.max_bytes && p[bw_key].get<double>() > best) {
+              best = p[bw_key];
+              at = ws;
+            }
+          }
+          if (best > 0) {
+            roofs["bandwidth_GBps"][band.level][kn] = best;
+            roofs["bandwidth_at_bytes_per_thread"][band.level][kn] = at;
           }
         }
-        if (best > 0) {
-          roofs["bandwidth_GBps"][band.level][kn] = best;
-          roofs["bandwidth_at_bytes_per_thread"][band.level][kn] = at;
-        }
       }
+      for (const auto& p : entry["peak"])
+        if (p["threads"] == threads)
+          roofs[p["precision"] == "float64" ? "peak_GFLOPs_float64" : "peak_GFLOPs"]
+               [p["isa"].get<std::string>()] = p[peak_key];
+      if (4.0 * per_thread_share(caches.back(), threads, cores) > options.dram_cap_bytes)
+        roofs["dram_note"] = "the sweep stops at " +
+                             std::to_string(options.dram_cap_bytes / 1e9) +
+                             " GB per thread, below 4 x the L3 share that hwloc reports; the "
+                             "DRAM roof is measured at the cap";
+      entry[set][std::to_string(threads)] = roofs;
     }
-    for (const auto& p : entry["peak"])
-      if (p["threads"] == threads)
-        roofs[p["precision"] == "float64" ? "peak_GFLOPs_float64" : "peak_GFLOPs"]
-             [p["isa"].get<std::string>()] = p["GFLOPs"];
-    if (4.0 * per_thread_share(caches.back(), threads, cores) > options.dram_cap_bytes)
-      roofs["dram_note"] = "the sweep stops at " + std::to_string(options.dram_cap_bytes / 1e9) +
-                           " GB per thread, below 4 x the L3 share that hwloc reports; the DRAM "
-                           "roof is measured at the cap";
-    entry["roofs"][std::to_string(threads)] = roofs;
   }
+  if (getloadavg(load, 3) == 3) entry["load_average_at_end"] = {load[0], load[1], load[2]};
   entry["seconds_total"] =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return {{short_hostname(), entry}};
@@ -471,17 +484,18 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
 
 namespace {
 // host_entry.roofs[threads] or std::out_of_range naming what is missing.
-const nlohmann::json& roofs_at(const nlohmann::json& host_entry, int threads) {
+const nlohmann::json& roofs_at(const nlohmann::json& host_entry, int threads,
+                               const std::string& set) {
   const std::string key = std::to_string(threads);
-  if (!host_entry.contains("roofs") || !host_entry["roofs"].contains(key))
-    throw std::out_of_range("the ceilings have no roofs for " + key + " thread(s)");
-  return host_entry["roofs"][key];
+  if (!host_entry.contains(set) || !host_entry[set].contains(key))
+    throw std::out_of_range("the ceilings have no " + set + " for " + key + " thread(s)");
+  return host_entry[set][key];
 }
 }  // namespace
 
 double roof_bandwidth_GBps(const nlohmann::json& host_entry, const std::string& level,
-                           const std::string& kernel, int threads) {
-  const nlohmann::json& r = roofs_at(host_entry, threads);
+                           const std::string& kernel, int threads, const std::string& set) {
+  const nlohmann::json& r = roofs_at(host_entry, threads, set);
   if (!r.contains("bandwidth_GBps") || !r["bandwidth_GBps"].contains(level) ||
       !r["bandwidth_GBps"][level].contains(kernel))
     throw std::out_of_range("the ceilings have no " + kernel + " bandwidth for " + level +
@@ -489,8 +503,9 @@ double roof_bandwidth_GBps(const nlohmann::json& host_entry, const std::string& 
   return r["bandwidth_GBps"][level][kernel];
 }
 
-double roof_peak_GFLOPs(const nlohmann::json& host_entry, const std::string& isa, int threads) {
-  const nlohmann::json& r = roofs_at(host_entry, threads);
+double roof_peak_GFLOPs(const nlohmann::json& host_entry, const std::string& isa, int threads,
+                        const std::string& set) {
+  const nlohmann::json& r = roofs_at(host_entry, threads, set);
   if (!r.contains("peak_GFLOPs") || !r["peak_GFLOPs"].contains(isa))
     throw std::out_of_range("the ceilings have no " + isa + " peak at " +
                             std::to_string(threads) + " thread(s)");

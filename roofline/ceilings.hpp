@@ -72,20 +72,24 @@ std::string level_of_working_set(const std::vector<CacheLevel>& caches, double b
 // ---- The measurement --------------------------------------------------------------------------
 struct CeilingOptions {
   std::vector<int> threads;          // default: 1, 2, 4, ... up to and including all cores
-  int repetitions = 5;               // median over these
-  double seconds_per_sample = 0.02;  // target duration of one timed sample
-  double dram_cap_bytes = 1 << 30;   // largest per-thread working set of the sweep
+  int repetitions = 21;               // median over these
+  double seconds_per_sample = 0.002;  // target duration of one timed sample (short samples
+                                      // dodge the time slices of other processes)
+  double dram_cap_bytes = 512 << 20;  // largest per-thread working set of the sweep
 };
 
 // Runs everything and returns the JSON document {host: {...}} (machine, conventions, peaks,
-// sweep, roofs per thread count). Progress lines go to stderr.
+// sweep, roofs and roofs_best per thread count). Progress lines go to stderr.
 nlohmann::json measure_ceilings(const CeilingOptions& options);
 
 // Reads roofs back: the roof of `level` ("L1".."DRAM") for `kernel` at `threads` from a ceilings
-// document (the host's entry), and the peak GFLOP/s of `isa` (float32) at `threads`. Throws
+// document (the host's entry), and the peak GFLOP/s of `isa` (float32) at `threads`; `set` is
+// "roofs" (from the medians) or "roofs_best" (from the best repetitions). Throws
 // std::out_of_range if the document lacks them.
 double roof_bandwidth_GBps(const nlohmann::json& host_entry, const std::string& level,
-                           const std::string& kernel, int threads);
-double roof_peak_GFLOPs(const nlohmann::json& host_entry, const std::string& isa, int threads);
+                           const std::string& kernel, int threads,
+                           const std::string& set = "roofs");
+double roof_peak_GFLOPs(const nlohmann::json& host_entry, const std::string& isa, int threads,
+                        const std::string& set = "roofs");
 
 }  // namespace fewha::roofline

@@ -62,12 +62,17 @@ std::string default_results_dir() {
   return dir;
 }
 
+std::string trimmed(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t"), e = s.find_last_not_of(" \t");
+  return b == std::string::npos ? "" : s.substr(b, e - b + 1);
+}
+
 nlohmann::json machine_json() {
   const MachineTopology& m = machine_topology();
   nlohmann::json caches = nlohmann::json::object();
   for (const auto& [name, bytes] : m.caches) caches[name] = bytes;
   return {{"host", short_hostname()},
-          {"cpu_model", m.cpu_model},
+          {"cpu_model", trimmed(m.cpu_model)},
           {"physical_cores", m.physical_cores},
           {"hardware_threads", m.hardware_threads},
           {"caches_bytes_per_instance", caches},
@@ -84,7 +89,7 @@ std::string machine_markdown() {
   std::string caches;
   for (const auto& [name, bytes] : m.caches)
     caches += (caches.empty() ? "" : ", ") + name + " " + bytes_text(bytes);
-  return "host `" + short_hostname() + "`, " + m.cpu_model + " (" +
+  return "host `" + short_hostname() + "`, " + trimmed(m.cpu_model) + " (" +
          std::to_string(m.physical_cores) + " cores, " + caches + "; " + isa_text() +
          "), compiler " + __VERSION__ + ", flags `" + FEWHA_CXX_FLAGS + "` (library ISA: " + compiled_isa() + "), commit `" +
          FEWHA_GIT_COMMIT + "`, " + utc_timestamp();

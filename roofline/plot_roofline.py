@@ -54,7 +54,7 @@ def main(report_path, png_path):
     roofs = r["roofs_summary"]
     threads = r["threads"]
     fig, ax = plt.subplots(figsize=(11, 7.5))
-    xs = [1e-3, 1e2]
+    xs = [1e-3, 3e1]
     peaks = {k[5:]: v for k, v in roofs.items() if k.startswith("peak ")}
     top = max(max(v["1"], v["all"]) for v in peaks.values())
     for isa, v in peaks.items():
@@ -62,19 +62,24 @@ def main(report_path, png_path):
             ax.plot(xs, [v[key]] * 2, style, color="black", lw=0.8, alpha=0.6)
         ax.text(xs[1], v["1"], " peak %s %.0f (%d thr: %.0f)" % (isa, v["1"], threads, v["all"]),
                 fontsize=7, va="center", ha="left")
-    for name, v in roofs.items():
-        if not name.startswith("triad "):
-            continue
-        level = name[6:]
+    levels = [(name[6:], v) for name, v in roofs.items() if name.startswith("triad ")]
+    order = {"L1": 0, "L1d": 0, "L2": 1, "L3": 2, "DRAM": 3}
+    levels.sort(key=lambda lv: order.get(lv[0], 9))
+    for i, (level, v) in enumerate(levels):
         color = LEVEL_COLORS.get(level, "tab:cyan")
         for key, style in (("1", "-"), ("all", "--")):
             bw = v[key]
             if bw <= 0:
                 continue
-            x_end = top / bw
-            ax.plot([xs[0], x_end], [bw * xs[0], top], style, color=color, lw=1.0)
-        ax.text(xs[0] * 1.15, v["1"] * xs[0] * 1.25, "%s %.0f GB/s (%d thr: %.0f)"
-                % (level, v["1"], threads, v["all"]), fontsize=7, color=color, rotation=0)
+            ax.plot([xs[0], top / bw], [bw * xs[0], top], style, color=color, lw=1.0)
+        if v["1"] <= 0:
+            continue
+        # labels stacked upwards along their own line, clear of each other
+        y_label = top / 60 * 2.5 ** (i - len(levels) + 1)
+        x_label = max(xs[0] * 1.1, y_label / v["1"])
+        ax.text(x_label * 1.15, v["1"] * x_label, "%s %.0f GB/s (%d thr: %.0f)"
+                % (level, v["1"], threads, v["all"]), fontsize=7, color=color, ha="left",
+                va="top")
     for p in r["points"]:
         variant = p["variant"]
         composite = p.get("composite", False)
@@ -91,7 +96,7 @@ def main(report_path, png_path):
     ax.legend(seen.values(), seen.keys(), fontsize=8, loc="lower right")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlim(xs[0], xs[1] * 30)
+    ax.set_xlim(xs[0], xs[1] * 40)
     lows = [p["GFLOPs"] for p in r["points"] if p["GFLOPs"] > 0]
     ax.set_ylim(min(lows + [0.1]) / 3, top * 3)
     ax.set_xlabel("arithmetic intensity (FLOP / compulsory byte, float32)")

@@ -9,6 +9,7 @@
 // Outputs results/<host>/mvm_<config>.json and .md (with the machine).
 #include <CLI/CLI.hpp>
 #include <omp.h>
+#include <sys/resource.h>
 
 #include <Eigen/Dense>
 #include <cmath>
@@ -43,6 +44,7 @@ struct Options {
   std::string cache;   // default: mvm_<config>_<fingerprint>.bin in the working directory
   std::string out_dir;  // default: results/<host> of the source tree
   std::string variant = "hybrid";
+  std::string suffix;   // appended to the output file names (mvm_<config><suffix>.json)
   std::vector<int> threads = {1, 2};
   std::vector<int> iterations = {2, 4};
   int frames = 50, warmup = 10;
@@ -289,6 +291,8 @@ std::string markdown(const json& j) {
        << fixed(r["min_ms"], 3) << " | " << fixed(r["memory_bytes"].get<double>() / 1e6, 1)
        << " |\n";
   }
+  md << "\nPeak resident memory of this process: "
+     << fixed(j["process_peak_rss_bytes"].get<double>() / 1e9, 2) << " GB.";
   md << "\nMVM memory is R (float32); its effective GEMV bandwidth (R bytes / median time): ";
   for (const json& r : j["runs"])
     if (r["method"] == "MVM")
@@ -490,7 +494,10 @@ int run(const Options& o) {
 
   const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
   std::filesystem::create_directories(dir);
-  const std::string base = dir + "/mvm_" + cfg.name;
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  j["process_peak_rss_bytes"] = static_cast<double>(usage.ru_maxrss) * 1024.0;
+  const std::string base = dir + "/mvm_" + cfg.name + o.suffix;
   write_text(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
   write_text(base + ".md", md);
@@ -508,6 +515,7 @@ int main(int argc, char** argv) {
   app.add_option("--config", o.config, "shipped configuration or TOML file")->capture_default_str();
   app.add_option("--cache", o.cache, "R cache file (default mvm_<config>_<fingerprint>.bin here)");
   app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
+  app.add_option("--suffix", o.suffix, "appended to the output names (mvm_<config><suffix>.*)");
   app.add_option("--variant", o.variant, "FEWHA kernel variant")->capture_default_str();
   app.add_option("--threads", o.threads, "thread counts")->delimiter(',')->capture_default_str();
   app.add_option("--iters", o.iterations, "FEWHA PCG iterations")->delimiter(',')->capture_default_str();

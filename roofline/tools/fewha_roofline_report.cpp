@@ -1,6 +1,6 @@
 // fewha_roofline_report: every kernel x variant at MAORY size against this machine's roofline
 // (results/<host>/roofline.json from fewha_roofline). For each kernel: arithmetic intensity
-// from roofline/kernel_costs.hpp, achieved GFLOP/s (timed here: median of 7 samples of >= 10 ms),
+// from roofline/kernel_costs.hpp, achieved GFLOP/s (timed here: median of 31 samples of >= 1 ms),
 // the roof of the memory level that holds its compulsory working set, and the percentage of
 // the attainable performance min(peak, AI x bandwidth) reached. For apply_M, the right-hand side
 // and a whole frame: time against the sum of the floors of the kernel calls they make (recorded
@@ -47,14 +47,18 @@ struct Options {
   int iterations = 2;    // PCG iterations of the frame
   int frames = 30, warmup = 10;
   std::string python = "/usr/bin/python3";
+  // Roofs from the best repetitions by default: ceilings are upper bounds, and on a shared
+  // machine the medians of multi-thread ceilings are lowered by other processes.
+  std::string roofs = "roofs_best";
 };
 
-// Median seconds of one call of f, over 7 samples of at least 10 ms each.
+// Median seconds of one call of f over 31 samples of at least 1 ms each: short samples, so that
+// on a shared machine most of them run without being preempted.
 double time_call(const std::function<void()>& f) {
   f();  // warm caches and pages
   const double once = std::max(wall_seconds(f), 1e-7);
-  const long repeats = std::max(1L, static_cast<long>(0.01 / once));
-  return median_seconds(7, [&] {
+  const long repeats = std::max(1L, static_cast<long>(1e-3 / once));
+  return median_seconds(31, [&] {
            for (long r = 0; r < repeats; ++r) f();
          }) /
          repeats;
@@ -67,13 +71,14 @@ struct Roofline {
   int cores = 1;
   std::string isa;
   int threads = 1;
+  std::string set = "roofs";
 
-  double peak() const { return roofline::roof_peak_GFLOPs(*host, isa, threads) * 1e9; }
+  double peak() const { return roofline::roof_peak_GFLOPs(*host, isa, threads, set) * 1e9; }
   std::string level(double bytes) const {
     return roofline::level_of_working_set(caches, bytes / threads, threads, cores);
   }
   double bandwidth(const std::string& lvl) const {
-    return roofline::roof_bandwidth_GBps(*host, lvl, "triad", threads) * 1e9;
+    return roofline::roof_bandwidth_GBps(*host, lvl, "triad", threads, set) * 1e9;
   }
   double attainable(const KernelCost& c) const {  // FLOP/s
     return std::min(peak(), c.intensity() * bandwidth(level(c.bytes)));
@@ -220,7 +225,9 @@ json point(const std::string& kernel, const std::string& size, const std::string
           {"GBps", cost.bytes / seconds / 1e9},
           {"level", level},             {"bound", memory_bound ? "memory" : "compute"},
           {"attainable_GFLOPs", attainable / 1e9},
-          {"percent_of_roof", 100.0 * achieved / attainable}};
+          {"floor_seconds", roof.floor_seconds(cost)},
+          // floor / time: achieved / attainable for FLOP-carrying kernels, bandwidth for copies
+          {"percent_of_roof", 100.0 * roof.floor_seconds(cost) / seconds}};
 }
 
 std::string fmt(const char* f, double v) {
@@ -238,12 +245,21 @@ std::string markdown(const json& j) {
      << j["ceilings_date"].get<std::string>() << "). Roofs used: triad bandwidth of the level "
      << "that holds the kernel's compulsory bytes per thread, and the float32 peak of the "
      << "variant's ISA (scalar/openmp: sse2 multiply+add, as the default build compiles plain "
-     << "C++; avx2/hybrid: avx2-fma). Times: median of 7 samples of >= 10 ms, warm caches.\n\n";
-  md << "| roof | 1 thread | " << j["threads"] << " threads |\n|---|---:|---:|\n";
+     << "C++; avx2/hybrid: avx2-fma). Times: median of 31 samples of >= 1 ms, warm caches; `% of roof` is the roofline floor max(FLOP / peak, bytes / bandwidth) over the measured time (for kernels with FLOPs: achieved / attainable GFLOP/s).\n\n";
+  const bool medians = j["roofs_used"] == "roofs";
+  const std::string used = medians ? "median" : "best", other = medians ? "best" : "median";
+  md << "| roof | 1 thread (" << used << ") | " << j["threads"] << " threads (" << used
+     << ") | 1 thread (" << other << ") | " << j["threads"] << " threads (" << other
+     << ") |\n|---|---:|---:|---:|---:|\n";
   for (const auto& [name, v] : j["roofs_summary"].items())
-    md << "| " << name << " | " << fmt("%.1f", v["1"]) << " | " << fmt("%.1f", v["all"])
-       << " |\n";
-  md << "\n(GFLOP/s for peaks, GB/s for bandwidths.)\n\n## Kernels\n\n"
+    md << "| " << name << " | " << fmt("%.1f", v["1"]) << " | " << fmt("%.1f", v["all"]) << " | "
+       << fmt("%.1f", v["other_1"]) << " | " << fmt("%.1f", v["other_all"]) << " |\n";
+  md << "\n(GFLOP/s for peaks, GB/s for bandwidths. The report uses the " << used
+     << " columns; the " << other << " columns show the spread of the measurement";
+  if (j.contains("ceilings_load_average"))
+    md << " -- the load average was " << fmt("%.1f", j["ceilings_load_average"][0])
+       << " on " << j["machine"]["physical_cores"] << " cores while the ceilings were measured";
+  md << ".)\n\n## Kernels\n\n"
      << "| kernel | size | variant | thr | FLOP | bytes | FLOP/B | us | GFLOP/s | GB/s | level | "
         "bound | roof GFLOP/s | % of roof |\n"
      << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|\n";
@@ -318,15 +334,23 @@ int run(const Options& o) {
   j["warmup"] = o.warmup;
   // Roofs for the plot and the summary table: float32 peaks and triad bandwidths.
   const std::string all = std::to_string(threads);
-  for (const auto& [isa, g] : entry.at("roofs").at("1").at("peak_GFLOPs").items()) {
-    j["roofs_summary"]["peak " + isa]["1"] = g;
-    j["roofs_summary"]["peak " + isa]["all"] = entry["roofs"][all]["peak_GFLOPs"].value(isa, 0.0);
+  j["roofs_used"] = o.roofs;
+  const std::string other = o.roofs == "roofs" ? "roofs_best" : "roofs";
+  for (const auto& [isa, g] : entry.at(o.roofs).at("1").at("peak_GFLOPs").items()) {
+    auto& r = j["roofs_summary"]["peak " + isa];
+    r["1"] = g;
+    r["all"] = entry[o.roofs][all]["peak_GFLOPs"].value(isa, 0.0);
+    r["other_1"] = entry[other]["1"]["peak_GFLOPs"].value(isa, 0.0);
+    r["other_all"] = entry[other][all]["peak_GFLOPs"].value(isa, 0.0);
   }
-  for (const auto& [lvl, bw] : entry.at("roofs").at("1").at("bandwidth_GBps").items()) {
-    j["roofs_summary"]["triad " + lvl]["1"] = bw.value("triad", 0.0);
-    j["roofs_summary"]["triad " + lvl]["all"] =
-        entry["roofs"][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
+  for (const auto& [lvl, bw] : entry.at(o.roofs).at("1").at("bandwidth_GBps").items()) {
+    auto& r = j["roofs_summary"]["triad " + lvl];
+    r["1"] = bw.value("triad", 0.0);
+    r["all"] = entry[o.roofs][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
+    r["other_1"] = entry[other]["1"]["bandwidth_GBps"][lvl].value("triad", 0.0);
+    r["other_all"] = entry[other][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
   }
+  if (entry.contains("load_average_at_start")) j["ceilings_load_average"] = entry["load_average_at_start"];
 
   const auto cases = kernel_cases(sys);
   const auto variants = fewha::variants();
@@ -343,7 +367,8 @@ int run(const Options& o) {
     const KernelTable<float>& k = *v.kernels;
     const bool threaded_kernels = v.name == "openmp";
     const bool threaded_operators = threaded_kernels || k.parallel_over_wfs_and_layers;
-    Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1};
+    Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1,
+                  o.roofs};
     set_threads(roof.threads);
     if (avx2_table && v.name != "avx2" && same_kernels(k, *avx2_table)) {
       j["hybrid_note"] = "Variant `" + v.name + "` calls the `avx2` kernels (single-threaded, "
@@ -460,6 +485,8 @@ int main(int argc, char** argv) {
   app.add_option("--iters", o.iterations, "PCG iterations of the frame")->capture_default_str();
   app.add_option("--frames", o.frames, "timed frames")->capture_default_str();
   app.add_option("--warmup", o.warmup, "untimed first frames")->capture_default_str();
+  app.add_option("--roofs", o.roofs, "roofs from the medians (roofs) or best repetitions (roofs_best)")
+      ->check(CLI::IsMember({"roofs", "roofs_best"}))->capture_default_str();
   app.add_option("--python", o.python, "python with matplotlib for the plot")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
