@@ -49,6 +49,7 @@ struct Options {
   std::vector<int> iterations = {2, 4};
   int frames = 50, warmup = 10;
   bool estimate_only = false, build_only = false, exact_check = true, estimate = true;
+  bool augment = true;  // FEWHA reuses the previous frame's directions (Algorithm 1)
   int exact_max_iterations = 20000;
 };
 
@@ -278,7 +279,10 @@ std::string markdown(const json& j) {
      << " timed frames after " << j["warmup"] << " warm-up frames of one open-loop model slope "
      << "stream (sim/model_stream.hpp, seed 1); FEWHA in open loop with gain 1, so its command "
      << "is a~ = F W^-1 c of its k-iteration solve; MVM applies R to the same slopes. "
-     << "Variant `" << j["variant"].get<std::string>() << "`. All numbers below are measured "
+     << "Variant `" << j["variant"].get<std::string>() << "`, "
+     << (j.value("fewha_augmented", true) ? "augmented PCG (Algorithm 1)"
+                                          : "PCG without augmentation (warm start only)")
+     << ". All numbers below are measured "
      << "in this run unless marked otherwise.\n\n";
   md << "## Time per frame and memory\n\n";
   md << "| method | threads | PCG iterations | median ms | p90 ms | min ms | memory MB |\n";
@@ -447,6 +451,8 @@ int run(const Options& o) {
   ReconstructorOptions opt = ReconstructorOptions::from_config(cfg);
   opt.loop = LoopMode::open;
   opt.gain = 1.0;  // commands = a~ = F W^-1 c
+  opt.augment = o.augment;
+  j["fewha_augmented"] = o.augment;
   std::vector<float> a(sys.n_actuators), diff(sys.n_actuators), s_diff(sys.n_slopes),
       s_mvm(sys.n_slopes);
   // What the WFSs see of a command difference: Gamma P_dm, every guide-star direction.
@@ -523,6 +529,7 @@ int main(int argc, char** argv) {
   app.add_option("--warmup", o.warmup, "untimed first frames")->check(CLI::NonNegativeNumber)->capture_default_str();
   app.add_flag("--estimate", o.estimate_only, "estimate the build cost and exit");
   app.add_flag("!--no-estimate", o.estimate, "skip the up-front build estimate (~1 min on MAORY)");
+  app.add_flag("!--no-augment", o.augment, "FEWHA without augmentation (warm start only)");
   app.add_flag("--build-only", o.build_only, "build (or load) the cache and exit");
   app.add_flag("!--no-exact-check", o.exact_check, "skip the converged-PCG check of R");
   app.add_option("--exact-max-iters", o.exact_max_iterations, "iteration cap of that check")
