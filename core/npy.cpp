@@ -187,8 +187,8 @@ std::string numpy_type_name(const std::string& descr) {
   if (at >= descr.size()) return descr;
   const char kind = descr[at];
   const std::string digits = descr.substr(at + 1);
-  const bool numeric_size =
-      !digits.empty() && digits.find_first_not_of("0123456789") == std::string::npos;
+  const bool numeric_size = !digits.empty() && digits.size() <= 4 &&  // stoul must not overflow
+                            digits.find_first_not_of("0123456789") == std::string::npos;
   const std::string bits = numeric_size ? std::to_string(8 * std::stoul(digits)) : "";
   switch (kind) {
     case 'f': return numeric_size ? "float" + bits : descr;
