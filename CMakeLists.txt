@@ -15,6 +15,7 @@ option(FEWHA_NATIVE "Tune the whole build for the build machine (-march=native)"
 option(FEWHA_LIKWID "Build likwid marker regions around the kernels" OFF)
 option(FEWHA_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEWHA_BUILD_BENCH "Build the benchmarks" ON)
+include(cmake/sanitizers.cmake)  # FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
 
 # The default build runs on any x86-64 CPU: vector code gets -mavx2 -mfma per file
 # (see variants/) and is chosen at run time.
@@ -96,4 +97,8 @@ endif()
 if(FEWHA_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(FEWHA_BUILD_FUZZ)
+  add_subdirectory(fuzz)  # libFuzzer targets, clang only (fuzz/CMakeLists.txt)
 endif()
