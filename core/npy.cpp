@@ -41,12 +41,19 @@ std::string system_reason() { return std::strerror(errno); }
 
 // Product of the extents, or npos on overflow of `limit`.
 std::size_t checked_count(const std::vector<std::size_t>& shape, std::size_t limit) {
+  // Every non-zero extent must fit even when another extent is 0: the strides of an empty array
+  // are still products of the extents (a zero must not hide an overflow; numpy refuses too).
   std::size_t count = 1;
+  bool empty = false;
   for (std::size_t extent : shape) {
-    if (extent != 0 && count > limit / extent) return NpyArray::npos;
+    if (extent == 0) {
+      empty = true;
+      continue;
+    }
+    if (count > limit / extent) return NpyArray::npos;
     count *= extent;
   }
-  return count;
+  return empty ? 0 : count;
 }
 
 // The three entries of the header dict that NEP 1 requires.
