@@ -2,6 +2,8 @@
 // (the same with the machine, build, configuration and memory) and Markdown (both tables).
 #pragma once
 
+#include "core/atomic_file.hpp"  // write_file_atomically for the outputs
+
 #include <map>
 #include <string>
 #include <vector>
@@ -42,10 +44,6 @@ std::string memory_text(const BenchReport& r);  // for stdout
 
 // Output paths: <out>/bench_fewha_<config><suffix>.
 std::string output_path(const BenchReport& r, const std::string& suffix);
-
-// Writes `text` to path.tmp and renames it onto `path` (no half-written file under `path`).
-// Throws std::runtime_error naming the path and the reason.
-void write_file_atomically(const std::string& path, const std::string& text);
 
 // hwloc's CPU model without the padding some CPUs report ("unknown CPU" if empty).
 std::string cpu_model_text();

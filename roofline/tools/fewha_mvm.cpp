@@ -21,6 +21,7 @@
 #include <random>
 #include <sstream>
 
+#include "core/atomic_file.hpp"
 #include "core/augmented_pcg.hpp"
 #include "core/config.hpp"
 #include "core/preconditioner.hpp"
@@ -358,16 +359,6 @@ std::string markdown(const json& j) {
   return md.str();
 }
 
-void write_text(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".partial";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    if (!out) throw std::runtime_error("cannot write " + tmp);
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 int run(const Options& o) {
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
@@ -504,9 +495,9 @@ int run(const Options& o) {
   getrusage(RUSAGE_SELF, &usage);
   j["process_peak_rss_bytes"] = static_cast<double>(usage.ru_maxrss) * 1024.0;
   const std::string base = dir + "/mvm_" + cfg.name + o.suffix;
-  write_text(base + ".json", j.dump(1) + "\n");
+  write_file_atomically(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
-  write_text(base + ".md", md);
+  write_file_atomically(base + ".md", md);
   std::cout << md;
   std::fprintf(stderr, "[mvm] wrote %s.json and %s.md\n", base.c_str(), base.c_str());
   return 0;

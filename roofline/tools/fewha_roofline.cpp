@@ -8,6 +8,7 @@
 #include <fstream>
 #include <iostream>
 
+#include "core/atomic_file.hpp"
 #include "roofline/ceilings.hpp"
 #include "roofline/machine_info.hpp"
 
@@ -30,13 +31,7 @@ int main(int argc, char** argv) {
     o.dram_cap_bytes = dram_cap_mb * (1 << 20);
     const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
     if (out.empty()) out = fewha::default_results_dir() + "/roofline.json";
-    const std::string tmp = out + ".partial";
-    {
-      std::ofstream f(tmp);
-      f << doc.dump(1) << "\n";
-      if (!f) throw std::runtime_error("cannot write " + tmp);
-    }
-    std::filesystem::rename(tmp, out);
+    fewha::write_file_atomically(out, doc.dump(1) + "\n");
     const auto& entry = doc.begin().value();
     for (const auto& [threads, roofs] : entry.at("roofs").items()) {
       std::printf("%s thread(s):", threads.c_str());

@@ -19,6 +19,7 @@
 #include <random>
 #include <sstream>
 
+#include "core/atomic_file.hpp"
 #include "core/config.hpp"
 #include "core/prior.hpp"
 #include "core/reconstructor.hpp"
@@ -293,16 +294,6 @@ std::string markdown(const json& j) {
   return md.str();
 }
 
-void write_text(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".partial";
-  {
-    std::ofstream out(tmp);
-    out << text;
-    if (!out) throw std::runtime_error("cannot write " + tmp);
-  }
-  std::filesystem::rename(tmp, path);
-}
-
 int run(const Options& o) {
   const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
   const std::string ceilings_path = o.ceilings.empty() ? dir + "/roofline.json" : o.ceilings;
@@ -456,9 +447,9 @@ int run(const Options& o) {
 
   std::filesystem::create_directories(dir);
   const std::string base = dir + "/roofline_report_" + cfg.name;
-  write_text(base + ".json", j.dump(1) + "\n");
+  write_file_atomically(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
-  write_text(base + ".md", md);
+  write_file_atomically(base + ".md", md);
   std::cout << md;
   const std::string png = dir + "/roofline_" + cfg.name + ".png";
   const std::string script = std::string(FEWHA_SOURCE_DIR) + "/roofline/plot_roofline.py";
