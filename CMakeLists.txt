@@ -29,6 +29,8 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
 pkg_check_modules(FFTW REQUIRED IMPORTED_TARGET fftw3 fftw3f)
+# LAPACK (dsyevd through LAPACKE, on OpenBLAS) for the simulator's least-squares reconstructor.
+pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke openblas)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG QUIET)
@@ -73,6 +75,7 @@ target_compile_definitions(fewha PUBLIC
   FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}"
   FEWHA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
+                                   PkgConfig::LAPACKE
                                    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
                                    CLI11::CLI11 xtensor)
 if(FEWHA_LIKWID)

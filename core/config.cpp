@@ -317,10 +317,24 @@ void apply_table(const toml::table& root, const std::string& origin, Config& cfg
     r.value("tau", rc.tau);
     r.value("prior_scale", rc.prior_scale);
     r.value("tip_tilt_removal", rc.tip_tilt_removal);
+    r.value("bad_frames", rc.bad_frames);
+    r.value("saturation_limit_arcsec", rc.saturation_limit_arcsec);
   });
   top.table("science", [&](TableReader& r) {
     r.value("wavelength", cfg.science.wavelength);
     r.value("offsets_arcsec", cfg.science.offsets_arcsec);
+  });
+  top.table("sim", [&](TableReader& r) {
+    SimConfig& sc = cfg.sim;
+    r.value("samples_per_subap", sc.samples_per_subap);
+    r.value("profile_layers", sc.profile_layers);
+    r.value("subharmonics", sc.subharmonics);
+    r.value("lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
+    r.value("psf_padding", sc.psf_padding);
+    r.value("warmup_frames", sc.warmup_frames);
+    r.value("ls_condition", sc.ls_condition);
+    r.value("ls_gain", sc.ls_gain);
+    r.value("noise_seed", sc.noise_seed);
   });
   top.finish();
 }
@@ -613,12 +627,26 @@ void validate(const Config& cfg) {
   check_closed("reconstructor.alpha_eta", r.alpha_eta, 0.0, 1.0);
   check_non_negative("reconstructor.tau", r.tau);
   check_positive("reconstructor.prior_scale", r.prior_scale);
+  if (r.bad_frames != "strict" && r.bad_frames != "predict")
+    invalid("reconstructor.bad_frames", quote(r.bad_frames), "must be \"strict\" or \"predict\"");
+  check_non_negative("reconstructor.saturation_limit_arcsec", r.saturation_limit_arcsec);
 
   // Science evaluation.
   check_positive("science.wavelength", cfg.science.wavelength);
   if (cfg.science.offsets_arcsec.empty())
     throw ConfigError("science.offsets_arcsec is empty: at least one science direction is needed");
   check_each_finite("science.offsets_arcsec", cfg.science.offsets_arcsec);
+
+  // Simulator.
+  const SimConfig& sc = cfg.sim;
+  check_int_range("sim.samples_per_subap", sc.samples_per_subap, 1, 16);
+  check_int_range("sim.profile_layers", sc.profile_layers, 0,
+                  static_cast<long long>(cfg.atmosphere.altitudes.size()));
+  check_non_negative("sim.lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
+  check_closed("sim.psf_padding", sc.psf_padding, 1.0, 8.0);
+  check_int_min("sim.warmup_frames", sc.warmup_frames, 0);
+  check_closed("sim.ls_condition", sc.ls_condition, 1.0, 1e12);
+  check_closed("sim.ls_gain", sc.ls_gain, 0.0, 1.0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -755,10 +783,24 @@ std::string dump_toml(const Config& cfg) {
   w.key("tau", r.tau);
   w.key("prior_scale", r.prior_scale);
   w.key("tip_tilt_removal", r.tip_tilt_removal);
+  w.key("bad_frames", r.bad_frames, "\"strict\" or \"predict\"");
+  w.key("saturation_limit_arcsec", r.saturation_limit_arcsec, "0 = no check");
 
   w.table("science");
   w.key("wavelength", cfg.science.wavelength, "m");
   w.key("offsets_arcsec", cfg.science.offsets_arcsec);
+
+  const SimConfig& sc = cfg.sim;
+  w.table("sim");
+  w.key("samples_per_subap", sc.samples_per_subap, "phase samples per subaperture side");
+  w.key("profile_layers", sc.profile_layers, "0 = full profile");
+  w.key("subharmonics", sc.subharmonics);
+  w.key("lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
+  w.key("psf_padding", sc.psf_padding);
+  w.key("warmup_frames", sc.warmup_frames);
+  w.key("ls_condition", sc.ls_condition);
+  w.key("ls_gain", sc.ls_gain);
+  w.key("noise_seed", sc.noise_seed);
   return w.str();
 }
 

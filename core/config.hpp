@@ -97,11 +97,31 @@ struct ReconstructorConfig {
   // coefficients is 2.83 / D at the fine scales (docs/prior-calibration.md), so D is scaled by 0.35.
   double prior_scale = 0.35;
   bool tip_tilt_removal = true; // (I - T) C^-1 (I - T) for the LGS
+  // Bad frames (docs/reliability.md): "strict" rejects a frame with a non-finite slope or a
+  // missing WFS; "predict" replaces a bad WFS by the model's prediction for that frame.
+  std::string bad_frames = "strict";
+  // |slope| above which a WFS counts as saturated under "predict", in arcsec of tilt across a
+  // subaperture; 0 = no saturation check.
+  double saturation_limit_arcsec = 0.0;
 };
 
 struct ScienceConfig {
   double wavelength = 2.2e-6;                       // m, K band
   std::vector<double> offsets_arcsec = {0, 10, 20, 30};
+};
+
+// The closed-loop simulator (sim/, docs/simulation.md). Its model differs from the
+// reconstructor's on purpose: a finer phase grid, the full turbulence profile, LGS tip-tilt jitter.
+struct SimConfig {
+  int samples_per_subap = 4;        // the simulator's phase grid has d / samples_per_subap spacing
+  int profile_layers = 0;           // 0: the full [atmosphere] profile; k > 0: compressed to k layers
+  bool subharmonics = true;         // low-frequency compensation of the FFT phase screens
+  double lgs_tip_tilt_rms_arcsec = 0.5;  // random LGS jitter per frame and axis (unknown to all)
+  double psf_padding = 2.0;         // FFT size / pupil samples (2 = Nyquist sampling of the PSF)
+  int warmup_frames = 50;           // frames left out of the long exposure (loop convergence)
+  double ls_condition = 1000.0;     // LS: eigenvalues of D^T D below max / ls_condition are cut
+  double ls_gain = 0.5;             // LS integrator gain
+  unsigned noise_seed = 4321;       // WFS noise and LGS jitter (the screens use atmosphere.seed)
 };
 
 struct Config {
@@ -116,6 +136,7 @@ struct Config {
   LoopConfig loop;
   ReconstructorConfig reconstructor;
   ScienceConfig science;
+  SimConfig sim;
 };
 
 // Loads a configuration: `name_or_path` is a shipped configuration's name (maory, tiny, elt-half,

@@ -20,6 +20,14 @@ ReconstructorOptions ReconstructorOptions::from_config(const Config& cfg) {
   o.delay_frames = cfg.loop.delay_frames;
   o.loop = parse_loop_mode(cfg.loop.mode);
   o.gain = cfg.loop.gain;
+  const ReconstructorConfig& rc = cfg.reconstructor;
+  o.bad_frames = rc.bad_frames == "predict" ? BadFramePolicy::predict : BadFramePolicy::strict;
+  if (rc.saturation_limit_arcsec > 0) {
+    // A tilt of theta across the subaperture d is 2 pi d theta / lambda_ref of phase difference.
+    const double d = cfg.telescope.diameter / cfg.telescope.n_sub;
+    o.saturation_limit =
+        2.0 * M_PI * d * rc.saturation_limit_arcsec * kArcsec / cfg.atmosphere.wavelength;
+  }
   return o;
 }
 
@@ -251,8 +259,14 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   std::swap(b_, b_prev_);
   // Line 8: augmented PCG from the warm start c.
   auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
+  // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
+  double rel_tol = 0.0;
+  if (opt_.tolerance > 0) {
+    const double r0 = std::sqrt(k.dot(n_c, r_.data(), r_.data()));
+    rel_tol = r0 > 0 ? opt_.tolerance * report.rhs_norm / r0 : 1.0;
+  }
   report.pcg = pcg_.solve(apply_M, inv_jacobi_.data(), c_.data(), r_.data(), opt_.iterations,
-                          0.0, opt_.augment);
+                          rel_tol, opt_.augment);
   recover_after_solve(report);
   // Line 9: a~ = F W^-1 c.
   op_.wavelet_to_nodal(c_.data(), nodal_.data());

@@ -51,6 +51,9 @@ struct ReconstructorOptions {
   LoopMode loop = LoopMode::closed;
   double gain = 0.8;
   bool augment = true;  // reuse the previous frame's search directions
+  // Stop the PCG early once |r| <= tolerance |b| (0: always run `iterations`). The simulator's
+  // exact MAP reference uses this with many iterations and augment = false.
+  double tolerance = 0.0;
   // Bad frames.
   BadFramePolicy bad_frames = BadFramePolicy::strict;
   // |slope| above which a WFS counts as saturated (rad of 500 nm phase difference across the

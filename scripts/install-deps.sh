@@ -6,6 +6,7 @@ packages=(
   build-essential cmake pkg-config git
   libgtest-dev libgmock-dev libbenchmark-dev
   libeigen3-dev libhwloc-dev hwloc libfftw3-dev likwid
+  libopenblas-dev liblapacke-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   xtensor-dev xtl-dev
   clang-14 libomp-14-dev libclang-rt-14-dev
