@@ -343,3 +343,26 @@ TEST(FrameCheck, ClassifiesEachFaultWithEvidence) {
 
 }  // namespace
 }  // namespace fewha
+
+namespace fewha {
+namespace {
+
+// The bad-frame policy and the saturation limit come from the configuration's [reconstructor]
+// table; the limit in arcsec of tilt becomes 2 pi d theta / lambda_ref in slope units.
+TEST(BadFramesConfig, PolicyAndSaturationLimitFromTheConfiguration) {
+  Config cfg = load_config("elt-half");
+  ReconstructorOptions o = ReconstructorOptions::from_config(cfg);
+  EXPECT_EQ(o.bad_frames, BadFramePolicy::strict);
+  EXPECT_TRUE(std::isinf(o.saturation_limit)) << o.saturation_limit;
+  cfg.reconstructor.bad_frames = "predict";
+  cfg.reconstructor.saturation_limit_arcsec = 2.0;
+  o = ReconstructorOptions::from_config(cfg);
+  EXPECT_EQ(o.bad_frames, BadFramePolicy::predict);
+  const double d = cfg.telescope.diameter / cfg.telescope.n_sub;  // 0.5 m
+  const double expected = 2.0 * M_PI * d * 2.0 * kArcsec / cfg.atmosphere.wavelength;
+  EXPECT_NEAR(o.saturation_limit, expected, 1e-12 * expected);
+  EXPECT_NEAR(o.saturation_limit, 2 * 30.46, 0.1) << "1 arcsec at d = 0.5 m is 30.46 rad";
+}
+
+}  // namespace
+}  // namespace fewha

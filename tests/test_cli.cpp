@@ -524,5 +524,45 @@ TEST_F(Cli, ReconstructRejectsNonFiniteSlopesBeforeAnyOutput) {
   EXPECT_FALSE(fs::exists(path("a.npy")));
 }
 
+// --bad-frames predict: the same NaN slopes are accepted, the WFS is replaced for that frame
+// (reported in the summary and the CSV), and the commands equal the library's with the policy.
+TEST_F(Cli, ReconstructPredictPolicyReplacesTheBadWfs) {
+  const System& sys = tiny();
+  const int frames = 6;
+  std::vector<float> slopes, unused;
+  closed_loop_run(sys, ReconstructorOptions::from_config(sys.config), frames, slopes, unused);
+  const std::size_t k = sys.wfs[1].slope_offset + 3;  // LGS2, x, subaperture 3
+  slopes[2 * sys.n_slopes + k] = std::numeric_limits<float>::quiet_NaN();
+  ReconstructorOptions opt = ReconstructorOptions::from_config(sys.config);
+  opt.bad_frames = BadFramePolicy::predict;
+  Reconstructor rec(sys, reference_kernels<float>(), opt);
+  std::vector<float> expected(frames * sys.n_actuators);
+  for (int f = 0; f < frames; ++f)
+    rec.reconstruct_frame(&slopes[f * sys.n_slopes], &expected[f * sys.n_actuators]);
+  write_npy(path("s.npy"), {std::size_t(frames), sys.n_slopes}, slopes.data());
+  const CliResult r = run("reconstruct --config tiny --bad-frames predict --slopes '" +
+                          path("s.npy") + "' --out '" + path("a.npy") + "' --residuals '" +
+                          path("r.csv") + "'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const NpyArray a = read_npy(path("a.npy"));
+  EXPECT_EQ(first_non_finite(a), NpyArray::npos);
+  EXPECT_EQ(max_abs_diff(a.data, std::vector<double>(expected.begin(), expected.end())), 0.0);
+  EXPECT_NE(r.out.find("1 frames had WFSs replaced by the prediction (1 WFS-frames)"),
+            std::string::npos)
+      << r.out;
+  const std::string csv = slurp(path("r.csv"));
+  EXPECT_NE(csv.find("replaced_wfs,frame_skipped,recovered"), std::string::npos) << csv;
+  // Frame 2's line has replaced_wfs = 1.
+  std::size_t line_start = 0;
+  for (int line = 0; line < 3; ++line) line_start = csv.find('\n', line_start) + 1;
+  const std::string frame2 = csv.substr(line_start, csv.find('\n', line_start) - line_start);
+  EXPECT_EQ(frame2.rfind("2,", 0), 0u) << frame2;
+  int commas = 0;
+  std::size_t field = 0;
+  for (std::size_t i = 0; i < frame2.size() && commas < 8; ++i)
+    if (frame2[i] == ',' && ++commas == 8) field = i + 1;
+  EXPECT_EQ(frame2.substr(field, 1), "1") << "replaced_wfs of frame 2: " << frame2;
+}
+
 }  // namespace
 }  // namespace fewha

@@ -81,6 +81,18 @@ void expect_same_config(const Config& a, const Config& b) {
   EXPECT_EQ(a.reconstructor.tau, b.reconstructor.tau);
   EXPECT_EQ(a.reconstructor.prior_scale, b.reconstructor.prior_scale);
   EXPECT_EQ(a.reconstructor.tip_tilt_removal, b.reconstructor.tip_tilt_removal);
+  EXPECT_EQ(a.reconstructor.bad_frames, b.reconstructor.bad_frames);
+  EXPECT_EQ(a.reconstructor.saturation_limit_arcsec, b.reconstructor.saturation_limit_arcsec);
+
+  EXPECT_EQ(a.sim.samples_per_subap, b.sim.samples_per_subap);
+  EXPECT_EQ(a.sim.profile_layers, b.sim.profile_layers);
+  EXPECT_EQ(a.sim.subharmonics, b.sim.subharmonics);
+  EXPECT_EQ(a.sim.lgs_tip_tilt_rms_arcsec, b.sim.lgs_tip_tilt_rms_arcsec);
+  EXPECT_EQ(a.sim.psf_padding, b.sim.psf_padding);
+  EXPECT_EQ(a.sim.warmup_frames, b.sim.warmup_frames);
+  EXPECT_EQ(a.sim.ls_condition, b.sim.ls_condition);
+  EXPECT_EQ(a.sim.ls_gain, b.sim.ls_gain);
+  EXPECT_EQ(a.sim.noise_seed, b.sim.noise_seed);
 
   EXPECT_EQ(a.science.wavelength, b.science.wavelength);
   EXPECT_EQ(a.science.offsets_arcsec, b.science.offsets_arcsec);
@@ -267,6 +279,13 @@ TEST(ConfigDump, RoundTripsAwkwardValuesExactly) {
   c.reconstructor.tip_tilt_removal = false;
   c.reconstructor.tau = 1e300;
   c.science.offsets_arcsec = {-12.5, 1e-5};
+  c.reconstructor.bad_frames = "predict";
+  c.reconstructor.saturation_limit_arcsec = 1.0 / 7.0;
+  c.sim.samples_per_subap = 3;
+  c.sim.profile_layers = 7;
+  c.sim.subharmonics = false;
+  c.sim.psf_padding = 2.0 + 1e-15;
+  c.sim.noise_seed = 4294967295u;
   ASSERT_NO_THROW(validate(c));
   const std::string text = dump_toml(c);
   Config back;
@@ -474,6 +493,18 @@ TEST(ConfigErrors, OtherRanges) {
       {[](Config& c) { c.dms[0].pitch = -0.5; }, "dms[0].pitch = -0.5: must be > 0"},
       {[](Config& c) { c.science.wavelength = 0; }, "science.wavelength = 0: must be > 0"},
       {[](Config& c) { c.name = ""; }, "name = \"\": must not be empty"},
+      {[](Config& c) { c.reconstructor.bad_frames = "ignore"; },
+       "reconstructor.bad_frames = \"ignore\": must be \"strict\" or \"predict\""},
+      {[](Config& c) { c.reconstructor.saturation_limit_arcsec = -1; },
+       "reconstructor.saturation_limit_arcsec = -1: must be >= 0"},
+      {[](Config& c) { c.sim.samples_per_subap = 0; },
+       "sim.samples_per_subap = 0: must be an integer in [1, 16]"},
+      {[](Config& c) { c.sim.profile_layers = 36; },
+       "sim.profile_layers = 36: must be an integer in [0, 35]"},
+      {[](Config& c) { c.sim.psf_padding = 0.5; }, "sim.psf_padding = 0.5: must be in [1, 8]"},
+      {[](Config& c) { c.sim.warmup_frames = -1; }, "sim.warmup_frames = -1: must be an integer >= 0"},
+      {[](Config& c) { c.sim.ls_condition = 0.5; }, "sim.ls_condition = 0.5: must be in [1, 1000000000000]"},
+      {[](Config& c) { c.sim.ls_gain = 2; }, "sim.ls_gain = 2: must be in [0, 1]"},
   };
   for (const Case& test : cases) {
     Config c;

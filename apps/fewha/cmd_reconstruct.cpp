@@ -30,7 +30,10 @@ double seconds_since(clock_type::time_point t) {
 
 // Reads the slopes and checks all of them before anything runs: (frames, n_slopes) or one
 // frame (n_slopes,), every value finite (also after the conversion to float32).
-std::vector<float> read_slopes(const std::string& path, const System& sys, std::size_t& frames) {
+// With `allow_non_finite` (the predict policy) NaN / Inf slopes are passed on to the
+// reconstructor, which replaces the WFS they belong to for that frame.
+std::vector<float> read_slopes(const std::string& path, const System& sys, std::size_t& frames,
+                               bool allow_non_finite) {
   NpyArray s;
   try {
     s = read_npy(path);
@@ -56,7 +59,7 @@ std::vector<float> read_slopes(const std::string& path, const System& sys, std::
   std::vector<float> slopes(s.data.size());
   for (std::size_t i = 0; i < s.data.size(); ++i) {
     slopes[i] = static_cast<float>(s.data[i]);
-    if (std::isfinite(slopes[i])) continue;
+    if (std::isfinite(slopes[i]) || allow_non_finite) continue;
     const std::size_t f = i / sys.n_slopes, k = i % sys.n_slopes;
     const std::string kind =
         std::isfinite(s.data[i])
@@ -64,7 +67,8 @@ std::vector<float> read_slopes(const std::string& path, const System& sys, std::
             : non_finite_name(s.data[i]);
     throw std::invalid_argument(what + ": frame " + std::to_string(f) + ", slope index " +
                                 std::to_string(k) + " (" + describe_slope(sys, k) + ") is " + kind +
-                                "; no frame was reconstructed");
+                                "; no frame was reconstructed (--bad-frames predict replaces "
+                                "such a WFS by the model's prediction instead)");
   }
   return slopes;
 }
@@ -101,7 +105,7 @@ class Progress {
 Runner register_reconstruct_command(CLI::App& app) {
   struct Args {
     ThreadOptions threads;
-    std::string config, slopes, out, variant = "scalar", loop, residuals;
+    std::string config, slopes, out, variant = "scalar", loop, residuals, bad_frames;
     int iterations = 0;
     double gain = 0;
   };
@@ -122,13 +126,19 @@ Runner register_reconstruct_command(CLI::App& app) {
   app.add_option("--variant", a->variant, "Kernel variant (" + variant_names() + ")")
       ->capture_default_str();
   app.add_option("--residuals", a->residuals, "Also write per-frame PCG statistics as CSV");
+  CLI::Option* bad_frames =
+      app.add_option("--bad-frames", a->bad_frames,
+                     "strict: refuse NaN/Inf slopes; predict: replace a WFS with NaN/Inf, "
+                     "saturated (reconstructor.saturation_limit_arcsec) or all-zero slopes by the "
+                     "model's prediction for that frame (default: reconstructor.bad_frames)")
+          ->check(CLI::IsMember({"strict", "predict"}));
   a->threads.add_to(app);
   app.footer(
       "The slopes may be float32 or float64 (converted to float32: the frame path is float32). "
       "Every value is checked before the first frame; on any error no output file is written. "
       "Progress goes to stderr for runs longer than about 1 s, the summary to stdout.");
 
-  return [a, iters, loop, gain]() -> int {
+  return [a, iters, loop, gain, bad_frames]() -> int {
     const KernelTable<float>& kernels = select_variant(a->variant);
     a->threads.apply();
     require_writable_path(a->out, "--out");
@@ -143,10 +153,12 @@ Runner register_reconstruct_command(CLI::App& app) {
     if (iters->count()) cfg.loop.iterations = a->iterations;
     if (loop->count()) cfg.loop.mode = a->loop;
     if (gain->count()) cfg.loop.gain = a->gain;
+    if (bad_frames->count()) cfg.reconstructor.bad_frames = a->bad_frames;
     const System sys = build_system(cfg);
+    const bool predict = cfg.reconstructor.bad_frames == "predict";
 
     std::size_t frames = 0;
-    const std::vector<float> slopes = read_slopes(a->slopes, sys, frames);
+    const std::vector<float> slopes = read_slopes(a->slopes, sys, frames, predict);
 
     const auto setup_start = clock_type::now();
     Reconstructor rec(sys, kernels, ReconstructorOptions::from_config(cfg));
@@ -157,9 +169,9 @@ Runner register_reconstruct_command(CLI::App& app) {
     std::vector<double> frame_ms(frames);
     std::string csv =
         "frame,iterations,rhs_norm,initial_residual,projected_residual,final_residual,"
-        "relative_final_residual,breakdown,time_ms\n";
+        "relative_final_residual,breakdown,replaced_wfs,frame_skipped,recovered,time_ms\n";
     double residual_sum = 0, relative_sum = 0;
-    int breakdowns = 0;
+    int breakdowns = 0, frames_with_replacements = 0, replaced_wfs_frames = 0, skipped = 0;
     Progress progress(frames);
     for (std::size_t f = 0; f < frames; ++f) {
       const auto t = clock_type::now();
@@ -169,10 +181,15 @@ Runner register_reconstruct_command(CLI::App& app) {
       residual_sum += r.pcg.final_residual;
       relative_sum += rel;
       breakdowns += r.pcg.breakdown ? 1 : 0;
-      char line[256];
-      std::snprintf(line, sizeof line, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%d,%.6f\n", f,
+      const int replaced = __builtin_popcountll(r.replaced_wfs);
+      frames_with_replacements += replaced > 0 ? 1 : 0;
+      replaced_wfs_frames += replaced;
+      skipped += r.frame_skipped ? 1 : 0;
+      char line[320];
+      std::snprintf(line, sizeof line, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%d,%d,%d,%d,%.6f\n", f,
                     r.pcg.iterations, r.rhs_norm, r.pcg.initial_residual, r.pcg.projected_residual,
-                    r.pcg.final_residual, rel, r.pcg.breakdown ? 1 : 0, frame_ms[f]);
+                    r.pcg.final_residual, rel, r.pcg.breakdown ? 1 : 0, replaced,
+                    r.frame_skipped ? 1 : 0, r.recovered() ? 1 : 0, frame_ms[f]);
       csv += line;
       progress.update(f + 1);
     }
@@ -201,6 +218,10 @@ Runner register_reconstruct_command(CLI::App& app) {
                    "fewha reconstruct: warning: the commands of frame %zu onwards are not finite "
                    "(first: actuator %zu); the loop diverged\n",
                    bad / n_a, bad % n_a);
+    if (predict && (frames_with_replacements > 0 || skipped > 0))
+      std::printf("  bad frames (predict): %d frames had WFSs replaced by the prediction (%d "
+                  "WFS-frames), %d frames skipped (no usable WFS)\n",
+                  frames_with_replacements, replaced_wfs_frames, skipped);
     if (breakdowns > 0)
       std::fprintf(stderr, "fewha reconstruct: warning: PCG breakdown in %d of %zu frames\n",
                    breakdowns, frames);
