@@ -61,6 +61,11 @@ struct SimResult {
   std::vector<ControllerRun> runs;   // in the order of the specs
   double wall_seconds = 0;
   double setup_seconds = 0;          // screens, plans, preconditioners, LS model
+  // Where the loop's time went (wall seconds over all frames).
+  double atmosphere_seconds = 0;     // sampling the atmosphere along every line of sight
+  double wfs_seconds = 0;            // DM surfaces and slopes of every controller's WFSs
+  double reconstructor_seconds = 0;  // the controllers' steps
+  double science_seconds = 0;        // residual phases, PSFs and Strehl ratios
 };
 
 // Runs one simulation of `specs` on `cfg` (validated; r0 / photons overrides from opt).

@@ -591,6 +591,7 @@ LeastSquaresModel::LeastSquaresModel(const System& sys, int samples_per_subap, b
   for (const LgsBlock& b : in.lgs_blocks) lgs_blocks_.emplace_back(b.offset, b.n_active);
   valid_ = std::move(in.valid);
   D_.swap(in.D);
+  raw_.swap(in.raw);
   lambda_ = std::move(dec.lambda);
   V_ = std::move(dec.V);
 }
@@ -608,6 +609,7 @@ LeastSquaresModel LeastSquaresModel::load_or_build(const System& sys, int sample
   for (const LgsBlock& b : in.lgs_blocks) model.lgs_blocks_.emplace_back(b.offset, b.n_active);
   model.valid_ = in.valid;
   model.D_.swap(in.D);  // decompose() below needs only in.raw
+  model.raw_ = in.raw;
 
   const std::string key = cache_key(sys, samples_per_subap);
   const CacheFiles files = cache_files(cache_dir, sys.config.name, key);

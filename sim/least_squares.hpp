@@ -45,6 +45,10 @@ class LeastSquaresModel {
   int modes_kept(double condition) const;
 
   const Eigen::SparseMatrix<double>& interaction() const { return D_; }  // n_slopes x n_valid
+  // D0, the interaction matrix before the LGS tip-tilt removal (~60 x sparser at MAORY: the
+  // removal fills the LGS blocks of edge actuators). For slopes s with their LGS tip-tilt removed,
+  // D0^T s = D^T s, since D = (I - T) D0 and (I - T) is an orthogonal projector.
+  const Eigen::SparseMatrix<double>& raw_interaction() const { return raw_; }
   const std::vector<int>& valid_actuators() const { return valid_; }      // into sys.n_actuators
   const Eigen::VectorXd& eigenvalues() const { return lambda_; }          // ascending
   const Eigen::MatrixXd& eigenvectors() const { return V_; }              // n_valid x n_valid
@@ -59,7 +63,7 @@ class LeastSquaresModel {
   std::size_t n_slopes_ = 0, n_actuators_ = 0;
   std::vector<std::pair<std::size_t, int>> lgs_blocks_;  // (slope offset, n_active) per LGS
   std::vector<int> valid_;
-  Eigen::SparseMatrix<double> D_;
+  Eigen::SparseMatrix<double> D_, raw_;
   Eigen::VectorXd lambda_;
   Eigen::MatrixXd V_;
 };

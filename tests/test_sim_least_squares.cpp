@@ -319,6 +319,29 @@ TEST_P(LeastSquaresOnConfig, RemoveLgsTipTiltOnMeasurements) {
   }
 }
 
+// The controller applies D0^T to tip-tilt-free slopes instead of D^T: the same vector, since
+// D = (I - T) D0 with (I - T) an orthogonal projector; and D0 is much sparser than D.
+TEST_P(LeastSquaresOnConfig, RawInteractionOnTipTiltFreeSlopesEqualsInteraction) {
+  const System& sys = system_for(GetParam());
+  const LeastSquaresModel& ls = model_for(GetParam());
+  ASSERT_EQ(ls.raw_interaction().rows(), ls.interaction().rows());
+  ASSERT_EQ(ls.raw_interaction().cols(), ls.interaction().cols());
+  EXPECT_LE(ls.raw_interaction().nonZeros(), ls.interaction().nonZeros());
+  std::mt19937 rng(5);
+  std::normal_distribution<float> normal(0.3f, 1.0f);
+  std::vector<float> s(sys.n_slopes);
+  for (float& v : s) v = normal(rng);
+  ls.remove_lgs_tip_tilt(s.data());
+  Eigen::VectorXd sv(sys.n_slopes);
+  for (std::size_t i = 0; i < s.size(); ++i) sv[i] = s[i];
+  const Eigen::VectorXd full = ls.interaction().transpose() * sv;
+  const Eigen::VectorXd raw = ls.raw_interaction().transpose() * sv;
+  // The float tip-tilt removal leaves a mean of ~1e-7 of the slopes, which D0 still sees
+  // (measured 3e-9 and 6e-9 relative on tiny and elt-half).
+  EXPECT_LT((full - raw).norm(), 1e-7 * full.norm())
+      << "|D^T s - D0^T s| = " << (full - raw).norm() << " of " << full.norm();
+}
+
 INSTANTIATE_TEST_SUITE_P(Configs, LeastSquaresOnConfig, ::testing::Values("tiny", "elt-half"),
                          [](const auto& info) {
                            std::string s = info.param;
