@@ -20,6 +20,8 @@ int main(int argc, char** argv) {
   add("op", "Apply one operator to a .npy file", fewha::cli::register_op_command);
   add("reconstruct", "Reconstruct a time series of slopes into DM commands",
       fewha::cli::register_reconstruct_command);
+  add("sim", "Closed-loop MCAO simulation: Strehl of FEWHA, exact MAP and LS (and sweeps)",
+      fewha::cli::register_sim_command);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
