@@ -8,7 +8,7 @@ foreach(src ${FEWHA_TEST_SOURCES})
   target_link_libraries(${name} PRIVATE fewha GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE FEWHA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
                                              FEWHA_CLI="$<TARGET_FILE:fewha_cli>")
-  if(name STREQUAL "test_cli")
+  if(name STREQUAL "test_cli" OR name STREQUAL "test_sim_cli" OR name STREQUAL "test_config")
     add_dependencies(${name} fewha_cli)  # runs the real binary
   endif()
   if(name STREQUAL "test_bench_fewha" AND TARGET bench_fewha)
