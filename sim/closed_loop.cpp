@@ -94,7 +94,6 @@ SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>
 
   SimResult result;
   result.config_name = cfg.name;
-  result.profile_layers = cfg.sim.profile_layers;
   result.r0 = cfg.atmosphere.r0;
   result.L0 = cfg.atmosphere.L0;
   result.lgs_photons = cfg.lgs.photons;
@@ -114,6 +113,7 @@ SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>
   for (const LineOfSight& s : sight) field_radius = std::max(field_radius, std::hypot(s.theta_x, s.theta_y));
 
   const std::vector<ProfileLayer> profile = simulation_profile(cfg, &result.profile_name);
+  result.profile_layers = static_cast<int>(profile.size());
   AtmosphereGeometry geometry;
   geometry.pupil_diameter = truth.diameter;
   geometry.max_field_radius = field_radius;

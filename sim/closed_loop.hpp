@@ -53,7 +53,7 @@ struct ControllerRun {
 
 struct SimResult {
   std::string config_name, profile_name;
-  int profile_layers = 0;
+  int profile_layers = 0;           // layers of the simulated atmosphere (35, or the compressed count)
   double r0 = 0, L0 = 0, lgs_photons = 0, ngs_photons = 0, wavelength = 0, rate_hz = 0;
   int frames = 0, warmup_frames = 0, samples_per_subap = 0, fft_n = 0;
   std::vector<double> offsets_arcsec;

@@ -28,7 +28,7 @@ struct ControllerSpec {
   Kind kind = Kind::fewha;
   int iterations = 2;                    // FEWHA: PCG iterations per frame
   double map_tolerance = 1e-4;           // MAP: |r| <= tol |b|
-  int map_max_iterations = 300;
+  int map_max_iterations = 400;
   // Overrides of the configuration; NaN = the configuration's value. gain is the loop gain
   // (FEWHA/MAP: loop.gain; LS: sim.ls_gain); ls_condition is sim.ls_condition.
   double alpha = std::numeric_limits<double>::quiet_NaN();
