@@ -42,10 +42,10 @@ for step in "${steps[@]}"; do
       ;;
     tune-ls)
       run "$fewha" sim sweep --config maory --reconstructor ls --photons 10000 \
-        --ls-condition 1e4,1e5,1e6,1e7 --ls-gain 0.3,0.5,0.7 --frames $frames_tune \
+        --ls-condition 1e3,3e3,1e4,3e4,1e5,1e6 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-high-ls"
       run "$fewha" sim sweep --config maory --reconstructor ls --photons 500 \
-        --ls-condition 1e4,1e5,1e6,1e7 --ls-gain 0.3,0.5,0.7 --frames $frames_tune \
+        --ls-condition 1e3,3e3,1e4,3e4,1e5,1e6 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-low-ls"
       ;;
     compare)

@@ -121,7 +121,6 @@ void poke_slopes(const PokeGeometry& geo, int m, int node, PokeScratch& ws, Entr
   const int n = geo.grid.n, s = geo.grid.samples, n_sub = sys.n_sub;
   const int n_active = sys.sh.n_active();
   const int kx = node % sys.dms[m].n_act, ky = node / sys.dms[m].n_act;
-  const double inv_s = 1.0 / s;
   out.clear();
   for (std::size_t g = 0; g < sys.wfs.size(); ++g) {
     const SampleRange cols = geo.reach_x[g][m][kx], rows = geo.reach_y[g][m][ky];
@@ -141,22 +140,13 @@ void poke_slopes(const PokeGeometry& geo, int m, int node, PokeScratch& ws, Entr
       for (int j = j0; j <= j1; ++j) {
         const int a = geo.active_index[static_cast<std::size_t>(i) * n_sub + j];
         if (a < 0) continue;
-        // The trapezoidal mean gradient of sim/wfs_model.cpp, term by term in the same order.
+        // The simulator's mean gradient (sim/wfs_model.hpp), the same function as the full model.
         const double* top = ws.phase.data() + static_cast<std::size_t>(i) * s * n +
                             static_cast<std::size_t>(j) * s;
-        double sx = 0.0, sy = 0.0;
-        for (int r = 0; r <= s; ++r) {
-          const double w = (r == 0 || r == s) ? 0.5 : 1.0;
-          const double* row = top + static_cast<std::size_t>(r) * n;
-          sx += w * (row[s] - row[0]);
-        }
-        const double* bottom = top + static_cast<std::size_t>(s) * n;
-        for (int c = 0; c <= s; ++c) {
-          const double w = (c == 0 || c == s) ? 0.5 : 1.0;
-          sy += w * (bottom[c] - top[c]);
-        }
-        ws.fine[a] = sx * inv_s;
-        ws.fine[n_active + a] = sy * inv_s;
+        double sx, sy;
+        subaperture_mean_gradient(top, n, s, sx, sy);
+        ws.fine[a] = sx;
+        ws.fine[n_active + a] = sy;
         ws.touched.push_back(a);
       }
     const WavefrontSensor& w = sys.wfs[g];

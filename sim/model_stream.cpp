@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/prior.hpp"
+#include "sim/wfs_model.hpp"
 
 namespace fewha {
 
@@ -54,18 +55,10 @@ ModelSlopeStream::ModelSlopeStream(const System& sys, ModelStreamOptions opt)
   actuators_.resize(sys.n_actuators);
   dm_slopes_.resize(sys.n_slopes);
   // Noise covariance per LGS subaperture at unit sigma: the inverse of the stored inverse.
-  for (const WavefrontSensor& w : sys.wfs) {
-    if (w.noise.wxx.empty()) continue;
-    for (int i = 0; i < w.noise.n_active; ++i) {
-      const double a = w.noise.wxx[i], b = w.noise.wxy[i], c = w.noise.wyy[i];
-      const double det = a * c - b * b;
-      const double cxx = c / det, cxy = -b / det, cyy = a / det;
-      const double l11 = std::sqrt(cxx), l21 = cxy / l11, l22 = std::sqrt(cyy - l21 * l21);
-      chol_xx_.push_back(l11);
-      chol_xy_.push_back(l21);
-      chol_yy_.push_back(l22);
-    }
-  }
+  const sim::NoiseCholesky chol = sim::lgs_noise_cholesky(sys);
+  chol_xx_ = chol.xx;
+  chol_xy_ = chol.xy;
+  chol_yy_ = chol.yy;
 }
 
 CommandDelayLine::CommandDelayLine(std::size_t n_actuators, int delay_frames)

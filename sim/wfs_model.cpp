@@ -62,25 +62,13 @@ template <class T>
 void mean_gradient_slopes(const kernels::ShackHartmannPlan& sh, const PhaseGrid& grid,
                           const double* phase, T* out) {
   const int s = grid.samples, n = grid.n, n_active = sh.n_active();
-  const double inv_s = 1.0 / s;
   for (int a = 0; a < n_active; ++a) {
     const int i = sh.active[a] / sh.n_sub, j = sh.active[a] % sh.n_sub;
     const double* top = phase + static_cast<std::size_t>(i) * s * n + static_cast<std::size_t>(j) * s;
-    // x: right edge minus left edge, one difference per row r = 0..s of the subaperture.
-    double sx = 0.0, sy = 0.0;
-    for (int r = 0; r <= s; ++r) {
-      const double w = (r == 0 || r == s) ? 0.5 : 1.0;
-      const double* row = top + static_cast<std::size_t>(r) * n;
-      sx += w * (row[s] - row[0]);
-    }
-    // y: bottom edge minus top edge, one difference per column c = 0..s.
-    const double* bottom = top + static_cast<std::size_t>(s) * n;
-    for (int c = 0; c <= s; ++c) {
-      const double w = (c == 0 || c == s) ? 0.5 : 1.0;
-      sy += w * (bottom[c] - top[c]);
-    }
-    out[a] = static_cast<T>(sx * inv_s);
-    out[n_active + a] = static_cast<T>(sy * inv_s);
+    double sx, sy;
+    subaperture_mean_gradient(top, n, s, sx, sy);
+    out[a] = static_cast<T>(sx);
+    out[n_active + a] = static_cast<T>(sy);
   }
 }
 
@@ -162,10 +150,8 @@ void MirrorSurfaces::phase(int k, const float* commands, double* out) const {
 // with the System's alpha_eta); the tip-tilt projection (I - T) is a separate flag applied by the
 // kernel, not folded into these fields, so the 2 x 2 inverse of (wxx, wxy; wxy, wyy) is exactly
 // C_ij / sigma^2. The simulator's System is built with alpha_eta = 1 (the physical elongation).
-SlopeNoise::SlopeNoise(const System& sys, std::uint64_t seed, double lgs_tip_tilt_rms)
-    : sys_(sys), tt_rms_(lgs_tip_tilt_rms), rng_(seed) {
-  if (!(lgs_tip_tilt_rms >= 0))
-    throw std::invalid_argument("SlopeNoise: lgs_tip_tilt_rms must be >= 0");
+NoiseCholesky lgs_noise_cholesky(const System& sys) {
+  NoiseCholesky chol;
   for (const WavefrontSensor& w : sys.wfs) {
     if (w.noise.wxx.empty()) continue;
     for (int i = 0; i < w.noise.n_active; ++i) {
@@ -174,11 +160,18 @@ SlopeNoise::SlopeNoise(const System& sys, std::uint64_t seed, double lgs_tip_til
       const double cxx = c / det, cxy = -b / det, cyy = a / det;
       // Cholesky C = L L^T, L = [l11 0; l21 l22]: (ex, ey) = L (u, v) has covariance C.
       const double l11 = std::sqrt(cxx), l21 = cxy / l11, l22 = std::sqrt(cyy - l21 * l21);
-      chol_xx_.push_back(l11);
-      chol_xy_.push_back(l21);
-      chol_yy_.push_back(l22);
+      chol.xx.push_back(l11);
+      chol.xy.push_back(l21);
+      chol.yy.push_back(l22);
     }
   }
+  return chol;
+}
+
+SlopeNoise::SlopeNoise(const System& sys, std::uint64_t seed, double lgs_tip_tilt_rms)
+    : sys_(sys), tt_rms_(lgs_tip_tilt_rms), rng_(seed), chol_(lgs_noise_cholesky(sys)) {
+  if (!(lgs_tip_tilt_rms >= 0))
+    throw std::invalid_argument("SlopeNoise: lgs_tip_tilt_rms must be >= 0");
 }
 
 // Draw order (fixed, so a seed gives the same noise): WFS by WFS; for an LGS first its x then
@@ -200,8 +193,8 @@ void SlopeNoise::add(float* slopes) {
       double ex = w.sigma * u, ey = w.sigma * v;
       if (elongated) {
         const std::size_t k = lgs_subap + i;
-        ex = w.sigma * chol_xx_[k] * u;
-        ey = w.sigma * (chol_xy_[k] * u + chol_yy_[k] * v);
+        ex = w.sigma * chol_.xx[k] * u;
+        ey = w.sigma * (chol_.xy[k] * u + chol_.yy[k] * v);
       }
       s[i] += static_cast<float>(ex + tip);
       s[n + i] += static_cast<float>(ey + tilt);

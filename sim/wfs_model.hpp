@@ -35,6 +35,38 @@ struct PhaseGrid {
 
 PhaseGrid make_phase_grid(const System& sys, int samples_per_subap);
 
+// The mean phase gradient over one subaperture (the simulator's geometric Shack-Hartmann):
+// `top` is its top-left grid node, `n` the grid's row stride, `samples` the grid steps per side.
+// The trapezoidal rule along the edges (samples + 1 points): sx = mean over the rows of (right
+// edge - left edge), sy = mean over the columns of (bottom edge - top edge), i.e. the phase
+// difference across the subaperture (no 1/d), the reconstructor's slope units.
+inline void subaperture_mean_gradient(const double* top, int n, int samples, double& sx,
+                                      double& sy) {
+  const std::size_t stride = static_cast<std::size_t>(n);
+  sx = 0.0;
+  sy = 0.0;
+  for (int r = 0; r <= samples; ++r) {
+    const double w = (r == 0 || r == samples) ? 0.5 : 1.0;
+    const double* row = top + r * stride;
+    sx += w * (row[samples] - row[0]);
+  }
+  const double* bottom = top + samples * stride;
+  for (int c = 0; c <= samples; ++c) {
+    const double w = (c == 0 || c == samples) ? 0.5 : 1.0;
+    sy += w * (bottom[c] - top[c]);
+  }
+  sx /= samples;
+  sy /= samples;
+}
+
+// Per LGS subaperture (all LGSs in order, active subapertures in order) the Cholesky factor
+// L = [xx 0; xy yy] of its unit-sigma noise covariance C_ij / sigma^2 = (I + k beta beta^T), the
+// inverse of the System's stored noise weights: (ex, ey) = sigma L (u, v) for u, v ~ N(0, 1).
+struct NoiseCholesky {
+  std::vector<double> xx, xy, yy;
+};
+NoiseCholesky lgs_noise_cholesky(const System& sys);
+
 // A line of sight: a WFS's guide star or a science direction.
 struct LineOfSight {
   double theta_x = 0, theta_y = 0;  // rad
@@ -89,7 +121,7 @@ class SlopeNoise {
   const System& sys_;
   double tt_rms_;
   std::mt19937_64 rng_;
-  std::vector<double> chol_xx_, chol_xy_, chol_yy_;  // per LGS subaperture: unit-sigma Cholesky
+  NoiseCholesky chol_;  // per LGS subaperture
 };
 
 }  // namespace fewha::sim

@@ -590,8 +590,11 @@ int run_sweep(const SimArgs& a) {
 
 Runner register_sim_command(CLI::App& app) {
   auto a = std::make_shared<SimArgs>();
+  std::string shipped;
+  for (const std::string& n : shipped_config_names()) shipped += (shipped.empty() ? "" : ", ") + n;
   app.add_option("--config", a->config,
-                 "Shipped configuration name (maory, elt-half, tiny) or TOML file")
+                 "Shipped configuration name (" + shipped + ") or TOML file; maory-high-flux and "
+                 "maory-low-flux carry the parameters tuned in this simulator")
       ->required();
   a->o_reconstructor = app.add_option(
       "--reconstructor", a->reconstructor,
