@@ -59,12 +59,17 @@ for step in "${steps[@]}"; do
         --r0 0.10,0.13,0.157,0.19,0.25 --frames $frames --out "$out/r0-high"
       ;;
     elt-half)
+      # elt-half's NGSs are tip-tilt sensors (n_sub 1, 2 slopes each), so the tip-tilt modes of
+      # D^T D are far weaker than at MAORY and LS needs its own conditioning cut.
+      run "$fewha" sim sweep --config elt-half --reconstructor ls --photons 10000 \
+        --ls-condition 1e4,1e5,1e6,1e7 --ls-gain 0.5 --frames $frames \
+        --out "$out/tuning/elt-half-high-ls"
       for flux in high low; do
         # elt-half with the MAORY-tuned parameters of that flux (the same d, asterisms, layers).
         cfg=$(mktemp --suffix=.toml)
         sed -e 's/^base = "maory"/base = "elt-half"/' -e "s/^name = .*/name = \"elt-half-$flux-flux\"/" \
           configs/maory-$flux-flux.toml > "$cfg"
-        run "$fewha" sim --config "$cfg" --reconstructor all --frames $frames \
+        run "$fewha" sim --config "$cfg" --reconstructor all --frames $frames --ls-condition 1e6 \
           --out "$out/compare-elt-half-$flux"
         rm -f "$cfg"
       done

@@ -29,7 +29,10 @@ Config quick_config() {
   cfg.ngs.photons = tuned.ngs.photons;
   cfg.loop.gain = tuned.loop.gain;
   cfg.reconstructor = tuned.reconstructor;
-  cfg.sim.ls_condition = tuned.sim.ls_condition;
+  // elt-half's NGSs sense tip-tilt only (n_sub 1): the tip-tilt modes of LS's D^T D are far
+  // weaker than at MAORY and MAORY's cut (1e4) removes them (measured: LS residual 659 nm, half
+  // the uncorrected rms); the elt-half LS sweep (scripts/sim-paper.sh) keeps them with 1e6.
+  cfg.sim.ls_condition = 1e6;
   cfg.sim.ls_gain = tuned.sim.ls_gain;
   cfg.sim.profile_layers = 10;
   cfg.sim.warmup_frames = 40;
@@ -94,7 +97,7 @@ TEST(SimClosedLoop, EveryReconstructorIsStableAndCorrects) {
     SCOPED_TRACE(c.label);
     EXPECT_TRUE(c.stable);
     ASSERT_EQ(c.field.size(), r.offsets_arcsec.size());
-    // Far below the uncorrected phase: measured 16-17 % of its rms on this run (1201 nm).
+    // Far below the uncorrected phase: measured 15-16 % of its rms on this run (1201 nm).
     EXPECT_LT(c.field[0].mean_rms_nm, 0.2 * open_rms)
         << "residual " << c.field[0].mean_rms_nm << " nm vs uncorrected " << open_rms << " nm";
     EXPECT_GT(c.field[0].le_strehl, 0.05) << "LE Strehl at the centre";
@@ -116,13 +119,13 @@ TEST(SimClosedLoop, EveryReconstructorIsStableAndCorrects) {
 TEST(SimClosedLoop, FewhaIsCloseToTheExactMapSolution) {
   const SimResult& r = quick_result();
   const ControllerRun& map = run_named(r, "MAP");
-  EXPECT_GT(map.mean_iterations, 20.0) << "MAP must iterate well beyond FEWHA's 2-4 (measured 127)";
+  EXPECT_GT(map.mean_iterations, 20.0) << "MAP must iterate well beyond FEWHA's 2-4 (measured 108)";
   for (const char* label : {"FEWHA-2", "FEWHA-4"}) {
     const ControllerRun& f = run_named(r, label);
     for (std::size_t k = 0; k < f.field.size(); ++k) {
       SCOPED_TRACE(std::string(label) + " at " + std::to_string(r.offsets_arcsec[k]) + " arcsec");
       // Margin: within 0.03 of MAP's LE Strehl (absolute) at every field position; measured at
-      // most 0.009 (MAP 0.754 0.741 0.717 0.675, FEWHA-2 0.745 0.746 0.726 0.676).
+      // most 0.006 (MAP 0.761 0.747 0.722 0.679, FEWHA-2 0.756 0.752 0.727 0.674).
       EXPECT_NEAR(f.field[k].le_strehl, map.field[k].le_strehl, 0.03)
           << label << " " << f.field[k].le_strehl << " vs MAP " << map.field[k].le_strehl;
     }
