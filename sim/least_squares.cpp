@@ -446,23 +446,16 @@ std::string exact(double v) {
   return buf;
 }
 
-// A config name as a file-name part: anything but [A-Za-z0-9._-] becomes '_'.
-std::string file_safe(const std::string& name) {
-  std::string s = name.empty() ? "unnamed" : name;
-  for (char& c : s)
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-')) c = '_';
-  return s;
-}
-
 struct CacheFiles {
   std::string json, eigenvectors, eigenvalues, valid;  // full paths
-  std::string stem;                                    // ls-<name>-<key>
+  std::string stem;                                    // ls-<key>
 };
 
-CacheFiles cache_files(const std::string& dir, const std::string& config_name,
-                       const std::string& key) {
+CacheFiles cache_files(const std::string& dir, const std::string& key) {
   CacheFiles f;
-  f.stem = "ls-" + file_safe(config_name) + "-" + key;
+  // Named by the key alone: configurations with the same geometry and WFS model (maory,
+  // maory-high-flux, maory-low-flux) share one model; the JSON records the configuration name.
+  f.stem = "ls-" + key;
   const std::filesystem::path base = std::filesystem::path(dir) / f.stem;
   f.json = base.string() + ".json";
   f.eigenvectors = base.string() + ".npy";
@@ -602,7 +595,7 @@ LeastSquaresModel LeastSquaresModel::load_or_build(const System& sys, int sample
   model.raw_ = in.raw;
 
   const std::string key = cache_key(sys, samples_per_subap);
-  const CacheFiles files = cache_files(cache_dir, sys.config.name, key);
+  const CacheFiles files = cache_files(cache_dir, key);
   bool cache_usable = !cache_dir.empty();
   if (cache_usable) {
     std::error_code ec;

@@ -409,7 +409,7 @@ TEST(LeastSquaresCache, RoundTripStaleAndDamagedFiles) {
   bool from_cache = true;
   const LeastSquaresModel built = LeastSquaresModel::load_or_build(sys, kSamples, dir, false, &from_cache);
   EXPECT_FALSE(from_cache);
-  const std::string stem = "ls-tiny-" + LeastSquaresModel::cache_key(sys, kSamples);
+  const std::string stem = "ls-" + LeastSquaresModel::cache_key(sys, kSamples);
   const std::vector<std::string> expected_files = {stem + "-eigenvalues.npy", stem + "-valid.npy",
                                                    stem + ".json", stem + ".npy"};
   EXPECT_EQ(files_in(dir), expected_files);
