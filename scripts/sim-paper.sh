@@ -6,7 +6,7 @@
 #   bash scripts/sim-paper.sh [BUILD_DIR] [OUT_DIR] [STEP ...]
 #
 # BUILD_DIR defaults to build-sim, OUT_DIR to results/<host>/sim. STEPs (default: all, in this
-# order): tune-gain tune-noise tune-ls compare r0 elt-half. The tuned values live in
+# order): tune-gain tune-noise tune-ls compare r0 elt-half iters. The tuned values live in
 # configs/maory-high-flux.toml and configs/maory-low-flux.toml: the sweeps of tune-* start from
 # them, and compare / r0 use them. Each MAORY step takes minutes (docs/simulation.md has the
 # times); the LS model (about 1 minute at MAORY) is cached in ~/.cache/fewha-bench.
@@ -16,7 +16,7 @@ build=${1:-build-sim}
 out=${2:-results/$(hostname)/sim}
 shift $(( $# > 2 ? 2 : $# ))
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half)
+[ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters)
 
 bash scripts/install-deps.sh
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF > /dev/null
@@ -42,10 +42,10 @@ for step in "${steps[@]}"; do
       ;;
     tune-ls)
       run "$fewha" sim sweep --config maory --reconstructor ls --photons 10000 \
-        --ls-condition 1e3,3e3,1e4,3e4,1e5,1e6 --ls-gain 0.3,0.5 --frames $frames_tune \
+        --ls-condition 1e3,3e3,1e4,3e4,1e5 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-high-ls"
       run "$fewha" sim sweep --config maory --reconstructor ls --photons 500 \
-        --ls-condition 1e3,3e3,1e4,3e4,1e5,1e6 --ls-gain 0.3,0.5 --frames $frames_tune \
+        --ls-condition 1e3,3e3,1e4,3e4,1e5 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-low-ls"
       ;;
     compare)
@@ -59,22 +59,26 @@ for step in "${steps[@]}"; do
         --r0 0.10,0.13,0.157,0.19,0.25 --frames $frames --out "$out/r0-high"
       ;;
     elt-half)
-      # elt-half's NGSs are tip-tilt sensors (n_sub 1, 2 slopes each), so the tip-tilt modes of
-      # D^T D are far weaker than at MAORY and LS needs its own conditioning cut.
+      # Whether MAORY's LS cut suits elt-half too (its NGSs are tip-tilt sensors, n_sub 1).
       run "$fewha" sim sweep --config elt-half --reconstructor ls --photons 10000 \
-        --ls-condition 1e4,1e5,1e6,1e7 --ls-gain 0.5 --frames $frames \
+        --ls-condition 1e3,1e4,1e5,1e6 --ls-gain 0.5 --frames $frames \
         --out "$out/tuning/elt-half-high-ls"
       for flux in high low; do
         # elt-half with the MAORY-tuned parameters of that flux (the same d, asterisms, layers).
         cfg=$(mktemp --suffix=.toml)
         sed -e 's/^base = "maory"/base = "elt-half"/' -e "s/^name = .*/name = \"elt-half-$flux-flux\"/" \
           configs/maory-$flux-flux.toml > "$cfg"
-        run "$fewha" sim --config "$cfg" --reconstructor all --frames $frames --ls-condition 1e6 \
+        run "$fewha" sim --config "$cfg" --reconstructor all --frames $frames \
           --out "$out/compare-elt-half-$flux"
         rm -f "$cfg"
       done
       ;;
-    *) echo "sim-paper.sh: unknown step '$step' (tune-gain tune-noise tune-ls compare r0 elt-half)" >&2
+    iters)
+      # The paper: 4 iterations improve slightly on 2, more do not help.
+      run "$fewha" sim --config maory-high-flux --reconstructor fewha --iters 1,2,4,8 \
+        --frames $frames --out "$out/iterations-high"
+      ;;
+    *) echo "sim-paper.sh: unknown step '$step' (tune-gain tune-noise tune-ls compare r0 elt-half iters)" >&2
        exit 2 ;;
   esac
 done

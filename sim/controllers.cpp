@@ -65,7 +65,7 @@ class IterativeController final : public LoopController {
   double last_iterations_ = 0;
 };
 
-// COMPASS-style least squares with an integrator: a += gain G (D^T (I - T) s).
+// COMPASS-style least squares (noise-weighted) with an integrator: a += gain G (D^T W (I - T) s).
 class LeastSquaresController final : public LoopController {
  public:
   LeastSquaresController(std::shared_ptr<const LeastSquaresModel> model, const ControllerSpec& spec,
@@ -83,6 +83,7 @@ class LeastSquaresController final : public LoopController {
     const auto t0 = clock_type::now();
     std::copy(slopes, slopes + slopes_.size(), slopes_.data());
     model_->remove_lgs_tip_tilt(slopes_.data());
+    model_->apply_noise_weights(slopes_.data());
     const Eigen::VectorXf projected = interaction_t_ * slopes_;
     const Eigen::VectorXf update = gram_ * projected;
     const std::vector<int>& valid = model_->valid_actuators();

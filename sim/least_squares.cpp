@@ -34,7 +34,7 @@ namespace {
 
 // Bump when anything that determines the cached eigen-decomposition changes without showing in
 // the key's text: the WFS or mirror model (sim/wfs_model.cpp), the tip-tilt removal, the cut.
-constexpr int kCacheFormat = 2;
+constexpr int kCacheFormat = 3;  // 3: noise-weighted normal matrix
 // Entries with |v| <= kRelativeCut * (column max) are dropped from D (and from the raw pokes):
 // rounding residue of the telescoping sums, ~1e-17 relative.
 constexpr double kRelativeCut = 1e-12;
@@ -563,12 +563,42 @@ void write_cache(const CacheFiles& files, const std::string& key, const System& 
 
 }  // namespace
 
+// Noise weighting (a deviation from COMPASS's unweighted LS, docs/simulation.md): the rows of WFS
+// g are weighted by (sigma_ref / sigma_g)^2 in D^T W D and D^T W s, sigma_ref the first WFS's.
+// Unweighted, the NGSs' few tip-tilt rows are some 1e-4 of D^T D's largest eigenvalue at MAORY
+// (an NGS spot is 60 x smaller than an LGS spot), so every cut that keeps the noise down also
+// removes the tip-tilt modes and LS left about 640 nm rms of tip-tilt uncorrected.
+std::vector<double> slope_noise_weights(const System& sys) {
+  std::vector<double> w(sys.n_slopes, 1.0);
+  if (sys.wfs.empty() || !(sys.wfs[0].sigma > 0)) return w;
+  const double ref = sys.wfs[0].sigma;
+  for (const WavefrontSensor& g : sys.wfs) {
+    const double r = g.sigma > 0 ? ref / g.sigma : 1.0;
+    std::fill(w.begin() + static_cast<std::ptrdiff_t>(g.slope_offset),
+              w.begin() + static_cast<std::ptrdiff_t>(g.slope_offset + g.n_slopes), r * r);
+  }
+  return w;
+}
+
+// The decomposition of D^T W D: the tip-tilt formula of normal_matrix holds for W^(1/2) D0, since
+// W is constant on every LGS block and so commutes with (I - T).
+Decomposition decompose_weighted(const Interaction& in, const std::vector<double>& weights,
+                                 bool progress) {
+  Interaction weighted;
+  weighted.lgs_blocks = in.lgs_blocks;
+  Eigen::VectorXd root(static_cast<Eigen::Index>(weights.size()));
+  for (std::size_t i = 0; i < weights.size(); ++i) root(static_cast<Eigen::Index>(i)) = std::sqrt(weights[i]);
+  weighted.raw = root.asDiagonal() * in.raw;
+  return decompose(weighted, progress);
+}
+
 // ---------------------------------------------------------------------------------------------
 
 LeastSquaresModel::LeastSquaresModel(const System& sys, int samples_per_subap, bool progress) {
   Interaction in;
   build_interaction(sys, samples_per_subap, progress, in);
-  Decomposition dec = decompose(in, progress);
+  weights_ = slope_noise_weights(sys);
+  Decomposition dec = decompose_weighted(in, weights_, progress);
   n_slopes_ = sys.n_slopes;
   n_actuators_ = sys.n_actuators;
   for (const LgsBlock& b : in.lgs_blocks) lgs_blocks_.emplace_back(b.offset, b.n_active);
@@ -591,6 +621,7 @@ LeastSquaresModel LeastSquaresModel::load_or_build(const System& sys, int sample
   model.n_actuators_ = sys.n_actuators;
   for (const LgsBlock& b : in.lgs_blocks) model.lgs_blocks_.emplace_back(b.offset, b.n_active);
   model.valid_ = in.valid;
+  model.weights_ = slope_noise_weights(sys);
   model.D_.swap(in.D);  // decompose() below needs only in.raw
   model.raw_ = in.raw;
 
@@ -622,7 +653,7 @@ LeastSquaresModel LeastSquaresModel::load_or_build(const System& sys, int sample
     }
     if (progress) std::fprintf(stderr, "LS: %s; building the eigen-decomposition\n", why.c_str());
   }
-  dec = decompose(in, progress);
+  dec = decompose_weighted(in, model.weights_, progress);
   if (cache_usable) {
     const Clock::time_point t0 = Clock::now();
     try {
@@ -657,6 +688,9 @@ std::string LeastSquaresModel::cache_key(const System& sys, int samples_per_suba
   for (const DmGrid& d : sys.dms)
     t << "dm " << exact(d.altitude) << " " << d.n_act << " " << exact(d.pitch) << "\n";
   t << "ngs n_sub " << sys.config.ngs.n_sub << "\n";
+  t << "noise weights";
+  for (const WavefrontSensor& w : sys.wfs) t << " " << exact(w.sigma);
+  t << "\n";
   return fnv1a_hex(t.str());
 }
 
@@ -687,6 +721,10 @@ Eigen::MatrixXf LeastSquaresModel::command_gram(double condition) const {
   for (Eigen::Index j = 0; j < n; ++j)
     for (Eigen::Index i = j; i < n; ++i) out(i, j) = out(j, i) = static_cast<float>(g(i, j));
   return out;
+}
+
+void LeastSquaresModel::apply_noise_weights(float* slopes) const {
+  for (std::size_t i = 0; i < weights_.size(); ++i) slopes[i] *= static_cast<float>(weights_[i]);
 }
 
 void LeastSquaresModel::remove_lgs_tip_tilt(float* slopes) const {

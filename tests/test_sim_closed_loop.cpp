@@ -29,10 +29,7 @@ Config quick_config() {
   cfg.ngs.photons = tuned.ngs.photons;
   cfg.loop.gain = tuned.loop.gain;
   cfg.reconstructor = tuned.reconstructor;
-  // elt-half's NGSs sense tip-tilt only (n_sub 1): the tip-tilt modes of LS's D^T D are far
-  // weaker than at MAORY and MAORY's cut (1e4) removes them (measured: LS residual 659 nm, half
-  // the uncorrected rms); the elt-half LS sweep (scripts/sim-paper.sh) keeps them with 1e6.
-  cfg.sim.ls_condition = 1e6;
+  cfg.sim.ls_condition = tuned.sim.ls_condition;
   cfg.sim.ls_gain = tuned.sim.ls_gain;
   cfg.sim.profile_layers = 10;
   cfg.sim.warmup_frames = 40;

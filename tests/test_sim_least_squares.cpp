@@ -71,6 +71,11 @@ std::vector<double> full_model_column(const System& sys, int a, bool remove_tip_
   return col;
 }
 
+Eigen::VectorXd weights_of(const LeastSquaresModel& ls) {
+  const std::vector<double>& w = ls.noise_weights();
+  return Eigen::Map<const Eigen::VectorXd>(w.data(), static_cast<Eigen::Index>(w.size()));
+}
+
 std::vector<double> dense_column(const Eigen::SparseMatrix<double>& d, int j) {
   std::vector<double> col(static_cast<std::size_t>(d.rows()), 0.0);
   for (Eigen::SparseMatrix<double>::InnerIterator e(d, j); e; ++e) col[e.index()] = e.value();
@@ -217,7 +222,7 @@ TEST_P(LeastSquaresOnConfig, EigenDecompositionOfNormalMatrix) {
   const double orthonormality =
       (V.transpose() * V - Eigen::MatrixXd::Identity(n, n)).cwiseAbs().maxCoeff();
   EXPECT_LT(orthonormality, 1e-10) << "max |V^T V - I|";
-  // V diag(lambda) V^T = D^T D, on random vectors (D^T D itself is dense at elt-half).
+  // V diag(lambda) V^T = D^T W D, on random vectors (D^T D itself is dense at elt-half).
   std::mt19937_64 rng(7);
   std::normal_distribution<double> normal;
   const Eigen::SparseMatrix<double>& d = ls.interaction();
@@ -225,18 +230,18 @@ TEST_P(LeastSquaresOnConfig, EigenDecompositionOfNormalMatrix) {
   for (int trial = 0; trial < 3; ++trial) {
     Eigen::VectorXd x(n);
     for (Eigen::Index i = 0; i < n; ++i) x(i) = normal(rng);
-    const Eigen::VectorXd direct = d.transpose() * (d * x);
+    const Eigen::VectorXd direct = d.transpose() * (weights_of(ls).asDiagonal() * (d * x));
     const Eigen::VectorXd spectral = V * (lambda.asDiagonal() * (V.transpose() * x));
     worst = std::max(worst, (direct - spectral).norm() / direct.norm());
   }
-  EXPECT_LT(worst, 1e-10) << "|D^T D x - V L V^T x| / |D^T D x|";
+  EXPECT_LT(worst, 1e-10) << "|D^T W D x - V L V^T x| / |D^T W D x|";
   std::printf("[ %s ] n = %ld, lambda in [%.3g, %.3g], |V^T V - I| = %.2g, |D^T D - V L V^T| = "
               "%.2g (relative)\n",
               GetParam().c_str(), static_cast<long>(n), lambda(0), lambda_max, orthonormality,
               worst);
 }
 
-// R = G D^T is the pseudo-inverse of D on the kept modes: R D a = a for a in their span and
+// R = G D^T W is the (weighted) pseudo-inverse of D on the kept modes: R D a = a for a in their span and
 // R D a = 0 for a in the span of the cut ones.
 TEST_P(LeastSquaresOnConfig, ReconstructsKeptModes) {
   const LeastSquaresModel& ls = model_for(GetParam());
@@ -253,7 +258,7 @@ TEST_P(LeastSquaresOnConfig, ReconstructsKeptModes) {
     Eigen::VectorXd c(kept);
     for (int i = 0; i < kept; ++i) c(i) = normal(rng);
     const Eigen::VectorXd a = V.rightCols(kept) * c;
-    const Eigen::VectorXd rec = g * (d.transpose() * (d * a));
+    const Eigen::VectorXd rec = g * (d.transpose() * (weights_of(ls).asDiagonal() * (d * a)));
     const double error = (rec - a).norm() / a.norm();
     // G is float: its rounding (6e-8 relative) is amplified by up to the kept condition number.
     const double tolerance = condition <= 10 ? 1e-6 : 6e-8 * condition;
@@ -263,7 +268,7 @@ TEST_P(LeastSquaresOnConfig, ReconstructsKeptModes) {
       Eigen::VectorXd cc(n - kept);
       for (Eigen::Index i = 0; i < n - kept; ++i) cc(i) = normal(rng);
       const Eigen::VectorXd b = V.leftCols(n - kept) * cc;
-      const Eigen::VectorXd rb = g * (d.transpose() * (d * b));
+      const Eigen::VectorXd rb = g * (d.transpose() * (weights_of(ls).asDiagonal() * (d * b)));
       cut_error = rb.norm() / b.norm();
       EXPECT_LT(cut_error, 1e-5) << "cut modes leak through R D at condition " << condition;
     }
@@ -340,6 +345,27 @@ TEST_P(LeastSquaresOnConfig, RawInteractionOnTipTiltFreeSlopesEqualsInteraction)
   // (measured 3e-9 and 6e-9 relative on tiny and elt-half).
   EXPECT_LT((full - raw).norm(), 1e-7 * full.norm())
       << "|D^T s - D0^T s| = " << (full - raw).norm() << " of " << full.norm();
+}
+
+// The normal matrix weights every WFS's rows by its inverse noise variance, relative to the first
+// WFS: 1 on the LGSs (equal flux and spot), much more on the NGSs (diffraction-limited spots).
+TEST_P(LeastSquaresOnConfig, NoiseWeightsAreRelativeInverseVariances) {
+  const System& sys = system_for(GetParam());
+  const LeastSquaresModel& ls = model_for(GetParam());
+  ASSERT_EQ(ls.noise_weights().size(), sys.n_slopes);
+  const double ref = sys.wfs[0].sigma;
+  for (const WavefrontSensor& w : sys.wfs) {
+    const double expected = (ref / w.sigma) * (ref / w.sigma);
+    for (int k = 0; k < w.n_slopes; ++k)
+      ASSERT_DOUBLE_EQ(ls.noise_weights()[w.slope_offset + k], expected) << w.label;
+    if (!w.is_lgs()) {
+      EXPECT_GT(expected, 10.0) << w.label << ": an NGS spot is much smaller";
+    }
+  }
+  std::vector<float> s(sys.n_slopes, 2.0f);
+  ls.apply_noise_weights(s.data());
+  for (std::size_t i = 0; i < s.size(); ++i)
+    ASSERT_FLOAT_EQ(s[i], static_cast<float>(2.0 * ls.noise_weights()[i]));
 }
 
 INSTANTIATE_TEST_SUITE_P(Configs, LeastSquaresOnConfig, ::testing::Values("tiny", "elt-half"),
