@@ -688,8 +688,12 @@ std::string LeastSquaresModel::cache_key(const System& sys, int samples_per_suba
   for (const DmGrid& d : sys.dms)
     t << "dm " << exact(d.altitude) << " " << d.n_act << " " << exact(d.pitch) << "\n";
   t << "ngs n_sub " << sys.config.ngs.n_sub << "\n";
+  // The relative weights, not the sigmas: the same flux ratio shares one model.
   t << "noise weights";
-  for (const WavefrontSensor& w : sys.wfs) t << " " << exact(w.sigma);
+  for (const WavefrontSensor& w : sys.wfs)
+    t << " " << exact(w.sigma > 0 && sys.wfs[0].sigma > 0
+                          ? (sys.wfs[0].sigma / w.sigma) * (sys.wfs[0].sigma / w.sigma)
+                          : 1.0);
   t << "\n";
   return fnv1a_hex(t.str());
 }
