@@ -46,15 +46,8 @@ const System& elt_half() {
   return sys;
 }
 
-// The simulator's grid (sim/wfs_model.hpp), built here from its definition.
-PhaseGrid grid_for(const System& sys, int samples) {
-  PhaseGrid g;
-  g.samples = samples;
-  g.n = sys.n_sub * samples + 1;
-  g.step = sys.subap_size / samples;
-  g.origin = -0.5 * sys.diameter;
-  return g;
-}
+// The simulator's grid (sim/wfs_model.hpp).
+PhaseGrid grid_for(const System& sys, int samples) { return make_phase_grid(sys, samples); }
 
 // The test's own pupil mask (annulus at the grid nodes, rim included).
 std::vector<unsigned char> pupil_mask(const System& sys, const PhaseGrid& g) {
