@@ -47,7 +47,9 @@ const System& elt_half() {
 }
 
 // The simulator's grid (sim/wfs_model.hpp).
-PhaseGrid grid_for(const System& sys, int samples) { return fewha::sim::make_phase_grid(sys, samples); }
+PhaseGrid grid_for(const System& sys, int samples) {
+  return fewha::sim::make_phase_grid(sys, samples);
+}
 
 // The test's own pupil mask (annulus at the grid nodes, rim included).
 std::vector<unsigned char> pupil_mask(const System& sys, const PhaseGrid& g) {
