@@ -157,7 +157,12 @@ json settings_json(const SimResult& r) {
           {"fft_n", r.fft_n},
           {"offsets_arcsec", r.offsets_arcsec},
           {"wall_seconds", r.wall_seconds},
-          {"setup_seconds", r.setup_seconds}};
+          {"setup_seconds", r.setup_seconds},
+          {"loop_seconds",
+           {{"atmosphere", r.atmosphere_seconds},
+            {"wfs", r.wfs_seconds},
+            {"reconstructors", r.reconstructor_seconds},
+            {"science", r.science_seconds}}}};
 }
 
 json context_json(const ReportContext& ctx) {

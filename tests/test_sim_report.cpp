@@ -76,6 +76,8 @@ SimResult make_result() {
   r.uncorrected = make_run("uncorrected", ControllerSpec{}, 0.01, 0.0, 5);
   r.wall_seconds = 12.5;
   r.setup_seconds = 1.5;
+  r.atmosphere_seconds = 4.0;
+  r.science_seconds = 3.0;
   return r;
 }
 
@@ -134,6 +136,8 @@ TEST(SimReport, JsonHoldsSettingsControllersAndMachine) {
   EXPECT_EQ(j["settings"]["warmup_frames"], 2);
   EXPECT_EQ(j["settings"]["offsets_arcsec"].size(), 4u);
   EXPECT_EQ(j["settings"]["wall_seconds"], 12.5);
+  EXPECT_EQ(j["settings"]["loop_seconds"]["atmosphere"], 4.0);
+  EXPECT_EQ(j["settings"]["loop_seconds"]["science"], 3.0);
   for (const char* key : {"cpu_model", "physical_cores", "compiler", "flags", "commit", "date_utc"})
     EXPECT_TRUE(j["machine"].contains(key)) << "machine record lacks " << key;
   EXPECT_EQ(j["run"]["variant"], "hybrid");
