@@ -6,10 +6,8 @@
 //                   each of them in lockstep (same atmosphere, same noise);
 //   fewha sim sweep one simulation of the Cartesian product of parameter lists (one controller
 //                   per combination, again in lockstep), ranked by the field-mean LE Strehl.
-#include <fcntl.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
+
+#include <unistd.h>  // access
 
 #include <cctype>
 #include <cerrno>
@@ -29,6 +27,7 @@
 #include "apps/fewha/cli_common.hpp"
 #include "apps/fewha/commands.hpp"
 #include "core/config.hpp"
+#include "core/external_program.hpp"
 #include "core/threads.hpp"
 #include "roofline/machine_info.hpp"
 #include "sim/closed_loop.hpp"
@@ -36,7 +35,6 @@
 #include "sim/sim_report.hpp"
 #include "variants/registry.hpp"
 
-extern char** environ;
 
 namespace fewha::cli {
 
@@ -367,57 +365,19 @@ std::vector<ControllerSpec> sweep_specs(const SimArgs& a, const Config& cfg, con
 // ---------------------------------------------------------------------------------------------
 // Plots: sim/plot_sim.py with the given Python. Never fails the command.
 
-std::string shell_quoted(const std::string& s) {
-  if (!s.empty() && s.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
-                                        "0123456789-_./=,:+") == std::string::npos)
-    return s;
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
 std::string plot_script() { return std::string(FEWHA_SOURCE_DIR) + "/sim/plot_sim.py"; }
-
-// Runs argv (no shell); the exit status, or -1 if it did not start or died of a signal.
-int spawn_and_wait(const std::vector<std::string>& argv, bool quiet) {
-  std::vector<char*> args;
-  for (const std::string& s : argv) args.push_back(const_cast<char*>(s.c_str()));
-  args.push_back(nullptr);
-  posix_spawn_file_actions_t files;
-  posix_spawn_file_actions_init(&files);
-  if (quiet) {
-    posix_spawn_file_actions_addopen(&files, STDOUT_FILENO, "/dev/null", O_WRONLY, 0);
-    posix_spawn_file_actions_addopen(&files, STDERR_FILENO, "/dev/null", O_WRONLY, 0);
-  }
-  pid_t child = 0;
-  const int rc = posix_spawn(&child, args[0], &files, nullptr, args.data(), environ);
-  posix_spawn_file_actions_destroy(&files);
-  if (rc != 0) return -1;
-  int status = 0;
-  while (waitpid(child, &status, 0) < 0)
-    if (errno != EINTR) return -1;
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 // `mode` is run, summary or sweep (plot_sim.py --only).
 void draw_plots(const SimArgs& a, const std::string& mode, const std::string& dir) {
   const std::vector<std::string> argv = {a.python, plot_script(), "--only", mode, dir};
-  std::string command;
-  for (const std::string& s : argv) command += (command.empty() ? "" : " ") + shell_quoted(s);
+  const std::string command = printable_command(argv);
   if (a.no_plots) {
     std::printf("  plots skipped (--no-plots); draw them with: %s\n", command.c_str());
     return;
   }
-  std::string why;
-  std::error_code ec;
-  if (!fs::exists(a.python, ec))
-    why = a.python + " not found";
-  else if (!fs::exists(plot_script(), ec))
-    why = plot_script() + " not found";
-  else if (spawn_and_wait({a.python, "-c", "import matplotlib"}, true) != 0)
-    why = a.python + " has no matplotlib";
-  else {
-    const int status = spawn_and_wait(argv, false);
+  std::string why = plotting_unavailable(a.python, plot_script());
+  if (why.empty()) {
+    const int status = run_program(argv, false);
     if (status == 0) return;
     why = "sim/plot_sim.py failed (exit status " + std::to_string(status) + ")";
   }
@@ -438,7 +398,7 @@ std::string command_line() {
       arg += c;
       continue;
     }
-    out += (out.empty() ? "" : " ") + shell_quoted(arg);
+    out += (out.empty() ? "" : " ") + shell_quote(arg);
     arg.clear();
   }
   return out;

@@ -17,8 +17,4 @@ std::string plot_command(const std::string& python, const std::string& json_path
 // written; otherwise `why` says what was missing or failed.
 bool draw_plots(const std::string& python, const std::string& json_path, std::string& why);
 
-// Runs argv[0] with the arguments (no shell), optionally with stdout and stderr to /dev/null;
-// returns the exit status, or -1 if it could not be started or was killed by a signal.
-int run_program(const std::vector<std::string>& argv, bool quiet);
-
 }  // namespace fewha::bench
