@@ -122,7 +122,7 @@ json controller_json(const ControllerRun& run, const ControllerSpec* spec, const
   json c;
   c["label"] = spec ? run.label : uncorrected_label(run);
   if (spec) {
-    c["kind"] = kind_text(spec->kind);
+    c["kind"] = spec->kind_name();
     if (spec->kind == ControllerSpec::Kind::fewha) c["iterations"] = spec->iterations;
     if (spec->kind == ControllerSpec::Kind::map) {
       c["map_tolerance"] = spec->map_tolerance;
@@ -202,17 +202,6 @@ std::string md_parameter(double v) { return std::isfinite(v) ? g_short(v) : std:
 
 }  // namespace
 
-std::string kind_text(ControllerSpec::Kind kind) {
-  switch (kind) {
-    case ControllerSpec::Kind::fewha:
-      return "fewha";
-    case ControllerSpec::Kind::map:
-      return "map";
-    case ControllerSpec::Kind::ls:
-      return "ls";
-  }
-  return "unknown";
-}
 
 EffectiveParameters effective_parameters(const Config& cfg, const ControllerSpec& spec) {
   auto pick = [](double override_value, double config_value) {
@@ -267,7 +256,7 @@ std::string strehl_csv(const SimResult& r) {
                       at(run.rms_nm_centre, i), at(run.slope_rms, i)});
     }
   };
-  for (const ControllerRun& run : r.runs) add(run, run.label, kind_text(run.spec.kind));
+  for (const ControllerRun& run : r.runs) add(run, run.label, run.spec.kind_name());
   add(r.uncorrected, uncorrected_label(r.uncorrected), "uncorrected");
   return out;
 }
@@ -279,7 +268,7 @@ std::string field_csv(const SimResult& r) {
       out += csv_row({label, kind, g6(p.offset_arcsec), g6(p.le_strehl), g6(p.le_marechal),
                       g6(p.mean_rms_nm)});
   };
-  for (const ControllerRun& run : r.runs) add(run, run.label, kind_text(run.spec.kind));
+  for (const ControllerRun& run : r.runs) add(run, run.label, run.spec.kind_name());
   add(r.uncorrected, uncorrected_label(r.uncorrected), "uncorrected");
   return out;
 }
@@ -325,7 +314,7 @@ json summary_json(const std::vector<SimResult>& results, const std::vector<std::
                              {"le_strehl_field_mean", number_or_null(field_mean_le_strehl(c))},
                              {"field", field_json(c)}});
     };
-    for (const ControllerRun& c : r.runs) add(c, c.label, kind_text(c.spec.kind));
+    for (const ControllerRun& c : r.runs) add(c, c.label, c.spec.kind_name());
     add(r.uncorrected, uncorrected_label(r.uncorrected), "uncorrected");
     run["controllers"] = controllers;
     runs.push_back(run);
@@ -351,7 +340,7 @@ std::string summary_csv(const std::vector<SimResult>& results) {
       row.push_back(c.stable ? "1" : "0");
       out += csv_row(row);
     };
-    for (const ControllerRun& c : r.runs) add(c, c.label, kind_text(c.spec.kind));
+    for (const ControllerRun& c : r.runs) add(c, c.label, c.spec.kind_name());
     add(r.uncorrected, uncorrected_label(r.uncorrected), "uncorrected");
   }
   return out;
@@ -392,7 +381,7 @@ std::vector<SweepRow> sweep_rows(const SimResult& r, const Config& cfg) {
     SweepRow row;
     row.run = i;
     row.label = run.label;
-    row.kind = kind_text(run.spec.kind);
+    row.kind = run.spec.kind_name();
     row.parameters = effective_parameters(cfg, run.spec);
     row.le_strehl_centre = centre_le_strehl(run);
     row.le_strehl_field_mean = field_mean_le_strehl(run);

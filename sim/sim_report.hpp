@@ -36,9 +36,6 @@ struct EffectiveParameters {
 };
 EffectiveParameters effective_parameters(const Config& cfg, const ControllerSpec& spec);
 
-// "fewha", "map", "ls" (the same words as ControllerSpec::kind_name, without linking it).
-std::string kind_text(ControllerSpec::Kind kind);
-
 // Unweighted mean of the long-exposure Strehl over the science directions (0 when none).
 double field_mean_le_strehl(const ControllerRun& run);
 
