@@ -6,7 +6,6 @@
 #include <string>
 
 #include "core/prior.hpp"
-#include "sim/wfs_model.hpp"
 
 namespace fewha {
 
@@ -55,10 +54,7 @@ ModelSlopeStream::ModelSlopeStream(const System& sys, ModelStreamOptions opt)
   actuators_.resize(sys.n_actuators);
   dm_slopes_.resize(sys.n_slopes);
   // Noise covariance per LGS subaperture at unit sigma: the inverse of the stored inverse.
-  const sim::NoiseCholesky chol = sim::lgs_noise_cholesky(sys);
-  chol_xx_ = chol.xx;
-  chol_xy_ = chol.xy;
-  chol_yy_ = chol.yy;
+  chol_ = sim::lgs_noise_cholesky(sys);
 }
 
 CommandDelayLine::CommandDelayLine(std::size_t n_actuators, int delay_frames)
@@ -99,8 +95,8 @@ void ModelSlopeStream::add_noise(float* slopes) {
           ey = w.sigma * v;
         } else {
           const std::size_t k = lgs_subap + i;
-          ex = w.sigma * chol_xx_[k] * u;
-          ey = w.sigma * (chol_xy_[k] * u + chol_yy_[k] * v);
+          ex = w.sigma * chol_.xx[k] * u;
+          ey = w.sigma * (chol_.xy[k] * u + chol_.yy[k] * v);
         }
       }
       s[i] += static_cast<float>(ex + tip);

@@ -16,6 +16,7 @@
 #include "core/phase_screen.hpp"
 #include "core/system.hpp"
 #include "core/tomography.hpp"
+#include "sim/wfs_model.hpp"
 
 namespace fewha {
 
@@ -61,7 +62,7 @@ class ModelSlopeStream {
   std::vector<std::pair<double, double>> wind_;
   std::mt19937_64 rng_;
   std::vector<double> nodal_, slopes_, actuators_, dm_slopes_;
-  std::vector<double> chol_xx_, chol_xy_, chol_yy_;  // per LGS subaperture: unit-sigma Cholesky
+  sim::NoiseCholesky chol_;  // per LGS subaperture: unit-sigma Cholesky (sim/wfs_model.hpp)
 };
 
 // The open-loop slopes of frames 0 .. frames-1 of a ModelSlopeStream, computed once (in double,
