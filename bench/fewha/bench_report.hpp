@@ -48,7 +48,4 @@ std::string output_path(const BenchReport& r, const std::string& suffix);
 // hwloc's CPU model without the padding some CPUs report ("unknown CPU" if empty).
 std::string cpu_model_text();
 
-// Now, UTC, ISO 8601 ("2024-05-01T12:34:56Z").
-std::string utc_now_iso8601();
-
 }  // namespace fewha::bench

@@ -25,6 +25,7 @@
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
+#include "roofline/machine_info.hpp"
 #include "sim/model_stream.hpp"
 #include "variants/registry.hpp"
 
@@ -71,7 +72,7 @@ int run(const ResolvedOptions& opt) {
   const auto program_start = clock_type::now();
   BenchReport report;
   report.options = opt;
-  report.date_utc = utc_now_iso8601();
+  report.date_utc = utc_timestamp();
   const MachineTopology& machine = machine_topology();
   report.plan = make_sweep_plan(opt.variants, opt.threads, opt.iters, machine.physical_cores);
   const SweepPlan& plan = report.plan;
