@@ -1,4 +1,4 @@
-// Augmented preconditioned conjugate gradients with warm restart (DESIGN.md 2.6; Erhel and
+// Augmented preconditioned conjugate gradients with warm restart (docs/mathematics.md, "System, preconditioner and solver"; Erhel and
 // Guyomarc'h 2000; Ramlau and Stadler 2021; line 7 of the paper's Algorithm 1).
 //
 // The search directions P = [p_1..p_m] of the previous frame and Q = M P are kept. Each solve
@@ -23,6 +23,7 @@
 #include <functional>
 #include <vector>
 
+#include "core/execution.hpp"
 #include "kernels/kernel_table.hpp"
 
 namespace fewha {
@@ -81,6 +82,15 @@ class AugmentedPcg {
   // c and r stay finite whenever they are finite on entry (a breakdown stops before its step).
   PcgStats solve(const Operator& apply_M, const T* inv_jacobi, T* c, T* r, int max_iterations,
                  double rel_tol = 0.0, bool augment = true);
+  // (The vector operations run in the calling thread; apply_M may run threads of its own.)
+  // The same on a team (core/execution.hpp): every thread of the team calls it with the same
+  // arguments, apply_M runs on the same team, the vector operations on each thread's blocks.
+  // Every thread returns the same stats; the result does not depend on the team size.
+  // prepare(team.size()) must have been called outside the region.
+  PcgStats solve(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                 int max_iterations, double rel_tol = 0.0, bool augment = true);
+  // Per-thread scratch for teams of up to `threads` threads.
+  void prepare(int threads);
 
   void set_safeguards(const PcgSafeguards& g) { guards_ = g; }
   const PcgSafeguards& safeguards() const { return guards_; }
@@ -90,12 +100,16 @@ class AugmentedPcg {
   std::size_t bytes() const;
 
  private:
-  // y = G^-1 (B^T x) for B = P or Q: the coefficients of the projections above.
-  void project_coefficients(const std::vector<T>& B, const T* x, double* y) const;
-  // Forms G = P^T Q of the stored directions and its Cholesky factor; `coupling` gets the
-  // largest normalised off-diagonal. Returns none, gram_not_spd or gram_coupling.
-  DirectionDrop factor_gram(double& coupling);
-  void drop(PcgStats& stats, DirectionDrop why);  // forget the stored directions, say why
+  // y = G^-1 (B^T x) for B = P or Q, m stored directions: the coefficients of the projections
+  // above (w: m doubles of scratch).
+  void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
+                            double* y) const;
+  // Forms G = P^T Q of m directions and its Cholesky factor into `gram` (m x m); `coupling`
+  // gets the largest normalised off-diagonal. Returns none, gram_not_spd or gram_coupling.
+  DirectionDrop factor_gram(Team& team, int m, const std::vector<T>& P, const std::vector<T>& Q,
+                            double* gram, double& coupling) const;
+  // Records that the stored directions are dropped (the caller sets its count to 0).
+  static void drop(PcgStats& stats, DirectionDrop why);
 
   std::size_t n_;
   int capacity_;
@@ -106,7 +120,8 @@ class AugmentedPcg {
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
   std::vector<T> newP_, newQ_;
   std::vector<T> z_, p_, q_;
-  mutable std::vector<double> w_, y_;
+  std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each) and a Gram (m x m)
+  TeamShared shared_;                         // for the serial solve
 };
 
 extern template class AugmentedPcg<float>;

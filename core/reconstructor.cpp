@@ -83,6 +83,7 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   dm_slopes_ = s_pol_;
   a_fit_.assign(sys.n_actuators, 0.f);
   history_.assign(opt_.delay_frames, a_fit_);
+  team_shared_.reserve(std::max(sys.n_coeffs, sys.n_slopes));
 }
 
 void Reconstructor::reset() {
@@ -167,17 +168,19 @@ void Reconstructor::cold_restart(FrameReport& report) {
   report.state_reset = true;
 }
 
-void Reconstructor::recover_after_solve(FrameReport& report) {
-  const KernelTable<float>& k = op_.kernels();
-  const PcgStats& st = report.pcg;
+bool Reconstructor::solve_needs_recovery(const PcgStats& st, bool c_finite) const {
   const bool periodic = opt_.residual_refresh_interval > 0 &&
                         (frames_ + 1) % opt_.residual_refresh_interval == 0;
+  return !c_finite || st.residual_grew || st.non_finite_residual || periodic;
+}
+
+void Reconstructor::recover_after_solve(FrameReport& report, bool c_finite) {
   // A non-finite c cannot be repaired from b alone.
-  if (!std::isfinite(k.dot(sys_.n_coeffs, c_.data(), c_.data()))) {
+  if (!c_finite) {
     cold_restart(report);
     return;
   }
-  if (!(st.residual_grew || st.non_finite_residual || periodic)) return;
+  if (!solve_needs_recovery(report.pcg, c_finite)) return;
   // The recursive residual may have drifted from (or been corrupted away from) b - M c: the true
   // one decides. A c whose residual is larger than that of c = 0 (|b|) is worse than nothing.
   refresh_residual(report);
@@ -223,54 +226,83 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     return finish_frame(commands, report);
   }
 
-  // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
-  const float* s = slopes;
-  if (opt_.loop == LoopMode::closed) {
-    op_.dm_slopes(oldest().data(), dm_slopes_.data());
-    k.copy(n_s, slopes, s_pol_.data());
-    k.axpy(n_s, 1.f, dm_slopes_.data(), s_pol_.data());
-    s = s_pol_.data();
-  }
-  // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_
-  // holds W^-1 c^(i) from line 9 of the last frame). In closed loop this is the measurement
-  // "prediction minus the DM contribution" with the DM added back by line 4.
-  if (report.replaced_wfs != 0) {
-    if (opt_.loop == LoopMode::open) {
-      k.copy(n_s, slopes, s_pol_.data());
+  // Lines 4-9 run on one team of threads in one parallel region (core/execution.hpp): every
+  // operator and vector operation below is split over the same threads, with barriers between
+  // phases. Scalars (norms, the solver's coefficients) are the same on every thread, so all
+  // threads take the same branches; the leader alone writes the report.
+  const int threads = team_threads(k.strategy);
+  op_.prepare(threads);
+  pcg_.prepare(threads);
+  bool rhs_finite = true, line9_done = false, c_finite = true;
+  run_team(threads, team_shared_, [&](Team& team) {
+    // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
+    const float* s = slopes;
+    if (opt_.loop == LoopMode::closed) {
+      op_.dm_slopes(oldest().data(), dm_slopes_.data());
+      team.copy(k, n_s, slopes, s_pol_.data());
+      team.axpy(k, n_s, 1.f, dm_slopes_.data(), s_pol_.data());
       s = s_pol_.data();
     }
-    for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
-      if (report.replaced(static_cast<int>(g)))
-        op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
-                           s_pol_.data() + sys_.wfs[g].slope_offset);
-  }
-  // Line 6: b = W^-T A^T C^-1 s (into b_, which is free: b_prev_ holds the last frame's b).
-  op_.rhs(s, b_.data());
-  report.rhs_norm = std::sqrt(k.dot(n_c, b_.data(), b_.data()));
-  if (!std::isfinite(report.rhs_norm)) {
-    // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
+    // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_
+    // holds W^-1 c^(i) from line 9 of the last frame). In closed loop this is the measurement
+    // "prediction minus the DM contribution" with the DM added back by line 4. Rare: the leader
+    // does it alone.
+    if (report.replaced_wfs != 0) {
+      if (opt_.loop == LoopMode::open) {
+        team.copy(k, n_s, slopes, s_pol_.data());
+        s = s_pol_.data();
+      }
+      team.barrier();
+      if (team.leader())
+        for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
+          if (report.replaced(static_cast<int>(g)))
+            op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
+                               s_pol_.data() + sys_.wfs[g].slope_offset);
+    }
+    // Line 6: b = W^-T A^T C^-1 s (into b_, which is free: b_prev_ holds the last frame's b).
+    op_.rhs(s, b_.data());
+    const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
+    if (team.leader()) report.rhs_norm = rhs_norm;
+    if (!std::isfinite(rhs_norm)) {
+      // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
+      if (team.leader()) rhs_finite = false;
+      return;
+    }
+    // Line 7: r0 = (b - b_prev) + r_prev.
+    team.axpy(k, n_c, 1.f, b_.data(), r_.data());
+    team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
+    // Line 8: augmented PCG from the warm start c.
+    auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
+    // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
+    double rel_tol = 0.0;
+    if (opt_.tolerance > 0) {
+      const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
+      rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
+    }
+    const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
+                                   opt_.iterations, rel_tol, opt_.augment);
+    const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
+    if (team.leader()) {
+      report.pcg = st;
+      c_finite = finite;
+    }
+    if (solve_needs_recovery(st, finite)) return;
+    // Line 9: a~ = F W^-1 c.
+    op_.wavelet_to_nodal(c_.data(), nodal_.data());
+    op_.fit_dms(nodal_.data(), a_fit_.data());
+    if (team.leader()) line9_done = true;
+  });
+  if (!rhs_finite) {
     report.rhs_not_finite = true;
     report.frame_skipped = true;
     return finish_frame(commands, report);
   }
-  // Line 7: r0 = (b - b_prev) + r_prev.
-  k.axpy(n_c, 1.f, b_.data(), r_.data());
-  k.axpy(n_c, -1.f, b_prev_.data(), r_.data());
   std::swap(b_, b_prev_);
-  // Line 8: augmented PCG from the warm start c.
-  auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
-  // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
-  double rel_tol = 0.0;
-  if (opt_.tolerance > 0) {
-    const double r0 = std::sqrt(k.dot(n_c, r_.data(), r_.data()));
-    rel_tol = r0 > 0 ? opt_.tolerance * report.rhs_norm / r0 : 1.0;
+  if (!line9_done) {
+    recover_after_solve(report, c_finite);
+    op_.wavelet_to_nodal(c_.data(), nodal_.data());
+    op_.fit_dms(nodal_.data(), a_fit_.data());
   }
-  report.pcg = pcg_.solve(apply_M, inv_jacobi_.data(), c_.data(), r_.data(), opt_.iterations,
-                          rel_tol, opt_.augment);
-  recover_after_solve(report);
-  // Line 9: a~ = F W^-1 c.
-  op_.wavelet_to_nodal(c_.data(), nodal_.data());
-  op_.fit_dms(nodal_.data(), a_fit_.data());
   return finish_frame(commands, report);
 }
 

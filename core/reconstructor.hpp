@@ -146,10 +146,13 @@ class Reconstructor {
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
   long long frames_ = 0;                        // frames since construction or reset()
+  TeamShared team_shared_;                      // the frame's team (dot partials)
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
+  // Whether line 9 may follow the solve directly: c finite and no residual check due.
+  bool solve_needs_recovery(const PcgStats& st, bool c_finite) const;
   // Line 9 preconditions after the solve: repairs r or the whole state when needed.
-  void recover_after_solve(FrameReport& report);
+  void recover_after_solve(FrameReport& report, bool c_finite);
   void refresh_residual(FrameReport& report);  // r = b - M c, b = b_prev_ (this frame's b)
   void cold_restart(FrameReport& report);      // c = 0, r = b, directions forgotten
   // Lines 10-14 (control law on a_fit_), the non-finite guard and the delay line.

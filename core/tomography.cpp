@@ -1,10 +1,34 @@
 #include "core/tomography.hpp"
 
-#include <omp.h>
-
 #include <algorithm>
+#include <cstring>
+
+#include "roofline/kernel_costs.hpp"
 
 namespace fewha {
+
+namespace {
+
+// Copies rows [r0, r1) of an n x n block (stride n) in place of a DWT level pass.
+template <class T>
+void copy_rows(int n, int r0, int r1, const T* in, T* out) {
+  const std::size_t b = static_cast<std::size_t>(r0) * n, e = static_cast<std::size_t>(r1) * n;
+  std::copy(in + b, in + e, out + b);
+}
+
+template <class T>
+void scale_rows(int n, int r0, int r1, T factor, T* out) {
+  const std::size_t b = static_cast<std::size_t>(r0) * n, e = static_cast<std::size_t>(r1) * n;
+  for (std::size_t i = b; i < e; ++i) out[i] *= factor;
+}
+
+int log2_exact(int m) {
+  int l = 0;
+  while ((1 << l) < m) ++l;
+  return l;
+}
+
+}  // namespace
 
 template <class T>
 Tomography<T>::Tomography(const System& sys, std::vector<double> prior, double alpha,
@@ -17,142 +41,375 @@ Tomography<T>::Tomography(const System& sys, std::vector<double> prior, double a
   for (std::size_t g = 0; g < sys.wfs.size(); ++g)
     if (!sys.wfs[g].is_lgs()) fine_slopes_[g].resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
   for (const LayerGrid& l : sys.layers) dwt_work_.emplace_back(kernels::dwt2_work_size(l.n));
-  if (parallel()) accumulators_.assign(std::max(1, omp_get_max_threads()), std::vector<T>(sys.n_coeffs));
+  shared_.reserve(std::max(sys.n_coeffs, sys.n_slopes));
+}
+
+// ---- the schedule ----------------------------------------------------------------------------
+
+template <class T>
+OperatorSchedule Tomography<T>::build_schedule(int threads) const {
+  OperatorSchedule s;
+  s.threads = threads;
+  const Split rows = row_split(k_.strategy);
+  const int n_layers = static_cast<int>(sys_.layers.size());
+  const int n_wfs = static_cast<int>(sys_.wfs.size());
+  std::vector<WorkUnit> u;
+  auto phase = [&](const char* name, Split split) {
+    PhasePartition p = partition_phase(name, u, threads, split);
+    u.clear();
+    return p;
+  };
+
+  // DWTs. Coarse levels m < kSplitFrom of a layer: 24 m^2 FLOPs per level.
+  int max_n = 1;
+  for (const LayerGrid& l : sys_.layers) max_n = std::max(max_n, l.n);
+  for (int m = kSplitFrom; m <= max_n; m *= 2) s.fine_levels.push_back(m);
+  for (int l = 0; l < n_layers; ++l)
+    for (int y = 0; y < sys_.layers[l].n; ++y) u.push_back({l, y, 0.0 + sys_.layers[l].n});
+  s.copy_in = phase("W^-1 copy", rows);
+  for (int l = 0; l < n_layers; ++l) {
+    double flops = 0;
+    for (int m = std::min(sys_.layers[l].n, kSplitFrom / 2); m >= 2; m /= 2) flops += 24.0 * m * m;
+    u.push_back({l, 0, flops});
+  }
+  s.inverse_coarse = phase("W^-1 coarse levels", Split::by_sequence);
+  s.forward_coarse = s.inverse_coarse;
+  s.forward_coarse.name = "W^-T coarse levels";
+  for (int m : s.fine_levels) {
+    const std::string level = " m=" + std::to_string(m);
+    auto pass = [&](const char* name, bool pairs) {
+      for (int l = 0; l < n_layers; ++l)
+        if (sys_.layers[l].n >= m)
+          for (int y = 0; y < (pairs ? m / 2 : m); ++y)
+            u.push_back({l, y, dwt_pass_row_flops(m, pairs)});
+      return phase((name + level).c_str(), rows);
+    };
+    s.inverse_columns.push_back(pass("W^-1 columns", false));
+    s.inverse_rows.push_back(pass("W^-1 rows", false));
+    s.forward_rows.push_back(pass("W^-T rows", false));
+    s.forward_columns.push_back(pass("W^-T columns", true));
+  }
+  // The coefficient vector in blocks: 3 FLOPs an element (scaling and prior term).
+  for (std::size_t b = 0; b * kVectorBlock < sys_.n_coeffs; ++b)
+    u.push_back({0, static_cast<int>(b),
+                 3.0 * std::min(kVectorBlock, sys_.n_coeffs - b * kVectorBlock)});
+  s.coefficients = phase("coefficients (1/delta, alpha D c)", Split::by_sequence);
+
+  // WFSs: pupil rows, subaperture rows, whole WFSs, corner rows.
+  auto pupil_units = [&](bool from_dms) {
+    for (int g = 0; g < n_wfs; ++g) {
+      std::vector<double> row(sys_.pupil_n, 0.0);
+      for (const auto& plan : from_dms ? sys_.dm_to_pupil[g] : sys_.layer_to_pupil[g]) {
+        const std::vector<double> r = bilinear_row_flops(plan);
+        for (int i = 0; i < sys_.pupil_n; ++i) row[i] += r[i];
+      }
+      for (int i = 0; i < sys_.pupil_n; ++i) u.push_back({g, i, row[i]});
+    }
+  };
+  pupil_units(false);
+  s.pupils = phase("P (pupils from layers)", rows);
+  pupil_units(true);
+  s.dm_pupils = phase("P (pupils from DMs)", rows);
+  const std::vector<double> sh_rows = shack_hartmann_row_flops(sys_.sh);
+  for (int g = 0; g < n_wfs; ++g)
+    for (int i = 0; i < sys_.sh.n_sub; ++i) u.push_back({g, i, sh_rows[i]});
+  s.slopes = phase("Gamma", rows);
+  for (int g = 0; g < n_wfs; ++g) {
+    double flops = noise_weight_cost(sys_.wfs[g].noise).flops;
+    if (!sys_.wfs[g].is_lgs())
+      flops += ngs_bin_cost(sys_.ngs_binning).flops + ngs_bin_adjoint_cost(sys_.ngs_binning).flops;
+    u.push_back({g, 0, flops});
+  }
+  s.weights = phase("C^-1 (and NGS binning)", Split::by_sequence);
+  for (int g = 0; g < n_wfs; ++g)
+    if (!sys_.wfs[g].is_lgs()) u.push_back({g, 0, ngs_bin_cost(sys_.ngs_binning).flops});
+  s.binning = phase("NGS binning", Split::by_sequence);
+  const std::vector<double> corner_rows = shack_hartmann_adjoint_row_flops(sys_.sh);
+  for (int g = 0; g < n_wfs; ++g)
+    for (int i = 0; i <= sys_.sh.n_sub; ++i) u.push_back({g, i, corner_rows[i]});
+  s.pupil_adjoints = phase("Gamma^T", rows);
+  // Layer rows, each gathering from every WFS.
+  for (int l = 0; l < n_layers; ++l) {
+    std::vector<double> row(sys_.layers[l].n, 0.0);
+    for (int g = 0; g < n_wfs; ++g) {
+      const std::vector<double> r = bilinear_adjoint_row_flops(sys_.layer_to_pupil[g][l]);
+      for (std::size_t y = 0; y < row.size(); ++y) row[y] += r[y];
+    }
+    for (int y = 0; y < sys_.layers[l].n; ++y) u.push_back({l, y, row[y]});
+  }
+  s.layer_adjoints = phase("P^T (layers from pupils)", rows);
+  for (std::size_t m = 0; m < sys_.dms.size(); ++m) {
+    const std::vector<double> r = bilinear_row_flops(sys_.layer_to_dm[m]);
+    for (int i = 0; i < sys_.dms[m].n_act; ++i) u.push_back({static_cast<int>(m), i, r[i]});
+  }
+  s.fitting = phase("F (fitting)", rows);
+  return s;
 }
 
 template <class T>
-void Tomography<T>::layer_to_nodal(int l, const T* c, T* f) {
-  // W^-1 = W^T / delta_l (DESIGN.md 2.5: c_l = delta_l W f_l)
-  const LayerGrid& g = sys_.layers[l];
-  k_.dwt2_inverse(g.n, g.levels, c + g.offset, f + g.offset, dwt_work_[l].data());
-  const T inv_delta = static_cast<T>(1.0 / g.spacing);
-  for (std::size_t i = 0; i < g.size(); ++i) f[g.offset + i] *= inv_delta;
+const OperatorSchedule& Tomography<T>::schedule(int threads) {
+  for (const OperatorSchedule& s : schedules_)
+    if (s.threads == threads) return s;
+  schedules_.push_back(build_schedule(threads));
+  int max_n = 1;
+  for (const LayerGrid& l : sys_.layers) max_n = std::max(max_n, l.n);
+  if (static_cast<int>(lines_.size()) < threads)
+    lines_.resize(threads, std::vector<T>(kernels::dwt_line_size(max_n)));
+  return schedules_.back();
 }
 
 template <class T>
-void Tomography<T>::layer_to_wavelet(int l, const T* f, T* c) {
-  // W^-T = W / delta_l
-  const LayerGrid& g = sys_.layers[l];
-  k_.dwt2_forward(g.n, g.levels, f + g.offset, c + g.offset, dwt_work_[l].data());
-  const T inv_delta = static_cast<T>(1.0 / g.spacing);
-  for (std::size_t i = 0; i < g.size(); ++i) c[g.offset + i] *= inv_delta;
+const OperatorSchedule& Tomography<T>::schedule_in_team(const Team& team) {
+  // Normally prepared before the region (prepare); otherwise the leader builds it while the
+  // others wait (every thread sees the same answer to the look-up, nothing is built meanwhile).
+  bool have = false;
+  for (const OperatorSchedule& s : schedules_) have = have || s.threads == team.size();
+  if (!have) {
+    team.barrier();
+    if (team.leader()) schedule(team.size());
+    team.barrier();
+  }
+  for (const OperatorSchedule& s : schedules_)
+    if (s.threads == team.size()) return s;
+  return schedules_.front();  // not reached
 }
+
+template <class T>
+template <class Body>
+void Tomography<T>::run(Body&& body) {
+  if (Team* team = current_team()) {  // the caller's team (the reconstructor's whole solve)
+    body(*team, schedule_in_team(*team));
+    return;
+  }
+  const int threads = team_threads(k_.strategy);
+  const OperatorSchedule& s = schedule(threads);
+  run_team(threads, shared_, [&](Team& team) { body(team, s); });
+}
+
+// ---- phases ------------------------------------------------------------------------------------
+
+template <class T>
+void Tomography<T>::inverse_dwt(const Team& t, const OperatorSchedule& s, const T* c, T* f) {
+  // The finer levels' details wait in f until their level is synthesised.
+  for (const Tile& tile : s.copy_in.tiles[t.thread()]) {
+    const LayerGrid& g = sys_.layers[tile.item];
+    copy_rows(g.n, tile.begin, tile.end, c + g.offset, f + g.offset);
+  }
+  t.barrier();
+  T* line = lines_[t.thread()].data();
+  for (const Tile& tile : s.inverse_coarse.tiles[t.thread()]) {
+    const LayerGrid& g = sys_.layers[tile.item];
+    T* out = f + g.offset;
+    T* work = dwt_work_[tile.item].data();
+    for (int m = 2; m <= std::min(g.n, kSplitFrom / 2); m *= 2) {
+      k_.dwt_synthesise_columns(m, out, g.n, work, 0, m);
+      k_.dwt_synthesise_rows(m, work, out, g.n, 0, m, line);
+    }
+    if (g.n < kSplitFrom) scale_rows(g.n, 0, g.n, static_cast<T>(1.0 / g.spacing), out);
+  }
+  t.barrier();
+  for (std::size_t level = 0; level < s.fine_levels.size(); ++level) {
+    const int m = s.fine_levels[level];
+    for (const Tile& tile : s.inverse_columns[level].tiles[t.thread()]) {
+      const LayerGrid& g = sys_.layers[tile.item];
+      k_.dwt_synthesise_columns(m, f + g.offset, g.n, dwt_work_[tile.item].data(), tile.begin,
+                                tile.end);
+    }
+    t.barrier();
+    for (const Tile& tile : s.inverse_rows[level].tiles[t.thread()]) {
+      const LayerGrid& g = sys_.layers[tile.item];
+      T* out = f + g.offset;
+      k_.dwt_synthesise_rows(m, dwt_work_[tile.item].data(), out, g.n, tile.begin, tile.end, line);
+      // W^-1 = W^T / delta_l (docs/mathematics.md): the last level's rows are final here.
+      if (m == g.n) scale_rows(g.n, tile.begin, tile.end, static_cast<T>(1.0 / g.spacing), out);
+    }
+    t.barrier();
+  }
+}
+
+template <class T>
+void Tomography<T>::forward_dwt(const Team& t, const OperatorSchedule& s, const T* f, T* out) {
+  T* line = lines_[t.thread()].data();
+  for (std::size_t level = s.fine_levels.size(); level-- > 0;) {
+    const int m = s.fine_levels[level];
+    for (const Tile& tile : s.forward_rows[level].tiles[t.thread()]) {
+      const LayerGrid& g = sys_.layers[tile.item];
+      const T* src = m == g.n ? f + g.offset : out + g.offset;
+      k_.dwt_analyse_rows(m, src, g.n, dwt_work_[tile.item].data(), tile.begin, tile.end, line);
+    }
+    t.barrier();
+    for (const Tile& tile : s.forward_columns[level].tiles[t.thread()]) {
+      const LayerGrid& g = sys_.layers[tile.item];
+      k_.dwt_analyse_columns(m, dwt_work_[tile.item].data(), out + g.offset, g.n, tile.begin,
+                             tile.end);
+    }
+    t.barrier();
+  }
+  for (const Tile& tile : s.forward_coarse.tiles[t.thread()]) {
+    const LayerGrid& g = sys_.layers[tile.item];
+    T* work = dwt_work_[tile.item].data();
+    if (g.n == 1) out[g.offset] = f[g.offset];
+    for (int m = std::min(g.n, kSplitFrom / 2); m >= 2; m /= 2) {
+      const T* src = m == g.n ? f + g.offset : out + g.offset;
+      k_.dwt_analyse_rows(m, src, g.n, work, 0, m, line);
+      k_.dwt_analyse_columns(m, work, out + g.offset, g.n, 0, m / 2);
+    }
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s, const T* c,
+                                        T* out) {
+  // W^-T = W / delta_l, then + alpha D c (paper eq. 10), one pass over this thread's blocks.
+  const T a = static_cast<T>(alpha_);
+  for (const Tile& tile : s.coefficients.tiles[t.thread()]) {
+    const std::size_t b = tile.begin * kVectorBlock;
+    const std::size_t e = std::min(sys_.n_coeffs, tile.end * kVectorBlock);
+    for (const LayerGrid& g : sys_.layers) {
+      const std::size_t lb = std::max(b, g.offset), le = std::min(e, g.offset + g.size());
+      const T inv_delta = static_cast<T>(1.0 / g.spacing);
+      if (c) {
+        for (std::size_t i = lb; i < le; ++i) out[i] = out[i] * inv_delta + a * prior_[i] * c[i];
+      } else {
+        for (std::size_t i = lb; i < le; ++i) out[i] *= inv_delta;
+      }
+    }
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms) {
+  // The wavefront in each guide star's direction: the sum over layers of P_{g,l} f_l (paper
+  // eqs. 3-4), or over the DMs of P_{g,m} a_m.
+  const std::size_t stride = sys_.pupil_n;
+  for (const Tile& tile : p.tiles[t.thread()]) {
+    T* pupil = pupil_[tile.item].data();
+    std::fill(pupil + tile.begin * stride, pupil + tile.end * stride, T(0));
+    if (from_dms) {
+      for (std::size_t m = 0; m < sys_.dms.size(); ++m)
+        k_.bilinear_apply_add_rows(sys_.dm_to_pupil[tile.item][m], x + sys_.dms[m].offset, pupil,
+                                   tile.begin, tile.end);
+    } else {
+      for (std::size_t l = 0; l < sys_.layers.size(); ++l)
+        k_.bilinear_apply_add_rows(sys_.layer_to_pupil[tile.item][l], x + sys_.layers[l].offset,
+                                   pupil, tile.begin, tile.end);
+    }
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes) {
+  for (const Tile& tile : s.slopes.tiles[t.thread()]) {
+    const WavefrontSensor& g = sys_.wfs[tile.item];
+    T* out = g.is_lgs() ? slopes + g.slope_offset : fine_slopes_[tile.item].data();
+    k_.shack_hartmann_rows(sys_.sh, pupil_[tile.item].data(), out, tile.begin, tile.end);
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes) {
+  for (const Tile& tile : s.binning.tiles[t.thread()])
+    k_.ngs_bin(sys_.ngs_binning, fine_slopes_[tile.item].data(),
+               slopes + sys_.wfs[tile.item].slope_offset);
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
+                                  bool with_binning) {
+  for (const Tile& tile : s.weights.tiles[t.thread()]) {
+    const int g = tile.item;
+    const WavefrontSensor& wfs = sys_.wfs[g];
+    T* w_g = w + wfs.slope_offset;
+    if (!wfs.is_lgs() && with_binning) {
+      k_.ngs_bin(sys_.ngs_binning, fine_slopes_[g].data(), w_g);
+      k_.noise_weight(wfs.noise, w_g, w_g);
+    } else {
+      k_.noise_weight(wfs.noise, in + wfs.slope_offset, w_g);
+    }
+    if (!wfs.is_lgs()) k_.ngs_bin_adjoint(sys_.ngs_binning, w_g, fine_slopes_[g].data());
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w) {
+  for (const Tile& tile : s.pupil_adjoints.tiles[t.thread()]) {
+    const WavefrontSensor& g = sys_.wfs[tile.item];
+    const T* in = g.is_lgs() ? w + g.slope_offset : fine_slopes_[tile.item].data();
+    k_.shack_hartmann_adjoint_rows(sys_.sh, in, pupil_[tile.item].data(), tile.begin, tile.end);
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* f) {
+  // f_l = sum_g P_{g,l}^T pupil_g on this thread's rows of layer l, WFSs in ascending order.
+  for (const Tile& tile : s.layer_adjoints.tiles[t.thread()]) {
+    const LayerGrid& layer = sys_.layers[tile.item];
+    T* f_l = f + layer.offset;
+    std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
+    for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
+      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
+                                   tile.begin, tile.end);
+  }
+  t.barrier();
+}
+
+// ---- operators ---------------------------------------------------------------------------------
 
 template <class T>
 void Tomography<T>::wavelet_to_nodal(const T* c, T* f) {
-  const int n_layers = static_cast<int>(sys_.layers.size());
-#pragma omp parallel for schedule(dynamic, 1) if (parallel())
-  for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, f);
+  run([&](Team& t, const OperatorSchedule& s) {
+    t.barrier();  // c may have been written by other threads of the caller's team
+    inverse_dwt(t, s, c, f);
+  });
 }
 
 template <class T>
 void Tomography<T>::nodal_to_wavelet(const T* f, T* c) {
-  const int n_layers = static_cast<int>(sys_.layers.size());
-#pragma omp parallel for schedule(dynamic, 1) if (parallel())
-  for (int l = 0; l < n_layers; ++l) layer_to_wavelet(l, f, c);
-}
-
-template <class T>
-void Tomography<T>::wfs_forward(int g, const T* f, T* slopes_g, const T* dm) {
-  // Wavefront in the guide star's direction: the sum over layers of P_{g,l} f_l (paper eq. 3-4),
-  // or over the DMs of their shapes when `dm` is given.
-  std::vector<T>& pupil = pupil_[g];
-  std::fill(pupil.begin(), pupil.end(), T(0));
-  if (dm) {
-    for (std::size_t m = 0; m < sys_.dms.size(); ++m)
-      k_.bilinear_apply_add(sys_.dm_to_pupil[g][m], dm + sys_.dms[m].offset, pupil.data());
-  } else {
-    for (std::size_t l = 0; l < sys_.layers.size(); ++l)
-      k_.bilinear_apply_add(sys_.layer_to_pupil[g][l], f + sys_.layers[l].offset, pupil.data());
-  }
-  if (sys_.wfs[g].is_lgs()) {
-    k_.shack_hartmann(sys_.sh, pupil.data(), slopes_g);
-  } else {
-    k_.shack_hartmann(sys_.sh, pupil.data(), fine_slopes_[g].data());
-    k_.ngs_bin(sys_.ngs_binning, fine_slopes_[g].data(), slopes_g);
-  }
-}
-
-template <class T>
-void Tomography<T>::wfs_adjoint_add(int g, const T* slopes_g, T* f) {
-  std::vector<T>& pupil = pupil_[g];
-  if (sys_.wfs[g].is_lgs()) {
-    k_.shack_hartmann_adjoint(sys_.sh, slopes_g, pupil.data());
-  } else {
-    k_.ngs_bin_adjoint(sys_.ngs_binning, slopes_g, fine_slopes_[g].data());
-    k_.shack_hartmann_adjoint(sys_.sh, fine_slopes_[g].data(), pupil.data());
-  }
-  for (std::size_t l = 0; l < sys_.layers.size(); ++l)
-    k_.bilinear_adjoint_add(sys_.layer_to_pupil[g][l], pupil.data(), f + sys_.layers[l].offset);
-}
-
-template <class T>
-void Tomography<T>::tomography_wfs(int g, const T* f, T* slopes_g) {
-  wfs_forward(g, f, slopes_g);
-}
-
-template <class T>
-void Tomography<T>::tomography_wfs_adjoint_add(int g, const T* slopes_g, T* f) {
-  wfs_adjoint_add(g, slopes_g, f);
+  run([&](Team& t, const OperatorSchedule& s) {
+    t.barrier();
+    forward_dwt(t, s, f, c);
+    finish_coefficients(t, s, nullptr, c);
+  });
 }
 
 template <class T>
 void Tomography<T>::tomography(const T* f, T* s) {
-  const int n_wfs = static_cast<int>(sys_.wfs.size());
-#pragma omp parallel for schedule(static) if (parallel())
-  for (int g = 0; g < n_wfs; ++g) wfs_forward(g, f, s + sys_.wfs[g].slope_offset);
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    pupils_from(t, sc.pupils, f, false);
+    slopes_from_pupils(t, sc, s);
+    bin_ngs(t, sc, s);
+  });
 }
 
 template <class T>
-void Tomography<T>::adjoint_all(const T* w, T* f) {
-  const int n_wfs = static_cast<int>(sys_.wfs.size());
-  if (!parallel()) {
-    std::fill(f, f + sys_.n_coeffs, T(0));
-    for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, f);
-    return;
-  }
-  ensure_accumulators();
-#pragma omp parallel
-  {
-    // Each thread sums the adjoints of its WFSs (a static partition: deterministic).
-    T* acc = partial_sum_buffer(f);
-#pragma omp for schedule(static)
-    for (int g = 0; g < n_wfs; ++g) wfs_adjoint_add(g, w + sys_.wfs[g].slope_offset, acc);
-    combine_partial_sums(f, true);
-  }
-}
-
-template <class T>
-void Tomography<T>::ensure_accumulators() {
-  // One accumulator per thread; grows only when the thread count grows (not per frame).
-  const std::size_t threads = static_cast<std::size_t>(std::max(1, omp_get_max_threads()));
-  if (accumulators_.size() < threads) accumulators_.resize(threads, std::vector<T>(sys_.n_coeffs));
-}
-
-template <class T>
-T* Tomography<T>::partial_sum_buffer(T* target) {
-  const int tid = omp_get_thread_num();
-  T* acc = (tid == 0 && target) ? target : accumulators_[tid].data();
-  std::fill(acc, acc + sys_.n_coeffs, T(0));
-  return acc;
-}
-
-template <class T>
-void Tomography<T>::combine_partial_sums(T* target, bool thread0_in_target) {
-  const int team = omp_get_num_threads();
-  if (thread0_in_target && team == 1) return;
-  const std::size_t n = sys_.n_coeffs;
-#pragma omp for schedule(static)
-  for (std::size_t i = 0; i < n; ++i) {
-    T sum = thread0_in_target ? target[i] : accumulators_[0][i];
-    for (int t = 1; t < team; ++t) sum += accumulators_[t][i];  // in thread order
-    target[i] = sum;
-  }
+void Tomography<T>::dm_slopes(const T* a, T* s) {
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    pupils_from(t, sc.dm_pupils, a, true);
+    slopes_from_pupils(t, sc, s);
+    bin_ngs(t, sc, s);
+  });
 }
 
 template <class T>
 void Tomography<T>::tomography_adjoint(const T* s, T* f) {
-  adjoint_all(s, f);
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    for (const Tile& tile : sc.binning.tiles[t.thread()])  // B^T of every NGS
+      k_.ngs_bin_adjoint(sys_.ngs_binning, s + sys_.wfs[tile.item].slope_offset,
+                         fine_slopes_[tile.item].data());
+    t.barrier();
+    pupils_adjoint(t, sc, s);
+    layers_adjoint(t, sc, f);
+  });
 }
 
 template <class T>
@@ -162,67 +419,33 @@ void Tomography<T>::noise_weight(const T* s, T* w) {
 }
 
 template <class T>
-void Tomography<T>::dm_slopes(const T* a, T* s) {
-  const int n_wfs = static_cast<int>(sys_.wfs.size());
-#pragma omp parallel for schedule(static) if (parallel())
-  for (int g = 0; g < n_wfs; ++g) wfs_forward(g, nullptr, s + sys_.wfs[g].slope_offset, a);
-}
-
-template <class T>
 void Tomography<T>::fit_dms(const T* f, T* a) {
-  const int n_dms = static_cast<int>(sys_.dms.size());
-#pragma omp parallel for schedule(dynamic, 1) if (parallel())
-  for (int l = 0; l < n_dms; ++l) {
-    T* a_l = a + sys_.dms[l].offset;
-    std::fill(a_l, a_l + sys_.dms[l].size(), T(0));
-    k_.bilinear_apply_add(sys_.layer_to_dm[l], f + sys_.layers[l].offset, a_l);
-  }
+  run([&](Team& t, const OperatorSchedule& s) {
+    t.barrier();
+    for (const Tile& tile : s.fitting.tiles[t.thread()]) {
+      const DmGrid& dm = sys_.dms[tile.item];
+      T* a_l = a + dm.offset;
+      std::fill(a_l + tile.begin * dm.n_act, a_l + tile.end * dm.n_act, T(0));
+      k_.bilinear_apply_add_rows(sys_.layer_to_dm[tile.item], f + sys_.layers[tile.item].offset,
+                                 a_l, tile.begin, tile.end);
+    }
+    t.barrier();
+  });
 }
 
 template <class T>
 void Tomography<T>::apply_operator(const T* c, T* out, bool with_prior) {
-  const int n_layers = static_cast<int>(sys_.layers.size());
-  const int n_wfs = static_cast<int>(sys_.wfs.size());
-  const T a = static_cast<T>(alpha_);
-  // + alpha D c (paper eq. 10), folded into each layer's W^-T task: no extra pass over memory.
-  auto finish_layer = [&](int l) {
-    layer_to_wavelet(l, nodal_.data(), out);
-    if (!with_prior) return;
-    const LayerGrid& g = sys_.layers[l];
-    for (std::size_t i = g.offset; i < g.offset + g.size(); ++i) out[i] += a * prior_[i] * c[i];
-  };
-  if (!parallel()) {
-    for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, nodal_.data());  // W^-1 c
-    for (int g = 0; g < n_wfs; ++g) {                                         // C^-1 A W^-1 c
-      T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
-      wfs_forward(g, nodal_.data(), s_g);
-      k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
-    }
-    adjoint_all(slopes_.data(), nodal_.data());                               // A^T C^-1 A W^-1 c
-    for (int l = 0; l < n_layers; ++l) finish_layer(l);                       // W^-T ... + alpha D c
-    return;
-  }
-  // The global decomposition in one parallel region (a fork/join costs microseconds here):
-  // layers, then guide stars (forward, noise weight and adjoint of one WFS per task, summed in
-  // per-thread accumulators over a static partition), then layers again.
-  ensure_accumulators();
-#pragma omp parallel
-  {
-#pragma omp for schedule(dynamic, 1)
-    for (int l = 0; l < n_layers; ++l) layer_to_nodal(l, c, nodal_.data());
-    // nodal_ is the forward input until every task is done, so all threads accumulate aside.
-    T* acc = partial_sum_buffer(nullptr);
-#pragma omp for schedule(static)
-    for (int g = 0; g < n_wfs; ++g) {
-      T* s_g = slopes_.data() + sys_.wfs[g].slope_offset;
-      wfs_forward(g, nodal_.data(), s_g);
-      k_.noise_weight(sys_.wfs[g].noise, s_g, s_g);
-      wfs_adjoint_add(g, s_g, acc);
-    }
-    combine_partial_sums(nodal_.data(), false);
-#pragma omp for schedule(dynamic, 1)
-    for (int l = 0; l < n_layers; ++l) finish_layer(l);
-  }
+  run([&](Team& t, const OperatorSchedule& s) {
+    t.barrier();
+    inverse_dwt(t, s, c, nodal_.data());                        // W^-1 c
+    pupils_from(t, s.pupils, nodal_.data(), false);             // A W^-1 c
+    slopes_from_pupils(t, s, slopes_.data());
+    weight_slopes(t, s, slopes_.data(), slopes_.data(), true);  // C^-1 A W^-1 c
+    pupils_adjoint(t, s, slopes_.data());                       // A^T C^-1 ...
+    layers_adjoint(t, s, nodal_.data());
+    forward_dwt(t, s, nodal_.data(), out);                      // W^-T ... + alpha D c
+    finish_coefficients(t, s, with_prior ? c : nullptr, out);
+  });
 }
 
 template <class T>
@@ -237,28 +460,48 @@ void Tomography<T>::apply_M(const T* c, T* out) {
 
 template <class T>
 void Tomography<T>::rhs(const T* s, T* b) {
-  const int n_layers = static_cast<int>(sys_.layers.size());
-  const int n_wfs = static_cast<int>(sys_.wfs.size());
-  if (!parallel()) {
-    noise_weight(s, slopes_.data());             // C^-1 s
-    adjoint_all(slopes_.data(), nodal_.data());  // A^T C^-1 s
-    nodal_to_wavelet(nodal_.data(), b);          // W^-T A^T C^-1 s
-    return;
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    weight_slopes(t, sc, s, slopes_.data(), false);  // C^-1 s
+    pupils_adjoint(t, sc, slopes_.data());           // A^T C^-1 s
+    layers_adjoint(t, sc, nodal_.data());
+    forward_dwt(t, sc, nodal_.data(), b);            // W^-T A^T C^-1 s
+    finish_coefficients(t, sc, nullptr, b);
+  });
+}
+
+// ---- one WFS in the calling thread -------------------------------------------------------------
+
+template <class T>
+void Tomography<T>::wfs_forward_serial(int g, const T* f, T* slopes_g) {
+  T* pupil = pupil_[g].data();
+  std::fill(pupil, pupil + sys_.pupil_size(), T(0));
+  for (std::size_t l = 0; l < sys_.layers.size(); ++l)
+    k_.bilinear_apply_add(sys_.layer_to_pupil[g][l], f + sys_.layers[l].offset, pupil);
+  if (sys_.wfs[g].is_lgs()) {
+    k_.shack_hartmann(sys_.sh, pupil, slopes_g);
+  } else {
+    k_.shack_hartmann(sys_.sh, pupil, fine_slopes_[g].data());
+    k_.ngs_bin(sys_.ngs_binning, fine_slopes_[g].data(), slopes_g);
   }
-  ensure_accumulators();
-#pragma omp parallel
-  {
-    T* acc = partial_sum_buffer(nodal_.data());
-#pragma omp for schedule(static)
-    for (int g = 0; g < n_wfs; ++g) {
-      T* w_g = slopes_.data() + sys_.wfs[g].slope_offset;
-      k_.noise_weight(sys_.wfs[g].noise, s + sys_.wfs[g].slope_offset, w_g);
-      wfs_adjoint_add(g, w_g, acc);
-    }
-    combine_partial_sums(nodal_.data(), true);
-#pragma omp for schedule(dynamic, 1)
-    for (int l = 0; l < n_layers; ++l) layer_to_wavelet(l, nodal_.data(), b);
+}
+
+template <class T>
+void Tomography<T>::tomography_wfs(int g, const T* f, T* slopes_g) {
+  wfs_forward_serial(g, f, slopes_g);
+}
+
+template <class T>
+void Tomography<T>::tomography_wfs_adjoint_add(int g, const T* slopes_g, T* f) {
+  T* pupil = pupil_[g].data();
+  if (sys_.wfs[g].is_lgs()) {
+    k_.shack_hartmann_adjoint(sys_.sh, slopes_g, pupil);
+  } else {
+    k_.ngs_bin_adjoint(sys_.ngs_binning, slopes_g, fine_slopes_[g].data());
+    k_.shack_hartmann_adjoint(sys_.sh, fine_slopes_[g].data(), pupil);
   }
+  for (std::size_t l = 0; l < sys_.layers.size(); ++l)
+    k_.bilinear_adjoint_add(sys_.layer_to_pupil[g][l], pupil, f + sys_.layers[l].offset);
 }
 
 template <class T>
@@ -267,7 +510,7 @@ std::size_t Tomography<T>::workspace_bytes() const {
   for (const auto& v : pupil_) n += v.size();
   for (const auto& v : fine_slopes_) n += v.size();
   for (const auto& v : dwt_work_) n += v.size();
-  for (const auto& v : accumulators_) n += v.size();
+  for (const auto& v : lines_) n += v.size();
   return sizeof(T) * n;
 }
 

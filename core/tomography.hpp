@@ -3,24 +3,63 @@
 //   M = W^-T A^T C^-1 A W^-1 + alpha D,   b = W^-T A^T C^-1 s.
 // Vectors: coefficients and nodal layer values concatenate the layers (LayerGrid::offset);
 // slopes concatenate the WFSs (WavefrontSensor::slope_offset); actuators concatenate the DMs.
-// Every kernel is called through a KernelTable, so one Tomography serves every variant.
-// With KernelTable::parallel_over_wfs_and_layers (the hybrid variant) the operators run the
-// paper's global decomposition: OpenMP tasks over the WFSs (forward model, noise weight and
-// adjoint of one guide star per task, adjoints summed in per-thread accumulators with a static
-// schedule, so a fixed thread count gives bitwise the same result) and over the layers (DWTs).
+//
+// Every operator is a fixed sequence of phases separated by barriers, each phase split over the
+// threads by a static partition (core/schedule.hpp) of row tiles of the kernel table's kernels:
+//   W^-1:  copy c, coarse DWT levels per layer, then per fine level the column and row passes
+//          (the 1 / delta_l scaling folded into the last row pass);
+//   A:     pupil rows of every WFS (sum over the layers of P_{g,l}), then Gamma by subaperture
+//          rows;
+//   C^-1:  one WFS per unit (the tip-tilt removal needs the whole WFS; an NGS also bins here);
+//   A^T:   Gamma^T by corner rows of every WFS, then P^T by layer rows: a thread owns rows of a
+//          layer and gathers into them from every WFS, so there is no reduction at all;
+//   W^-T:  per fine level the row and column passes, the coarse levels, then the scaling and the
+//          prior term alpha D c over the coefficient vector.
+// Each output element is computed by one thread in an order that does not depend on the split,
+// so the operators give bitwise the same result for every thread count and strategy that use
+// the same kernels.
+//
+// Called from inside a team region (run_team, as the reconstructor does for a whole solve), an
+// operator runs on that team; called from outside, it opens a region of its own.
 #pragma once
 
 #include <cstddef>
+#include <deque>
 #include <vector>
 
+#include "core/execution.hpp"
+#include "core/schedule.hpp"
 #include "core/system.hpp"
 #include "kernels/kernel_table.hpp"
 
 namespace fewha {
 
+// The static partitions of every phase of the operators for one thread count.
+struct OperatorSchedule {
+  int threads = 0;
+  PhasePartition copy_in;                  // W^-1: out = c (row units of every layer)
+  PhasePartition inverse_coarse;           // W^-1: levels below kSplitFrom, one unit per layer
+  std::vector<PhasePartition> inverse_columns, inverse_rows;  // [fine level index]
+  std::vector<PhasePartition> forward_rows, forward_columns;  // [fine level index]
+  PhasePartition forward_coarse;           // W^-T: levels below kSplitFrom
+  PhasePartition coefficients;             // element blocks of the coefficient vector
+  PhasePartition pupils;                   // A: pupil rows of every WFS (from the layers)
+  PhasePartition dm_pupils;                // the same from the DM shapes
+  PhasePartition slopes;                   // Gamma: subaperture rows of every WFS
+  PhasePartition weights;                  // C^-1 (and NGS binning): one unit per WFS
+  PhasePartition binning;                  // B alone (dm_slopes, tomography): one unit per NGS
+  PhasePartition pupil_adjoints;           // Gamma^T: corner rows of every WFS
+  PhasePartition layer_adjoints;           // P^T: layer rows, gathered from every WFS
+  PhasePartition fitting;                  // F: actuator rows of every DM
+  std::vector<int> fine_levels;            // level sizes m >= kSplitFrom, ascending
+};
+
 template <class T>
 class Tomography {
  public:
+  // DWT levels from this size up are split by rows; smaller ones run whole, one thread a layer.
+  static constexpr int kSplitFrom = 16;
+
   // `sys` must outlive the operator. `prior` holds D (one value per coefficient).
   Tomography(const System& sys, std::vector<double> prior, double alpha,
              const KernelTable<T>& kernels);
@@ -32,13 +71,19 @@ class Tomography {
   double alpha() const { return alpha_; }
   const std::vector<T>& prior() const { return prior_; }
 
+  // The partitions for `threads` threads (built once per thread count and kept).
+  const OperatorSchedule& schedule(int threads);
+  // Builds the schedule for the next team (outside a region, before run_team).
+  void prepare(int threads) { schedule(threads); }
+
   // f = W^-1 c and c = W^-T f, layer by layer.
   void wavelet_to_nodal(const T* c, T* f);
   void nodal_to_wavelet(const T* f, T* c);
 
   // Slopes of WFS g (its n_slopes entries) from nodal layer values: s_g = Gamma_g P_g f.
+  // One WFS, in the calling thread.
   void tomography_wfs(int g, const T* f, T* slopes_g);
-  // f += P_g^T Gamma_g^T s_g.
+  // f += P_g^T Gamma_g^T s_g, in the calling thread.
   void tomography_wfs_adjoint_add(int g, const T* slopes_g, T* f);
   // All WFSs: s = A f, and f = A^T s (overwritten).
   void tomography(const T* f, T* s);
@@ -62,22 +107,31 @@ class Tomography {
   std::size_t workspace_bytes() const;
 
  private:
-  // Per-task pieces of the operators above: one WFS (with its own pupil buffers) or one layer.
-  void wfs_forward(int g, const T* f, T* slopes_g, const T* dm = nullptr);
-  void wfs_adjoint_add(int g, const T* slopes_g, T* f);
-  void layer_to_nodal(int l, const T* c, T* f);
-  void layer_to_wavelet(int l, const T* f, T* c);
-  // f = sum_g P_g^T Gamma_g^T w_g over all WFSs, w = weighted slopes (the adjoint half of A).
-  void adjoint_all(const T* w, T* f);
-  // out = (M - alpha D) c, plus alpha D c when with_prior.
+  // Runs body(team, schedule) on the enclosing team, or on a team of its own.
+  template <class Body>
+  void run(Body&& body);
+
+  // The phases (every thread of the team calls them in the same order; each ends in a barrier).
+  void inverse_dwt(const Team& t, const OperatorSchedule& s, const T* c, T* f);
+  void forward_dwt(const Team& t, const OperatorSchedule& s, const T* f, T* out);
+  // out = out / delta_l (+ alpha D c when c is given), on this thread's coefficient blocks.
+  void finish_coefficients(const Team& t, const OperatorSchedule& s, const T* c, T* out);
+  void pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms);
+  void slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes);
+  void bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes);
+  // w_g = C_g^-1 s_g (in place when s == w); an NGS also bins first (with_binning) and spreads
+  // w_g back onto its fine slopes (B^T) for Gamma^T.
+  void weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
+                     bool with_binning);
+  void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w);
+  void layers_adjoint(const Team& t, const OperatorSchedule& s, T* f);
   void apply_operator(const T* c, T* out, bool with_prior);
-  void ensure_accumulators();
-  // Inside a parallel region: this thread's zeroed buffer for partial adjoint sums; thread 0 sums
-  // straight into `target` when given (only when nothing reads target before the sums are done).
-  T* partial_sum_buffer(T* target);
-  // Inside a parallel region, after the partial sums: target = their sum, in thread order.
-  void combine_partial_sums(T* target, bool thread0_in_target);
-  bool parallel() const { return k_.parallel_over_wfs_and_layers; }
+
+  // One WFS in the calling thread (tomography_wfs, and the serial helpers above).
+  void wfs_forward_serial(int g, const T* f, T* slopes_g);
+
+  OperatorSchedule build_schedule(int threads) const;
+  const OperatorSchedule& schedule_in_team(const Team& team);
 
   const System& sys_;
   const KernelTable<T>& k_;
@@ -86,7 +140,9 @@ class Tomography {
   std::vector<T> nodal_, slopes_;
   std::vector<std::vector<T>> pupil_, fine_slopes_;  // per WFS
   std::vector<std::vector<T>> dwt_work_;             // per layer
-  std::vector<std::vector<T>> accumulators_;         // per thread: partial A^T sums
+  std::vector<std::vector<T>> lines_;                // per thread: a DWT row pass's line
+  std::deque<OperatorSchedule> schedules_;  // one per thread count used (stable references)
+  TeamShared shared_;                                // for operators that open their own team
 };
 
 extern template class Tomography<float>;

@@ -1,4 +1,4 @@
-// Bilinear interpolation plans and the separable kernel P and its adjoint P^T (DESIGN.md 2.2).
+// Bilinear interpolation plans and the separable kernel P and its adjoint P^T (docs/mathematics.md, "Geometric propagation P").
 #include "kernels/bilinear.hpp"
 
 #include <algorithm>
@@ -128,13 +128,13 @@ void finalize_interp_1d(Interp1D& axis, int in_n) {
 // Direct separable form, one output row at a time: the row reads input rows ky and ky + 1,
 // each interpolated along x, then blended along y. No scratch buffer is needed.
 template <class T>
-void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out) {
+void bilinear_apply_add_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1) {
   const int n_in = plan.in_n;
   const int n_out = plan.out_n;
   const int* kx = plan.x.k.data();
   const double* wx0 = plan.x.w0.data();
   const double* wx1 = plan.x.w1.data();
-  for (int i = 0; i < n_out; ++i) {
+  for (int i = i0; i < i1; ++i) {
     const T wy0 = static_cast<T>(plan.y.w0[i]);
     const T wy1 = static_cast<T>(plan.y.w1[i]);
     if (wy0 == T(0) && wy1 == T(0)) continue;  // row outside the input grid: contributes 0
@@ -152,10 +152,16 @@ void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out) {
   }
 }
 
-// The exact transpose of bilinear_apply_add: every product weight * value of the forward map
-// becomes a scatter of the same weight.
 template <class T>
-void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
+void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out) {
+  bilinear_apply_add_rows(plan, in, out, 0, plan.out_n);
+}
+
+// The exact transpose of bilinear_apply_add: every product weight * value of the forward map
+// becomes a scatter of the same weight. On input rows [r0, r1) the scatters into other rows are
+// left out; each element still receives its terms in the same order.
+template <class T>
+void bilinear_adjoint_add_rows(const BilinearPlan& plan, const T* out, T* in, int r0, int r1) {
   const int n_in = plan.in_n;
   const int n_out = plan.out_n;
   const int* kx = plan.x.k.data();
@@ -165,7 +171,10 @@ void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
     const T wy0 = static_cast<T>(plan.y.w0[i]);
     const T wy1 = static_cast<T>(plan.y.w1[i]);
     if (wy0 == T(0) && wy1 == T(0)) continue;
-    T* row0 = in + static_cast<std::size_t>(plan.y.k[i]) * n_in;
+    const int ky = plan.y.k[i];
+    const bool use0 = ky >= r0 && ky < r1, use1 = ky + 1 >= r0 && ky + 1 < r1;
+    if (!use0 && !use1) continue;
+    T* row0 = in + static_cast<std::size_t>(ky) * n_in;
     T* row1 = row0 + n_in;
     const T* out_row = out + static_cast<std::size_t>(i) * n_out;
     for (int j = 0; j < n_out; ++j) {
@@ -174,14 +183,30 @@ void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
       const int k = kx[j];
       const T v0 = wy0 * out_row[j];
       const T v1 = wy1 * out_row[j];
-      row0[k] += a * v0;
-      row0[k + 1] += b * v0;
-      row1[k] += a * v1;
-      row1[k + 1] += b * v1;
+      if (use0) {
+        row0[k] += a * v0;
+        row0[k + 1] += b * v0;
+      }
+      if (use1) {
+        row1[k] += a * v1;
+        row1[k + 1] += b * v1;
+      }
     }
   }
 }
 
+template <class T>
+void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
+  bilinear_adjoint_add_rows(plan, out, in, 0, plan.in_n);
+}
+
+template void bilinear_apply_add_rows<float>(const BilinearPlan&, const float*, float*, int, int);
+template void bilinear_apply_add_rows<double>(const BilinearPlan&, const double*, double*, int,
+                                              int);
+template void bilinear_adjoint_add_rows<float>(const BilinearPlan&, const float*, float*, int,
+                                               int);
+template void bilinear_adjoint_add_rows<double>(const BilinearPlan&, const double*, double*, int,
+                                                int);
 template void bilinear_apply_add<float>(const BilinearPlan&, const float*, float*);
 template void bilinear_apply_add<double>(const BilinearPlan&, const double*, double*);
 template void bilinear_adjoint_add<float>(const BilinearPlan&, const float*, float*);

@@ -1,6 +1,6 @@
 // Bilinear interpolation between two square grids: the geometric propagation P_{g,l} of the paper
 // (layer -> pupil in a guide star's direction, with the LGS cone), the DM shapes (actuators ->
-// pupil) and the mirror fitting F (layer -> actuators). DESIGN.md 2.2.
+// pupil) and the mirror fitting F (layer -> actuators). docs/mathematics.md, "Geometric propagation P".
 //
 // The map (1 - h/H) x + h theta acts on x and y separately, so a plan is two 1-D plans and the
 // kernel is separable: out[i][j] = sum_{a,b in {0,1}} wy_a[i] wx_b[j] in[ky[i]+a][kx[j]+b].
@@ -62,5 +62,12 @@ void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out);
 // in += P^T out (the adjoint: scatter with the same weights)
 template <class T>
 void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in);
+
+// The same on output rows [i0, i1) of out (P) and on input rows [r0, r1) of in (P^T): the tiles
+// of the threaded schedules (kernels/kernel_table.hpp).
+template <class T>
+void bilinear_apply_add_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1);
+template <class T>
+void bilinear_adjoint_add_rows(const BilinearPlan& plan, const T* out, T* in, int r0, int r1);
 
 }  // namespace fewha::kernels

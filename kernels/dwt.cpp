@@ -1,4 +1,4 @@
-// Scalar reference of the 2-D periodic db3 DWT (kernels/dwt.hpp, DESIGN.md 2.5).
+// Scalar reference of the 2-D periodic db3 DWT (kernels/dwt.hpp, docs/mathematics.md, "Wavelets W and the prior D").
 //
 // PyWavelets' convention (found by experiment with pywt 1.1.1, mode='periodization'; it holds
 // for every even length N, including N = 2 and 4 where the 6 taps wrap around more than once):
@@ -48,15 +48,15 @@ void check_size(int n, int levels, const char* who) {
   }
 }
 
-// Row pass of one analysis level: each of the m rows of src (stride src_stride, length m) is
-// split into low-pass [0, m/2) and high-pass [m/2, m) halves of the same row of dst.
+// Row pass of one analysis level: rows [r0, r1) of src (stride src_stride, length m) are each
+// split into low-pass [0, m/2) and high-pass [m/2, m) halves of the same row of dst (stride m).
 template <class T>
-void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
-                  int dst_stride) {
+void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst, int r0,
+                  int r1) {
   const int half = m / 2;
-  for (int y = 0; y < m; ++y) {
+  for (int y = r0; y < r1; ++y) {
     const T* x = src + static_cast<std::size_t>(y) * src_stride;
-    T* out = dst + static_cast<std::size_t>(y) * dst_stride;
+    T* out = dst + static_cast<std::size_t>(y) * m;
     for (int i = 0; i < half; ++i) {
       T a = 0, d = 0;
       for (int k = 0; k < kTaps; ++k) {
@@ -71,18 +71,19 @@ void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T
 }
 
 // Column pass of one analysis level, written as combinations of whole rows (contiguous inner
-// loop): output row i = sum_k h[k] src row (2i + 3 - k) mod m, output row m/2 + i likewise with g.
+// loop): output row i = sum_k h[k] src row (2i + 3 - k) mod m, output row m/2 + i likewise with g,
+// for i in [i0, i1). src has stride m.
 template <class T>
-void analyse_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
-                     int dst_stride) {
+void analyse_columns(const Db3Filters<T>& f, int m, const T* src, T* dst, int dst_stride, int i0,
+                     int i1) {
   const int half = m / 2;
-  for (int i = 0; i < half; ++i) {
+  for (int i = i0; i < i1; ++i) {
     T* a = dst + static_cast<std::size_t>(i) * dst_stride;
     T* d = dst + static_cast<std::size_t>(half + i) * dst_stride;
     std::fill(a, a + m, T(0));
     std::fill(d, d + m, T(0));
     for (int k = 0; k < kTaps; ++k) {
-      const T* row = src + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * src_stride;
+      const T* row = src + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * m;
       for (int x = 0; x < m; ++x) {
         a[x] += f.lo[k] * row[x];
         d[x] += f.hi[k] * row[x];
@@ -91,33 +92,34 @@ void analyse_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride
   }
 }
 
-// Adjoint (= inverse) of analyse_columns: every coefficient row i is scattered back onto the
-// sample rows it was computed from.
+// Adjoint (= inverse) of analyse_columns in gather form, output rows y in [y0, y1) (dst stride
+// m): sample row y = 2p + s received tap k = 2j + 1 - s of coefficient rows i = p - 1 + j
+// (mod m/2), j = 0, 1, 2 (solve 2i + 3 - k = y for the taps that reach y).
 template <class T>
 void synthesise_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
-                        int dst_stride) {
+                        int y0, int y1) {
   const int half = m / 2;
-  for (int y = 0; y < m; ++y) {
-    T* row = dst + static_cast<std::size_t>(y) * dst_stride;
+  for (int y = y0; y < y1; ++y) {
+    const int p = y / 2, s = y % 2;
+    T* row = dst + static_cast<std::size_t>(y) * m;
     std::fill(row, row + m, T(0));
-  }
-  for (int i = 0; i < half; ++i) {
-    const T* a = src + static_cast<std::size_t>(i) * src_stride;
-    const T* d = src + static_cast<std::size_t>(half + i) * src_stride;
-    for (int k = 0; k < kTaps; ++k) {
-      T* row = dst + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * dst_stride;
+    for (int j = 0; j < 3; ++j) {
+      const int i = wrap(p - 1 + j, half);
+      const int k = 2 * j + 1 - s;
+      const T* a = src + static_cast<std::size_t>(i) * src_stride;
+      const T* d = src + static_cast<std::size_t>(half + i) * src_stride;
       for (int x = 0; x < m; ++x) row[x] += f.lo[k] * a[x] + f.hi[k] * d[x];
     }
   }
 }
 
-// Adjoint (= inverse) of analyse_rows.
+// Adjoint (= inverse) of analyse_rows, rows [y0, y1) of src (stride m).
 template <class T>
-void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
-                     int dst_stride) {
+void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, T* dst, int dst_stride, int y0,
+                     int y1) {
   const int half = m / 2;
-  for (int y = 0; y < m; ++y) {
-    const T* c = src + static_cast<std::size_t>(y) * src_stride;
+  for (int y = y0; y < y1; ++y) {
+    const T* c = src + static_cast<std::size_t>(y) * m;
     T* x = dst + static_cast<std::size_t>(y) * dst_stride;
     std::fill(x, x + m, T(0));
     for (int i = 0; i < half; ++i) {
@@ -127,7 +129,30 @@ void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride
   }
 }
 
+template <class T>
+const Db3Filters<T>& filters() {
+  static const Db3Filters<T> f;
+  return f;
+}
+
 }  // namespace
+
+template <class T>
+void dwt_analyse_rows(int m, const T* src, int src_stride, T* dst, int r0, int r1, T*) {
+  analyse_rows(filters<T>(), m, src, src_stride, dst, r0, r1);
+}
+template <class T>
+void dwt_analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1) {
+  analyse_columns(filters<T>(), m, src, dst, dst_stride, i0, i1);
+}
+template <class T>
+void dwt_synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1) {
+  synthesise_columns(filters<T>(), m, src, src_stride, dst, y0, y1);
+}
+template <class T>
+void dwt_synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1, T*) {
+  synthesise_rows(filters<T>(), m, src, dst, dst_stride, y0, y1);
+}
 
 // Level m = n, n/2, ..., 2: rows of the current m x m approximation block -> work (stride m),
 // then columns of work -> the same block of out. The first level reads `in` instead of out.
@@ -139,11 +164,10 @@ void dwt2_forward(int n, int levels, const T* in, T* out, T* work) {
     out[0] = in[0];
     return;
   }
-  const Db3Filters<T> f;
   const T* src = in;
   for (int m = n; m >= 2; m /= 2) {
-    analyse_rows(f, m, src, n, work, m);
-    analyse_columns(f, m, work, m, out, n);
+    dwt_analyse_rows<T>(m, src, n, work, 0, m, nullptr);
+    dwt_analyse_columns(m, work, out, n, 0, m / 2);
     src = out;
   }
 }
@@ -155,10 +179,9 @@ template <class T>
 void dwt2_inverse(int n, int levels, const T* in, T* out, T* work) {
   check_size(n, levels, "dwt2_inverse");
   std::copy(in, in + static_cast<std::size_t>(n) * n, out);
-  const Db3Filters<T> f;
   for (int m = 2; m <= n; m *= 2) {
-    synthesise_columns(f, m, out, n, work, m);
-    synthesise_rows(f, m, work, m, out, n);
+    dwt_synthesise_columns(m, out, n, work, 0, m);
+    dwt_synthesise_rows<T>(m, work, out, n, 0, m, nullptr);
   }
 }
 
@@ -172,6 +195,14 @@ int dwt2_scale_of(int row, int col) {
   return scale;
 }
 
+#define FEWHA_DWT_PASSES(T)                                                                 \
+  template void dwt_analyse_rows<T>(int, const T*, int, T*, int, int, T*);                     \
+  template void dwt_analyse_columns<T>(int, const T*, T*, int, int, int);                      \
+  template void dwt_synthesise_columns<T>(int, const T*, int, T*, int, int);                   \
+  template void dwt_synthesise_rows<T>(int, const T*, T*, int, int, int, T*);
+FEWHA_DWT_PASSES(float)
+FEWHA_DWT_PASSES(double)
+#undef FEWHA_DWT_PASSES
 template void dwt2_forward<float>(int, int, const float*, float*, float*);
 template void dwt2_forward<double>(int, int, const double*, double*, double*);
 template void dwt2_inverse<float>(int, int, const float*, float*, float*);

@@ -12,7 +12,7 @@
 
 namespace fewha::kernels {
 
-// db3 decomposition low-pass filter (PyWavelets' dec_lo), full double precision (DESIGN.md 2.5).
+// db3 decomposition low-pass filter (PyWavelets' dec_lo), full double precision (docs/mathematics.md, "Wavelets W and the prior D").
 // Closed form of the 3-vanishing-moment Daubechies filter, in dec_lo order, with q = sqrt(10)
 // and r = sqrt(5 + 2 sqrt(10)):
 //   dec_lo = {1 + q - r, 5 + q - 3r, 10 - 2q - 2r, 10 - 2q + 2r, 5 + q + 3r, 1 + q + r} / (16 sqrt 2).
@@ -25,6 +25,23 @@ inline constexpr std::array<double, 6> kDb3DecLo = {
 // Scratch that dwt2_forward / dwt2_inverse need for an n x n array.
 inline std::size_t dwt2_work_size(int n) { return static_cast<std::size_t>(n) * n + 2 * n; }
 
+// Scratch line of one row pass at level m (the SIMD variants extend a row periodically there).
+inline std::size_t dwt_line_size(int m) { return static_cast<std::size_t>(m) + 4; }
+
+// The four passes of one level m (an m x m block), on row ranges, for the threaded schedules
+// (kernels/kernel_table.hpp). dwt2_forward is, for m = n, n/2, ..., 2: analyse_rows (block of
+// the source -> work), analyse_columns (work -> the block of out); dwt2_inverse, for
+// m = 2, 4, ..., n: synthesise_columns (block of out -> work), synthesise_rows (work -> out).
+// `work` blocks have stride m, the others the stride given.
+template <class T>
+void dwt_analyse_rows(int m, const T* src, int src_stride, T* dst, int r0, int r1, T* line);
+template <class T>
+void dwt_analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1);
+template <class T>
+void dwt_synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1);
+template <class T>
+void dwt_synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1, T* line);
+
 // out = W in. `in` and `out` may not alias; `work` has dwt2_work_size(n) elements.
 template <class T>
 void dwt2_forward(int n, int levels, const T* in, T* out, T* work);
@@ -34,7 +51,7 @@ template <class T>
 void dwt2_inverse(int n, int levels, const T* in, T* out, T* work);
 
 // Scale index j of coefficient (row, col) in the Mallat layout: 0 for the approximation and the
-// coarsest details, k for details with max(row, col) in [2^k, 2^(k+1)) (DESIGN.md 2.5).
+// coarsest details, k for details with max(row, col) in [2^k, 2^(k+1)) (docs/mathematics.md, "Wavelets W and the prior D").
 int dwt2_scale_of(int row, int col);
 
 }  // namespace fewha::kernels

@@ -1,4 +1,4 @@
-// Noise weighting C_g^-1 of one WFS (DESIGN.md 2.4; paper eq. 6 and section 3.2):
+// Noise weighting C_g^-1 of one WFS (docs/mathematics.md, "Noise C_eta"; paper eq. 6 and section 3.2):
 //   out = inv_sigma2 (I - T) W (I - T) in,
 // W the per-subaperture 2 x 2 block acting on (x_i, y_i) (identity when the plan has none) and
 // (I - T) removing the mean of the x slopes and the mean of the y slopes when remove_tip_tilt.

@@ -1,4 +1,4 @@
-// Noise weighting C_eta^-1 of one WFS (DESIGN.md 2.4, paper eqs. 5, 6 and section 3.2).
+// Noise weighting C_eta^-1 of one WFS (docs/mathematics.md, "Noise C_eta", paper eqs. 5, 6 and section 3.2).
 //
 // NGS: C^-1 = sigma^-2 I. LGS, per subaperture, with the elongation vector beta:
 //   C_ij = sigma^2 (I + (alpha_eta^2 / f^2) beta beta^T), inverted in closed form (Sherman-Morrison):

@@ -1,10 +1,11 @@
-// Shack-Hartmann operator Gamma, its adjoint, and the NGS binning B (DESIGN.md 2.3).
+// Shack-Hartmann operator Gamma, its adjoint, and the NGS binning B (docs/mathematics.md, "Shack-Hartmann Gamma").
 #include "kernels/shack_hartmann.hpp"
 
 #include <algorithm>
 #include <cstddef>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
 namespace fewha::kernels {
 
@@ -37,15 +38,27 @@ void finalize_plan(ShackHartmannPlan& plan) {
 
 // Subaperture (i, j) has corners phi_{i,j}, phi_{i,j+1}, phi_{i+1,j}, phi_{i+1,j+1} on the
 // (n_sub+1)^2 grid; s^x averages the two x differences, s^y the two y differences.
+namespace {
+// Active indices [first, last) of the subapertures in rows [r0, r1) (active is ascending).
+std::pair<std::size_t, std::size_t> active_in_rows(const ShackHartmannPlan& plan, int r0, int r1) {
+  const auto begin = plan.active.begin();
+  const auto first = std::lower_bound(begin, plan.active.end(), r0 * plan.n_sub);
+  const auto last = std::lower_bound(first, plan.active.end(), r1 * plan.n_sub);
+  return {static_cast<std::size_t>(first - begin), static_cast<std::size_t>(last - begin)};
+}
+}  // namespace
+
 template <class T>
-void shack_hartmann(const ShackHartmannPlan& plan, const T* phase, T* slopes) {
+void shack_hartmann_rows(const ShackHartmannPlan& plan, const T* phase, T* slopes, int r0,
+                         int r1) {
   const int n_sub = plan.n_sub;
   const std::size_t stride = static_cast<std::size_t>(n_sub) + 1;
   const std::size_t n_active = plan.active.size();
   T* sx = slopes;
   T* sy = slopes + n_active;
   const T half = T(0.5);
-  for (std::size_t m = 0; m < n_active; ++m) {
+  const auto [first, last] = active_in_rows(plan, r0, r1);
+  for (std::size_t m = first; m < last; ++m) {
     const int s = plan.active[m];
     const std::size_t i = static_cast<std::size_t>(s / n_sub);
     const std::size_t j = static_cast<std::size_t>(s % n_sub);
@@ -56,30 +69,47 @@ void shack_hartmann(const ShackHartmannPlan& plan, const T* phase, T* slopes) {
   }
 }
 
-// Gamma^T: each active subaperture scatters its two slopes onto its four corners with the
-// signs of the forward differences.
 template <class T>
-void shack_hartmann_adjoint(const ShackHartmannPlan& plan, const T* slopes, T* phase) {
+void shack_hartmann(const ShackHartmannPlan& plan, const T* phase, T* slopes) {
+  shack_hartmann_rows(plan, phase, slopes, 0, plan.n_sub);
+}
+
+// Gamma^T: each active subaperture scatters its two slopes onto its four corners with the
+// signs of the forward differences. On corner rows [r0, r1) only the subaperture rows
+// r0 - 1 .. r1 - 1 that touch them scatter, and only into those rows.
+template <class T>
+void shack_hartmann_adjoint_rows(const ShackHartmannPlan& plan, const T* slopes, T* phase,
+                                 int r0, int r1) {
   const int n_sub = plan.n_sub;
   const std::size_t stride = static_cast<std::size_t>(n_sub) + 1;
   const std::size_t n_active = plan.active.size();
-  std::fill(phase, phase + stride * stride, T(0));
+  std::fill(phase + r0 * stride, phase + r1 * stride, T(0));
   const T* sx = slopes;
   const T* sy = slopes + n_active;
   const T half = T(0.5);
-  for (std::size_t m = 0; m < n_active; ++m) {
+  const auto [first, last] = active_in_rows(plan, std::max(r0 - 1, 0), std::min(r1, n_sub));
+  for (std::size_t m = first; m < last; ++m) {
     const int s = plan.active[m];
-    const std::size_t i = static_cast<std::size_t>(s / n_sub);
+    const int i = s / n_sub;
     const std::size_t j = static_cast<std::size_t>(s % n_sub);
     T* top = phase + i * stride + j;
     T* bottom = top + stride;
     const T a = half * sx[m];
     const T b = half * sy[m];
-    top[0] += -a - b;
-    top[1] += a - b;
-    bottom[0] += -a + b;
-    bottom[1] += a + b;
+    if (i >= r0) {
+      top[0] += -a - b;
+      top[1] += a - b;
+    }
+    if (i + 1 < r1) {
+      bottom[0] += -a + b;
+      bottom[1] += a + b;
+    }
   }
+}
+
+template <class T>
+void shack_hartmann_adjoint(const ShackHartmannPlan& plan, const T* slopes, T* phase) {
+  shack_hartmann_adjoint_rows(plan, slopes, phase, 0, plan.n_sub + 1);
 }
 
 // Mean of the members' fine slopes, x block then y block. A big subaperture without members
@@ -121,6 +151,13 @@ void ngs_bin_adjoint(const NgsBinningPlan& plan, const T* coarse, T* fine) {
   }
 }
 
+template void shack_hartmann_rows<float>(const ShackHartmannPlan&, const float*, float*, int, int);
+template void shack_hartmann_rows<double>(const ShackHartmannPlan&, const double*, double*, int,
+                                          int);
+template void shack_hartmann_adjoint_rows<float>(const ShackHartmannPlan&, const float*, float*,
+                                                 int, int);
+template void shack_hartmann_adjoint_rows<double>(const ShackHartmannPlan&, const double*,
+                                                  double*, int, int);
 template void shack_hartmann<float>(const ShackHartmannPlan&, const float*, float*);
 template void shack_hartmann<double>(const ShackHartmannPlan&, const double*, double*);
 template void shack_hartmann_adjoint<float>(const ShackHartmannPlan&, const float*, float*);

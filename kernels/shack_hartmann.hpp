@@ -1,4 +1,4 @@
-// Shack-Hartmann operator Gamma and its adjoint (DESIGN.md 2.3), difference form without 1/d:
+// Shack-Hartmann operator Gamma and its adjoint (docs/mathematics.md, "Shack-Hartmann Gamma"), difference form without 1/d:
 //   s^x_ij = ((phi_{i,j+1} - phi_{i,j}) + (phi_{i+1,j+1} - phi_{i+1,j})) / 2
 //   s^y_ij = ((phi_{i+1,j} - phi_{i,j}) + (phi_{i+1,j+1} - phi_{i,j+1})) / 2
 // on the (n_sub+1)^2 corner grid (row i = y, column j = x). The paper prints the second term of
@@ -39,6 +39,15 @@ void shack_hartmann(const ShackHartmannPlan& plan, const T* phase, T* slopes);
 // phase[0 .. (n_sub+1)^2) = Gamma^T slopes (overwritten)
 template <class T>
 void shack_hartmann_adjoint(const ShackHartmannPlan& plan, const T* slopes, T* phase);
+
+// The same on subaperture rows [r0, r1) (Gamma: the slopes of their active subapertures) and on
+// corner rows [r0, r1) of the phase grid (Gamma^T, those rows overwritten): the tiles of the
+// threaded schedules (kernels/kernel_table.hpp).
+template <class T>
+void shack_hartmann_rows(const ShackHartmannPlan& plan, const T* phase, T* slopes, int r0, int r1);
+template <class T>
+void shack_hartmann_adjoint_rows(const ShackHartmannPlan& plan, const T* slopes, T* phase, int r0,
+                                 int r1);
 
 // The low-order NGS sensor: each of its slopes is the mean of the fine slopes of the active fine
 // subapertures inside its big subaperture. Fine slopes are [x of fine active; y of fine active];

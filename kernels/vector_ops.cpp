@@ -1,4 +1,4 @@
-// Reference vector operations of the PCG loop (DESIGN.md 2.6). dot accumulates in double so that
+// Reference vector operations of the PCG loop (docs/mathematics.md, "System, preconditioner and solver"). dot accumulates in double so that
 // float vectors still give accurate residual norms and PCG step lengths.
 #include "kernels/vector_ops.hpp"
 

@@ -69,10 +69,68 @@ void rec_copy(std::size_t n, const float* x, float* y) {
   g_inner->copy(n, x, y);
 }
 
+// The cost of rows [b, e) of a kernel whose whole cost is `whole`: FLOPs and bytes in the
+// proportion of the rows' FLOPs (the serial schedule calls every tile over all rows).
+KernelCost rows_cost(const KernelCost& whole, const std::vector<double>& row_flops, int b, int e) {
+  double all = 0, part = 0;
+  for (std::size_t i = 0; i < row_flops.size(); ++i) {
+    all += row_flops[i];
+    if (static_cast<int>(i) >= b && static_cast<int>(i) < e) part += row_flops[i];
+  }
+  if (b <= 0 && e >= static_cast<int>(row_flops.size())) return whole;
+  return all > 0 ? (part / all) * whole : KernelCost{};
+}
+
+int log2_of(int n) {
+  int l = 0;
+  while ((1 << l) < n) ++l;
+  return l;
+}
+
+// A DWT is recorded once, whole, at the pass that touches the full n x n array first (forward:
+// the row pass at m = n, whose source stride is n) or last (inverse: the row pass at m = n).
+void rec_dwt_analyse_rows(int m, const float* src, int stride, float* dst, int r0, int r1,
+                          float* line) {
+  if (m == stride && r0 == 0) record("dwt2_forward", dwt2_cost(m, log2_of(m)));
+  g_inner->dwt_analyse_rows(m, src, stride, dst, r0, r1, line);
+}
+void rec_dwt_analyse_columns(int m, const float* src, float* dst, int stride, int i0, int i1) {
+  g_inner->dwt_analyse_columns(m, src, dst, stride, i0, i1);
+}
+void rec_dwt_synthesise_columns(int m, const float* src, int stride, float* dst, int y0, int y1) {
+  g_inner->dwt_synthesise_columns(m, src, stride, dst, y0, y1);
+}
+void rec_dwt_synthesise_rows(int m, const float* src, float* dst, int stride, int y0, int y1,
+                             float* line) {
+  if (m == stride && y0 == 0) record("dwt2_inverse", dwt2_cost(m, log2_of(m)));
+  g_inner->dwt_synthesise_rows(m, src, dst, stride, y0, y1, line);
+}
+void rec_bilinear_rows(const kernels::BilinearPlan& p, const float* in, float* out, int b, int e) {
+  record("bilinear_apply_add", rows_cost(bilinear_cost(p), bilinear_row_flops(p), b, e));
+  g_inner->bilinear_apply_add_rows(p, in, out, b, e);
+}
+void rec_bilinear_adjoint_rows(const kernels::BilinearPlan& p, const float* out, float* in, int b,
+                               int e) {
+  record("bilinear_adjoint_add",
+         rows_cost(bilinear_adjoint_cost(p), bilinear_adjoint_row_flops(p), b, e));
+  g_inner->bilinear_adjoint_add_rows(p, out, in, b, e);
+}
+void rec_sh_rows(const kernels::ShackHartmannPlan& p, const float* phase, float* slopes, int b,
+                 int e) {
+  record("shack_hartmann", rows_cost(shack_hartmann_cost(p), shack_hartmann_row_flops(p), b, e));
+  g_inner->shack_hartmann_rows(p, phase, slopes, b, e);
+}
+void rec_sh_adjoint_rows(const kernels::ShackHartmannPlan& p, const float* slopes, float* phase,
+                         int b, int e) {
+  record("shack_hartmann_adjoint",
+         rows_cost(shack_hartmann_adjoint_cost(p), shack_hartmann_adjoint_row_flops(p), b, e));
+  g_inner->shack_hartmann_adjoint_rows(p, slopes, phase, b, e);
+}
+
 KernelTable<float> make_recording_table() {
   KernelTable<float> t;
   t.name = "recording";
-  t.parallel_over_wfs_and_layers = false;
+  t.strategy = ParallelStrategy::serial;
   t.dwt2_forward = rec_dwt2_forward;
   t.dwt2_inverse = rec_dwt2_inverse;
   t.bilinear_apply_add = rec_bilinear;
@@ -87,6 +145,14 @@ KernelTable<float> make_recording_table() {
   t.xpay = rec_xpay;
   t.pointwise_mult = rec_pointwise_mult;
   t.copy = rec_copy;
+  t.dwt_analyse_rows = rec_dwt_analyse_rows;
+  t.dwt_analyse_columns = rec_dwt_analyse_columns;
+  t.dwt_synthesise_columns = rec_dwt_synthesise_columns;
+  t.dwt_synthesise_rows = rec_dwt_synthesise_rows;
+  t.bilinear_apply_add_rows = rec_bilinear_rows;
+  t.bilinear_adjoint_add_rows = rec_bilinear_adjoint_rows;
+  t.shack_hartmann_rows = rec_sh_rows;
+  t.shack_hartmann_adjoint_rows = rec_sh_adjoint_rows;
   return t;
 }
 

@@ -17,8 +17,9 @@ struct RecordedCall {
 };
 
 // While a CallRecorder is alive, recording_kernels() appends every call it forwards to the
-// recorder's list. One recorder at a time, calls from one thread (the table is serial: it has
-// parallel_over_wfs_and_layers = false, the path kernel_costs.hpp counts).
+// recorder's list. One recorder at a time, calls from one thread (the table's strategy is
+// serial). Row tiles are recorded under their kernel's name with the cost of their rows; a DWT
+// is recorded once, whole, at its first (forward) or last (inverse) full-size pass.
 class CallRecorder {
  public:
   explicit CallRecorder(const KernelTable<float>& forward_to);

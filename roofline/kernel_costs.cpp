@@ -142,6 +142,49 @@ KernelCost bilinear_adjoint_cost(const kernels::BilinearPlan& plan) {
   return {10 * samples, kFloat * (samples + 2 * touched_input_nodes(plan))};
 }
 
+namespace {
+double flops_per_sample(const kernels::BilinearPlan& plan) {
+  return plan.x.unit_shift && plan.y.unit_shift ? 1.0 : 10.0;
+}
+}  // namespace
+
+std::vector<double> bilinear_row_flops(const kernels::BilinearPlan& plan) {
+  std::vector<double> rows(plan.out_n, 0.0);
+  for (int i = 0; i < plan.out_n; ++i)
+    if (row_is_computed(plan.y, i)) rows[i] = flops_per_sample(plan) * plan.out_n;
+  return rows;
+}
+
+std::vector<double> bilinear_adjoint_row_flops(const kernels::BilinearPlan& plan) {
+  std::vector<double> rows(plan.in_n, 0.0);
+  const double half = 0.5 * flops_per_sample(plan) * plan.out_n;
+  for (int i = 0; i < plan.out_n; ++i)
+    if (row_is_computed(plan.y, i)) {
+      rows[plan.y.k[i]] += half;
+      rows[plan.y.k[i] + 1] += half;
+    }
+  return rows;
+}
+
+std::vector<double> shack_hartmann_row_flops(const kernels::ShackHartmannPlan& plan) {
+  std::vector<double> rows(plan.n_sub, 0.0);
+  for (int s : plan.active) rows[s / plan.n_sub] += 8.0;
+  return rows;
+}
+
+std::vector<double> shack_hartmann_adjoint_row_flops(const kernels::ShackHartmannPlan& plan) {
+  std::vector<double> rows(plan.n_sub + 1, 0.0);
+  for (int s : plan.active) {
+    rows[s / plan.n_sub] += 5.0;
+    rows[s / plan.n_sub + 1] += 5.0;
+  }
+  return rows;
+}
+
+double dwt_pass_row_flops(int m, bool analysis_columns) {
+  return (analysis_columns ? 24.0 : 12.0) * m;
+}
+
 // shack_hartmann: per active subaperture, s = half ((t1 - t0) + (b1 - b0)) for x and y: 4 + 4.
 // Reads the active corners, writes 2 n_active slopes.
 KernelCost shack_hartmann_cost(const kernels::ShackHartmannPlan& plan) {

@@ -25,6 +25,7 @@
 #pragma once
 
 #include <cstddef>
+#include <vector>
 
 #include "core/system.hpp"
 #include "kernels/bilinear.hpp"
@@ -61,6 +62,22 @@ KernelCost xpay_cost(std::size_t n);
 KernelCost pointwise_mult_cost(std::size_t n);
 KernelCost copy_cost(std::size_t n);
 KernelCost fill_cost(std::size_t n);  // y = value (the operators zero their buffers this way)
+
+// The same FLOPs per row, for the static partitions of core/schedule.hpp (each sums to the
+// kernel's flops above): P per output row, P^T per input row (each computed output row gives
+// half of its FLOPs to each of the two input rows it reads), Gamma per subaperture row, Gamma^T
+// per corner row (half of a subaperture's FLOPs to each of its two corner rows).
+// A plan that is a unit shift on both axes (Interp1D::unit_shift: the ground layer seen from the
+// pupil) counts 1 FLOP per sample there, the block add that the SIMD and threaded variants run
+// instead of the reference's interpolation with weights 1 and 0: the partitions are balanced on
+// the work the threads do.
+std::vector<double> bilinear_row_flops(const kernels::BilinearPlan& plan);
+std::vector<double> bilinear_adjoint_row_flops(const kernels::BilinearPlan& plan);
+std::vector<double> shack_hartmann_row_flops(const kernels::ShackHartmannPlan& plan);
+std::vector<double> shack_hartmann_adjoint_row_flops(const kernels::ShackHartmannPlan& plan);
+// One row of a DWT level pass at level m (a row pair for the analysis column pass): 12 m FLOPs
+// per row of every pass (24 m per analysis row pair), 24 m^2 per level.
+double dwt_pass_row_flops(int m, bool analysis_columns);
 
 // Composite operators (sums of the kernels they call, as core/tomography.cpp calls them).
 KernelCost apply_M_cost(const System& sys);

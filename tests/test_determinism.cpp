@@ -83,20 +83,14 @@ double relative_difference(const std::vector<float>& a, const std::vector<float>
   return std::sqrt(d / n);
 }
 
-// Restores the thread count on scope exit.
-struct ThreadCountGuard {
-  int saved = thread_count();
-  ~ThreadCountGuard() { set_threads(saved); }
-};
+using testing::ThreadCountGuard;
 
 class Determinism : public ::testing::TestWithParam<std::string> {};
 
-// Per-frame agreement across thread counts. The hybrid variant sums the adjoints of its WFS
-// tasks in per-thread accumulators, so its rounding depends on the thread count; one frame of 2
-// PCG iterations must not amplify that beyond float32 rounding. Bound: 1e-5 relative (measured
-// at most 1.2e-6 at 4 threads). The other variants are bitwise independent of the thread count
-// by design (scalar and avx2 are single-threaded, openmp reduces over a fixed partition that
-// does not depend on it), and that is asserted too.
+// Per-frame agreement across thread counts. Every variant is bitwise independent of the thread
+// count by design (core/tomography.hpp: each element is computed by one thread in a fixed order;
+// core/execution.hpp: dot products sum fixed blocks in block order), and that is asserted; the
+// 1e-5 relative bound stays as the looser check it was.
 constexpr double kThreadTolerance = 1e-5;
 
 TEST_P(Determinism, ThreadCountsAgreePerFrameFromTheSameState) {
@@ -125,7 +119,6 @@ TEST_P(Determinism, ThreadCountsAgreePerFrameFromTheSameState) {
       m.push(a.data());
     }
   }
-  const bool thread_count_independent = !select_variant(GetParam()).parallel_over_wfs_and_layers;
   for (int threads : {1, 2, 3, 4}) {
     set_threads(threads);
     Reconstructor copy = rec;
@@ -136,9 +129,9 @@ TEST_P(Determinism, ThreadCountsAgreePerFrameFromTheSameState) {
       worst = std::max(worst, d);
       EXPECT_LE(d, kThreadTolerance) << GetParam() << ", " << threads << " threads, frame " << i;
     }
-    if (threads == 1 || thread_count_independent) {
-      EXPECT_EQ(worst, 0.0) << GetParam() << ", " << threads << " threads: not bitwise equal";
-    }
+    // Every partition computes each element in the same order and the dot products sum block
+    // partials in block order: bitwise the same for every thread count.
+    EXPECT_EQ(worst, 0.0) << GetParam() << ", " << threads << " threads: not bitwise equal";
     std::printf("  %-7s %d threads: max relative difference to 1 thread %.3g\n",
                 GetParam().c_str(), threads, worst);
   }

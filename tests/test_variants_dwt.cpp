@@ -83,15 +83,7 @@ std::vector<double> reference(Direction dir, int n, const std::vector<double>& i
   return out;
 }
 
-// Restores the thread count a test found, whatever it sets in between.
-class ThreadCountGuard {
- public:
-  ThreadCountGuard() : saved_(fewha::thread_count()) {}
-  ~ThreadCountGuard() { fewha::set_threads(saved_); }
-
- private:
-  int saved_;
-};
+using fewha::testing::ThreadCountGuard;
 
 class VariantDwt : public ::testing::TestWithParam<std::string> {
  protected:

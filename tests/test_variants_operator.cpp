@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/augmented_pcg.hpp"
+#include "core/execution.hpp"
 #include "core/config.hpp"
 #include "core/preconditioner.hpp"
 #include "core/prior.hpp"
@@ -90,26 +91,44 @@ TEST_P(VariantOperator, MatchesFloat64Reference) {
   EXPECT_LT(relative_error(got_a, want_a), tol) << "fitting F";
 }
 
-// 1, 2 and 3 threads give the same M c up to the rounding of reordered sums (the hybrid variant
-// adds per-thread partial adjoints; the others do not depend on the thread count at all).
-TEST_P(VariantOperator, SameResultForOneTwoThreeThreads) {
+// Every operator at 1, 2, 3 and 5 threads: bitwise the result of 1 thread (the partitions of
+// core/schedule.hpp change who computes an element, never how), and that result matches the
+// float64 reference (the first test).
+TEST_P(VariantOperator, BitwiseSameAtEveryThreadCount) {
   const System& sys = fx().sys;
-  const auto c = testing::random_values<double>(sys.n_coeffs, 5);
-  const std::vector<float> cf(c.begin(), c.end());
-  std::vector<std::vector<float>> results;
-  const int saved = thread_count();
+  const auto c = testing::random_values<float>(sys.n_coeffs, 5);
+  const auto s = testing::random_values<float>(sys.n_slopes, 6);
+  const auto a = testing::random_values<float>(sys.n_actuators, 7);
+  testing::ThreadCountGuard guard;
+  std::vector<std::vector<float>> first;
   for (int threads : testing::determinism_thread_counts()) {
     set_threads(threads);
     Tomography<float> op(sys, fx().prior, sys.config.reconstructor.alpha, select_variant(variant()));
-    std::vector<float> out(sys.n_coeffs);
-    op.apply_M(cf.data(), out.data());
-    results.push_back(out);
+    std::vector<std::vector<float>> results;
+    auto run = [&](std::size_t n, auto&& f) {
+      std::vector<float> out = testing::poisoned(n);
+      f(out.data());
+      results.push_back(out);
+    };
+    run(sys.n_coeffs, [&](float* o) { op.apply_M(c.data(), o); });
+    run(sys.n_coeffs, [&](float* o) { op.apply_data_term(c.data(), o); });
+    run(sys.n_coeffs, [&](float* o) { op.rhs(s.data(), o); });
+    run(sys.n_slopes, [&](float* o) { op.tomography(c.data(), o); });
+    run(sys.n_coeffs, [&](float* o) { op.tomography_adjoint(s.data(), o); });
+    run(sys.n_slopes, [&](float* o) { op.dm_slopes(a.data(), o); });
+    run(sys.n_actuators, [&](float* o) { op.fit_dms(c.data(), o); });
+    run(sys.n_coeffs, [&](float* o) { op.wavelet_to_nodal(c.data(), o); });
+    run(sys.n_coeffs, [&](float* o) { op.nodal_to_wavelet(c.data(), o); });
+    if (first.empty()) {
+      first = results;
+      continue;
+    }
+    const char* names[] = {"apply_M", "data term", "rhs", "A", "A^T", "DM slopes", "fitting",
+                           "W^-1", "W^-T"};
+    for (std::size_t i = 0; i < results.size(); ++i)
+      EXPECT_EQ(0, std::memcmp(results[i].data(), first[i].data(), results[i].size() * sizeof(float)))
+          << variant() << ": " << names[i] << " at " << threads << " threads differs from 1 thread";
   }
-  set_threads(saved);
-  const std::vector<double> first(results[0].begin(), results[0].end());
-  for (std::size_t k = 1; k < results.size(); ++k)
-    EXPECT_LT(relative_error(results[k], first), 1e-6)
-        << testing::determinism_thread_counts()[k] << " threads vs 1";
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -212,6 +231,56 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
   std::printf("%s: %d iterations (scalar %d); solution vs scalar %.3g; scalar float32 vs float64 %.3g\n",
               GetParam().c_str(), st.iterations, st_ref.iterations, diff, floor);
   EXPECT_LT(diff, 1e-3) << GetParam() << " after " << st.iterations << " iterations";
+}
+
+// The solve as the reconstructor runs it, on a team of 1, 2, 3 and 5 threads in one parallel
+// region (apply_M on the same team): bitwise the serial solve's iterate, residual and stats.
+TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
+  const Fixture& f = fixture("maory");
+  const System& sys = f.sys;
+  const KernelTable<float>& k = select_variant(GetParam());
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  std::vector<float> s(sys.n_slopes), b(sys.n_coeffs);
+  stream.open_loop_slopes(0, s.data());
+  const std::vector<float> inv_j = testing::random_values<float>(sys.n_coeffs, 9);
+  std::vector<float> d(inv_j.size());
+  for (std::size_t i = 0; i < d.size(); ++i) d[i] = 1e-3f * (1.5f + std::tanh(inv_j[i]));
+  testing::ThreadCountGuard guard;
+  std::vector<float> c_first, r_first;
+  PcgStats st_first;
+  for (int threads : testing::determinism_thread_counts()) {
+    set_threads(threads);
+    Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
+    op.rhs(s.data(), b.data());
+    AugmentedPcg<float> pcg(sys.n_coeffs, 3, k);
+    auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
+    std::vector<float> c(sys.n_coeffs, 0.f), r = b;
+    PcgStats st;
+    // Two frames: the second one projects onto the directions of the first.
+    for (int frame = 0; frame < 2; ++frame) {
+      const int team_size = team_threads(k.strategy);
+      op.prepare(team_size);
+      pcg.prepare(team_size);
+      TeamShared shared(sys.n_coeffs);
+      run_team(team_size, shared, [&](Team& team) {
+        const PcgStats mine = pcg.solve(team, apply, d.data(), c.data(), r.data(), 3);
+        if (team.leader()) st = mine;
+      });
+    }
+    EXPECT_EQ(pcg.stored_directions(), 3);
+    if (c_first.empty()) {
+      c_first = c;
+      r_first = r;
+      st_first = st;
+      continue;
+    }
+    EXPECT_EQ(0, std::memcmp(c.data(), c_first.data(), c.size() * sizeof(float)))
+        << GetParam() << ": c at " << threads << " threads";
+    EXPECT_EQ(0, std::memcmp(r.data(), r_first.data(), r.size() * sizeof(float)))
+        << GetParam() << ": r at " << threads << " threads";
+    EXPECT_EQ(st.final_residual, st_first.final_residual) << threads << " threads";
+    EXPECT_EQ(st.iterations, st_first.iterations) << threads << " threads";
+  }
 }
 
 // At a fixed thread count a variant is bitwise reproducible from run to run (no unordered

@@ -56,8 +56,21 @@ inline double relative_error(const std::vector<float>& got, const std::vector<do
   return std::sqrt(num / std::max(den, 1e-300));
 }
 
-// Thread counts the determinism checks run with (1, 2, 3 on any machine: 3 oversubscribes a
-// 2-core node, which is the point: results must not depend on it).
-inline std::vector<int> determinism_thread_counts() { return {1, 2, 3}; }
+// Thread counts the determinism checks run with (1, 2, 3, 5 on any machine: 3 and 5 oversubscribe
+// a 2-core node and cut the partitions unevenly, which is the point: results must not depend on
+// it).
+inline std::vector<int> determinism_thread_counts() { return {1, 2, 3, 5}; }
+
+// Restores the OpenMP thread count on scope exit.
+class ThreadCountGuard {
+ public:
+  ThreadCountGuard() : saved_(thread_count()) {}
+  ~ThreadCountGuard() { set_threads(saved_); }
+  ThreadCountGuard(const ThreadCountGuard&) = delete;
+  ThreadCountGuard& operator=(const ThreadCountGuard&) = delete;
+
+ private:
+  int saved_;
+};
 
 }  // namespace fewha::testing

@@ -18,6 +18,7 @@ const KernelTable<float>& openmp_table() {
   static const KernelTable<float> table = [] {
     KernelTable<float> t = reference_kernels<float>();
     t.name = "openmp";
+    t.strategy = ParallelStrategy::local;
     variant_openmp::register_dwt(t);
     variant_openmp::register_propagation(t);
     variant_openmp::register_shack_hartmann(t);
@@ -41,12 +42,13 @@ const KernelTable<float>& avx2_table() {
   return table;
 }
 
-// The paper's decomposition: OpenMP over the 9 WFSs and the 3 layers, AVX2 kernels inside.
+// The paper's decomposition: threads over the WFSs and the layers (split by rows only where the
+// load needs it, core/schedule.hpp), AVX2 kernels inside.
 const KernelTable<float>& hybrid_table() {
   static const KernelTable<float> table = [] {
     KernelTable<float> t = avx2_table();
     t.name = "hybrid";
-    t.parallel_over_wfs_and_layers = true;
+    t.strategy = ParallelStrategy::global;
     return t;
   }();
   return table;

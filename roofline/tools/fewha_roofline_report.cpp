@@ -357,7 +357,7 @@ int run(const Options& o) {
     }
     const KernelTable<float>& k = *v.kernels;
     const bool threaded_kernels = v.name == "openmp";
-    const bool threaded_operators = threaded_kernels || k.parallel_over_wfs_and_layers;
+    const bool threaded_operators = threaded_kernels || k.strategy != ParallelStrategy::serial;
     Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1,
                   o.roofs};
     set_threads(roof.threads);

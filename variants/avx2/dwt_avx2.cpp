@@ -1,5 +1,5 @@
 // 2-D periodic db3 DWT of the `avx2` variant: one thread, AVX2 + FMA intrinsics, float.
-// Same mathematics and Mallat layout as the reference (kernels/dwt.cpp, DESIGN.md 2.5); only the
+// Same mathematics and Mallat layout as the reference (kernels/dwt.cpp, docs/mathematics.md, "Wavelets W and the prior D"); only the
 // data layout and the order of the float additions differ.
 //
 // Data layout, per level m (an m x m block, m = n, n/2, ..., 2):
@@ -117,11 +117,12 @@ void analyse_extended_row(int half, const float* even, const float* odd, float* 
 
 // Row pass: each of the m rows of src (stride src_stride) -> the same row of dst (stride m),
 // low-pass half first. `line` holds m + 4 floats.
-void analyse_rows(int m, const float* src, int src_stride, float* dst, float* line) {
+void analyse_rows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+                  float* line) {
   const int half = m / 2;
   float* even = line;
   float* odd = line + half + 2;
-  for (int y = 0; y < m; ++y) {
+  for (int y = r0; y < r1; ++y) {
     split_periodic_extension(m, src + static_cast<std::size_t>(y) * src_stride, even, odd);
     float* out = dst + static_cast<std::size_t>(y) * m;
     analyse_extended_row(half, even, odd, out, out + half);
@@ -130,14 +131,14 @@ void analyse_rows(int m, const float* src, int src_stride, float* dst, float* li
 
 // Column pass: output row i = sum_k h[k] src row (2i + 3 - k) mod m (src stride m), written to
 // dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride.
-void analyse_columns(int m, const float* src, float* dst, int dst_stride) {
+void analyse_columns(int m, const float* src, float* dst, int dst_stride, int i0, int i1) {
   const int half = m / 2;
   __m256 lo[6], hi[6];
   for (int k = 0; k < 6; ++k) {
     lo[k] = _mm256_set1_ps(kLo[k]);
     hi[k] = _mm256_set1_ps(kHi[k]);
   }
-  for (int i = 0; i < half; ++i) {
+  for (int i = i0; i < i1; ++i) {
     const float* r[6];
     for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(wrap(2 * i + 3 - k, m)) * m;
     float* a = dst + static_cast<std::size_t>(i) * dst_stride;
@@ -172,9 +173,9 @@ void analyse_columns(int m, const float* src, float* dst, int dst_stride) {
 // Column synthesis: sample row y = 2p + s of dst (stride m) = sum over j = 0, 1, 2 of
 // lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows are
 // src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride).
-void synthesise_columns(int m, const float* src, int src_stride, float* dst) {
+void synthesise_columns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
   const int half = m / 2;
-  for (int y = 0; y < m; ++y) {
+  for (int y = y0; y < y1; ++y) {
     const int p = y / 2, s = y % 2;
     const float* ar[3];
     const float* dr[3];
@@ -212,7 +213,8 @@ void synthesise_columns(int m, const float* src, int src_stride, float* dst) {
 
 // Row synthesis: each row of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same row of dst
 // (stride dst_stride). `line` holds m + 4 floats for the extensions A and D.
-void synthesise_rows(int m, const float* src, float* dst, int dst_stride, float* line) {
+void synthesise_rows(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
+                     float* line) {
   const int half = m / 2;
   float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
   float* ext_d = line + half + 2;  // likewise for d
@@ -222,7 +224,7 @@ void synthesise_rows(int m, const float* src, float* dst, int dst_stride, float*
     hi[k] = _mm256_set1_ps(kHi[k]);
   }
   const std::size_t half_bytes = static_cast<std::size_t>(half) * sizeof(float);
-  for (int y = 0; y < m; ++y) {
+  for (int y = y0; y < y1; ++y) {
     const float* a = src + static_cast<std::size_t>(y) * m;
     const float* d = a + half;
     std::memcpy(ext_a + 1, a, half_bytes);
@@ -284,8 +286,8 @@ void dwt2_forward_avx2(int n, int levels, const float* in, float* out, float* wo
   float small_line[6];
   const float* src = in;
   for (int m = n; m >= 2; m /= 2) {
-    analyse_rows(m, src, n, work, line_scratch(m, work, small_line));
-    analyse_columns(m, work, out, n);
+    analyse_rows(m, src, n, work, 0, m, line_scratch(m, work, small_line));
+    analyse_columns(m, work, out, n, 0, m / 2);
     src = out;
   }
 }
@@ -299,8 +301,8 @@ void dwt2_inverse_avx2(int n, int levels, const float* in, float* out, float* wo
   std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
   float small_line[6];
   for (int m = 2; m <= n; m *= 2) {
-    synthesise_columns(m, out, n, work);
-    synthesise_rows(m, work, out, n, line_scratch(m, work, small_line));
+    synthesise_columns(m, out, n, work, 0, m);
+    synthesise_rows(m, work, out, n, 0, m, line_scratch(m, work, small_line));
   }
 }
 
@@ -309,6 +311,10 @@ void dwt2_inverse_avx2(int n, int levels, const float* in, float* out, float* wo
 void register_dwt(KernelTable<float>& table) {
   table.dwt2_forward = &dwt2_forward_avx2;
   table.dwt2_inverse = &dwt2_inverse_avx2;
+  table.dwt_analyse_rows = &analyse_rows;
+  table.dwt_analyse_columns = &analyse_columns;
+  table.dwt_synthesise_columns = &synthesise_columns;
+  table.dwt_synthesise_rows = &synthesise_rows;
 }
 
 }  // namespace fewha::variant_avx2

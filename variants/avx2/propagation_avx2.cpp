@@ -1,4 +1,4 @@
-// Bilinear propagation P and its adjoint P^T of the `avx2` variant (DESIGN.md 2.2), float only.
+// Bilinear propagation P and its adjoint P^T of the `avx2` variant (docs/mathematics.md, "Geometric propagation P"), float only.
 //
 // The map is separable, P = Wy (x) Wx, so both kernels run as two 1-D passes, 8 floats wide:
 //   P:   out += Wy in Wx^T. When kx moves by at most one node per sample
@@ -112,14 +112,16 @@ inline __m256 output_block(const float* row0, const float* row1, __m256 wy0, __m
   return _mm256_fmadd_ps(_mm256_loadu_ps(wx1 + j), t1, _mm256_mul_ps(_mm256_loadu_ps(wx0 + j), t0));
 }
 
-// dst[i][j] += src[i][j] for an n x n block (rows dst_stride and src_stride apart): P and P^T of
-// a plan that is a unit shift on both axes (w0 = 1, w1 = 0), exactly what the general path gives.
-void add_block(int n, const float* src, std::size_t src_stride, float* dst, std::size_t dst_stride) {
+// dst[i][j] += src[i][j] for rows i in [i0, i1) of an n-column block (rows dst_stride and
+// src_stride apart): P and P^T of a plan that is a unit shift on both axes (w0 = 1, w1 = 0),
+// exactly what the general path gives.
+void add_block(int n, int i0, int i1, const float* src, std::size_t src_stride, float* dst,
+               std::size_t dst_stride) {
   const int full_end = n / 8 * 8;
   const int last_block = n - 8;
   const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
   const __m256i tail = lane_range(0, n - full_end);
-  for (int i = 0; i < n; ++i) {
+  for (int i = i0; i < i1; ++i) {
     const float* s = src + i * src_stride;
     float* d = dst + i * dst_stride;
     for (int j = 0; j < full_end; j += 8)
@@ -177,7 +179,7 @@ struct XRowCache {
 
 // out += P in for a window8 x axis: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1], X the input
 // rows interpolated along x (XRowCache).
-void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out) {
+void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   const int n_in = plan.in_n;
   const int n_out = plan.out_n;
   const int n_padded = (n_out + 7) / 8 * 8;
@@ -193,7 +195,7 @@ void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out) {
   const __m256i tail = lane_range(0, n_out - full_end);
   XRowCache cache;
   const __m256 zero = _mm256_setzero_ps();
-  for (int i = 0; i < n_out; ++i) {
+  for (int i = i0; i < i1; ++i) {
     if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;
     // A zero weight's row is not needed: 0 * x adds exactly nothing.
     const float* x0 = wy0[i] != 0.0f ? cache.get(ky[i], ky[i] + 1, in, n_in, kx, wx0, wx1, n_padded)
@@ -223,10 +225,11 @@ void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out) {
   }
 }
 
-// out += P in
-void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* out) {
+// out += P in, output rows [i0, i1)
+void bilinear_apply_add_rows_avx2(const BilinearPlan& plan, const float* in, float* out, int i0,
+                                  int i1) {
   if (!plan_ready(plan)) {
-    kernels::bilinear_apply_add<float>(plan, in, out);
+    kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
     return;
   }
   const int n_in = plan.in_n;
@@ -240,11 +243,12 @@ void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* o
   const float* wy0 = ay.w0f.data();
   const float* wy1 = ay.w1f.data();
   if (ax.unit_shift && ay.unit_shift) {
-    add_block(n_out, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0], n_in, out, n_out);
+    add_block(n_out, i0, i1, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0], n_in, out,
+              n_out);
     return;
   }
   if (ax.window8 && n_out <= kMaxOut) {
-    apply_add_x_first(plan, in, out);
+    apply_add_x_first(plan, in, out, i0, i1);
     return;
   }
   const bool window8 = ax.window8;
@@ -253,7 +257,7 @@ void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* o
   const int last_block = n_out - 8;
   const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
 
-  for (int i = 0; i < n_out; ++i) {
+  for (int i = i0; i < i1; ++i) {
     if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;  // a row off the input grid adds nothing
     const __m256 a = _mm256_set1_ps(wy0[i]);
     const __m256 b = _mm256_set1_ps(wy1[i]);
@@ -293,10 +297,11 @@ inline void add_transposed_block(__m256 tile[8], float* in, std::size_t n_in, in
   }
 }
 
-// in += P^T out
-void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float* in) {
+// in += P^T out, input rows [row_begin, row_end)
+void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, float* in,
+                                    int row_begin, int row_end) {
   if (!plan_ready(plan) || plan.out_n > kMaxOut) {
-    kernels::bilinear_adjoint_add<float>(plan, out, in);
+    kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
     return;
   }
   const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
@@ -311,8 +316,10 @@ void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float
   const float* x_weight = ax.adj_weight.data();
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
   const int x_taps = ax.adj_taps;  // unused taps have weight 0: a fixed trip count
-  if (ax.unit_shift && ay.unit_shift) {
-    add_block(n_out, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
+  if (ax.unit_shift && ay.unit_shift) {  // output row i adds onto input row k[0] + i
+    const int i0 = row_begin - ay.k[0] > 0 ? row_begin - ay.k[0] : 0;
+    const int i1 = row_end - ay.k[0] < n_out ? row_end - ay.k[0] : n_out;
+    if (i0 < i1) add_block(n_out, i0, i1, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
     return;
   }
   const __m256i out_tail = lane_range(0, n_out % 8);
@@ -320,8 +327,11 @@ void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float
   alignas(32) float vt[kMaxOut * 8];            // V^T: vt[8 j + p] = V[r0 + p][j]
   alignas(32) float ut[(kColumnChunk + 8) * 8];  // U^T: ut[8 (c - c0) + p] = U[r0 + p][c]
 
-  for (int r0 = ay.adj_begin; r0 < ay.adj_end; r0 += 8) {
-    const int rows = ay.adj_end - r0 < 8 ? ay.adj_end - r0 : 8;
+  // Rows are independent: blocks of 8 from the first row of the range give the same sums.
+  const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
+  const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
+  for (int r0 = first; r0 < end; r0 += 8) {
+    const int rows = end - r0 < 8 ? end - r0 : 8;
     // y pass transposed, then V^T by 8 x 8 blocks
     for (int j = 0; j < n_out; j += 8) {
       const bool tail = j + 8 > n_out;
@@ -375,11 +385,21 @@ void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float
   }
 }
 
+void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* out) {
+  bilinear_apply_add_rows_avx2(plan, in, out, 0, plan.out_n);
+}
+
+void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float* in) {
+  bilinear_adjoint_add_rows_avx2(plan, out, in, 0, plan.in_n);
+}
+
 }  // namespace
 
 void register_propagation(KernelTable<float>& table) {
   table.bilinear_apply_add = &bilinear_apply_add_avx2;
   table.bilinear_adjoint_add = &bilinear_adjoint_add_avx2;
+  table.bilinear_apply_add_rows = &bilinear_apply_add_rows_avx2;
+  table.bilinear_adjoint_add_rows = &bilinear_adjoint_add_rows_avx2;
 }
 
 }  // namespace fewha::variant_avx2

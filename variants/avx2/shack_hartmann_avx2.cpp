@@ -1,4 +1,4 @@
-// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `avx2` variant (DESIGN.md 2.3).
+// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `avx2` variant (docs/mathematics.md, "Shack-Hartmann Gamma").
 //
 // Gamma works on the runs of consecutive active subapertures of the plan (finalize_plan): a run
 // of row i reads two adjacent phase rows contiguously and writes a contiguous piece of s^x and
@@ -35,19 +35,19 @@ inline bool plan_ready(const ShackHartmannPlan& plan) {
          static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 && plan.n_sub <= kMaxSub;
 }
 
-// slopes = Gamma phase
-void shack_hartmann_avx2(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+// slopes = Gamma phase on subaperture rows [row_begin, row_end)
+void shack_hartmann_rows_avx2(const ShackHartmannPlan& plan, const float* phase, float* slopes,
+                              int row_begin, int row_end) {
   if (!plan_ready(plan)) {
-    kernels::shack_hartmann<float>(plan, phase, slopes);
+    kernels::shack_hartmann_rows<float>(plan, phase, slopes, row_begin, row_end);
     return;
   }
   const std::size_t stride = static_cast<std::size_t>(plan.n_sub) + 1;
   const ActiveRun* runs = plan.runs.data();
-  const int n_runs = plan.row_runs[plan.n_sub];
   float* sx = slopes;
   float* sy = slopes + plan.n_active();
   const __m256 half = _mm256_set1_ps(0.5f);
-  for (int r = 0; r < n_runs; ++r) {
+  for (int r = plan.row_runs[row_begin]; r < plan.row_runs[row_end]; ++r) {
     const ActiveRun run = runs[r];
     const float* top = phase + run.row * stride + run.col;  // phi_{i,j}, phi_{i,j+1}
     const float* bottom = top + stride;                     // phi_{i+1,j}, phi_{i+1,j+1}
@@ -105,10 +105,11 @@ void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const flo
   }
 }
 
-// phase = Gamma^T slopes
-void shack_hartmann_adjoint_avx2(const ShackHartmannPlan& plan, const float* slopes, float* phase) {
+// phase = Gamma^T slopes on corner rows [row_begin, row_end)
+void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float* slopes,
+                                      float* phase, int row_begin, int row_end) {
   if (!plan_ready(plan)) {
-    kernels::shack_hartmann_adjoint<float>(plan, slopes, phase);
+    kernels::shack_hartmann_adjoint_rows<float>(plan, slopes, phase, row_begin, row_end);
     return;
   }
   const int n_sub = plan.n_sub;
@@ -125,12 +126,16 @@ void shack_hartmann_adjoint_avx2(const ShackHartmannPlan& plan, const float* slo
   float* cur_a = rows[2];   // subaperture row i
   float* cur_b = rows[3];
   const __m256 zero = _mm256_setzero_ps();
-  for (int j = 0; j < padded; j += 8) {
-    _mm256_store_ps(prev_a + j, zero);
-    _mm256_store_ps(prev_b + j, zero);
+  if (row_begin > 0) {  // corner row i also receives from subaperture row i - 1
+    expand_row(plan, row_begin - 1, sx, sy, padded, prev_a, prev_b);
+  } else {
+    for (int j = 0; j < padded; j += 8) {
+      _mm256_store_ps(prev_a + j, zero);
+      _mm256_store_ps(prev_b + j, zero);
+    }
   }
   const __m256 sign = _mm256_set1_ps(-0.0f);
-  for (int i = 0; i < n_corner; ++i) {
+  for (int i = row_begin; i < row_end; ++i) {
     if (i < n_sub) {
       expand_row(plan, i, sx, sy, padded, cur_a, cur_b);
     } else {
@@ -240,11 +245,21 @@ void ngs_bin_adjoint_avx2(const NgsBinningPlan& plan, const float* coarse, float
   }
 }
 
+void shack_hartmann_avx2(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+  shack_hartmann_rows_avx2(plan, phase, slopes, 0, plan.n_sub);
+}
+
+void shack_hartmann_adjoint_avx2(const ShackHartmannPlan& plan, const float* slopes, float* phase) {
+  shack_hartmann_adjoint_rows_avx2(plan, slopes, phase, 0, plan.n_sub + 1);
+}
+
 }  // namespace
 
 void register_shack_hartmann(KernelTable<float>& table) {
   table.shack_hartmann = &shack_hartmann_avx2;
   table.shack_hartmann_adjoint = &shack_hartmann_adjoint_avx2;
+  table.shack_hartmann_rows = &shack_hartmann_rows_avx2;
+  table.shack_hartmann_adjoint_rows = &shack_hartmann_adjoint_rows_avx2;
   table.ngs_bin = &ngs_bin_avx2;
   table.ngs_bin_adjoint = &ngs_bin_adjoint_avx2;
 }

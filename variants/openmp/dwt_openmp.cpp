@@ -1,5 +1,5 @@
 // 2-D periodic db3 DWT of the `openmp` variant: OpenMP threads over plain C++ loops, float.
-// Same mathematics and Mallat layout as the reference (kernels/dwt.cpp, DESIGN.md 2.5).
+// Same mathematics and Mallat layout as the reference (kernels/dwt.cpp, docs/mathematics.md, "Wavelets W and the prior D").
 //
 // Parallelism, per level m (an m x m block): one parallel region for the whole transform; in the
 // row pass the threads share the m rows, in the column pass the m/2 output row pairs (an output
@@ -176,7 +176,7 @@ void dwt2_forward_openmp(int n, int levels, const float* in, float* out, float* 
     out[0] = in[0];
     return;
   }
-#pragma omp parallel if (n >= kParallelFrom)
+#pragma omp parallel if (n >= kParallelFrom && !omp_in_parallel())
   {
     const float* src = in;
     for (int m = n; m >= 2; m /= 2) {
@@ -192,7 +192,7 @@ void dwt2_inverse_openmp(int n, int levels, const float* in, float* out, float* 
     return;
   }
   const std::size_t count = static_cast<std::size_t>(n) * n;
-#pragma omp parallel if (n >= kParallelFrom)
+#pragma omp parallel if (n >= kParallelFrom && !omp_in_parallel())
   {
     // The finer levels' details wait in out until their level is synthesised.
 #pragma omp for schedule(static)
@@ -201,11 +201,40 @@ void dwt2_inverse_openmp(int n, int levels, const float* in, float* out, float* 
   }
 }
 
+// ---- tiles: the same rows, one thread, for the schedules of core/ -----------------------------
+
+void analyse_rows_tile(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+                       float*) {
+  for (int y = r0; y < r1; ++y) {
+    float* row = dst + static_cast<std::size_t>(y) * m;
+    analyse_row(m, src + static_cast<std::size_t>(y) * src_stride, row, row + m / 2);
+  }
+}
+
+void analyse_columns_tile(int m, const float* src, float* dst, int dst_stride, int i0, int i1) {
+  for (int i = i0; i < i1; ++i) analyse_column_pair(m, i, src, dst, dst_stride);
+}
+
+void synthesise_columns_tile(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+  for (int y = y0; y < y1; ++y) synthesise_column_row(m, y, src, src_stride, dst);
+}
+
+void synthesise_rows_tile(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
+                          float*) {
+  for (int y = y0; y < y1; ++y)
+    synthesise_row(m, src + static_cast<std::size_t>(y) * m,
+                   dst + static_cast<std::size_t>(y) * dst_stride);
+}
+
 }  // namespace
 
 void register_dwt(KernelTable<float>& table) {
   table.dwt2_forward = &dwt2_forward_openmp;
   table.dwt2_inverse = &dwt2_inverse_openmp;
+  table.dwt_analyse_rows = &analyse_rows_tile;
+  table.dwt_analyse_columns = &analyse_columns_tile;
+  table.dwt_synthesise_columns = &synthesise_columns_tile;
+  table.dwt_synthesise_rows = &synthesise_rows_tile;
 }
 
 }  // namespace fewha::variant_openmp

@@ -1,4 +1,4 @@
-// Bilinear propagation P and its adjoint P^T of the `openmp` variant (DESIGN.md 2.2): OpenMP
+// Bilinear propagation P and its adjoint P^T of the `openmp` variant (docs/mathematics.md, "Geometric propagation P"): OpenMP
 // threads over plain loops, two 1-D passes through a row buffer on each thread's stack.
 //   P splits the output rows between threads: per row, blend the two input rows along y over the
 //   columns the row reads (a contiguous loop the compiler vectorises), then interpolate along x.
@@ -28,10 +28,10 @@ bool plan_ready(const BilinearPlan& plan) {
   return ready(plan.x) && ready(plan.y) && plan.in_n <= kMaxRow && plan.out_n <= kMaxRow;
 }
 
-// out += P in, one output row per iteration.
-void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float* out) {
+// out += P in on output rows [i0, i1), one row per iteration.
+void apply_add_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   if (!plan_ready(plan)) {
-    kernels::bilinear_apply_add<float>(plan, in, out);
+    kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
     return;
   }
   const int n_in = plan.in_n;
@@ -44,8 +44,7 @@ void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float*
   const float* wy1 = plan.y.w1f.data();
   const int c_lo = plan.x.k_min;  // the x pass reads columns [c_lo, c_lo + width)
   const int width = plan.x.k_max + 2 - c_lo;
-#pragma omp parallel for schedule(static)
-  for (int i = 0; i < n_out; ++i) {
+  for (int i = i0; i < i1; ++i) {
     const float a = wy0[i], b = wy1[i];
     if (a == 0.0f && b == 0.0f) continue;  // row outside the input grid
     const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in + c_lo;
@@ -60,10 +59,10 @@ void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float*
   }
 }
 
-// in += P^T out, one input row r per iteration.
-void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, float* in) {
+// in += P^T out on input rows [r0, r1), one row per iteration.
+void adjoint_add_rows(const BilinearPlan& plan, const float* out, float* in, int r0, int r1) {
   if (!plan_ready(plan)) {
-    kernels::bilinear_adjoint_add<float>(plan, out, in);
+    kernels::bilinear_adjoint_add_rows<float>(plan, out, in, r0, r1);
     return;
   }
   const int n_in = plan.in_n;
@@ -76,8 +75,9 @@ void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, flo
   const int* y_sample = ay.adj_sample.data();
   const float* y_weight = ay.adj_weight.data();
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
-#pragma omp parallel for schedule(static)
-  for (int r = ay.adj_begin; r < ay.adj_end; ++r) {
+  const int first = r0 > ay.adj_begin ? r0 : ay.adj_begin;
+  const int end = r1 < ay.adj_end ? r1 : ay.adj_end;
+  for (int r = first; r < end; ++r) {
     if (y_count[r] == 0) continue;
     float v[kMaxRow];  // v[j] = sum over the taps t of row r of wy_t out[i_t][j]
     for (int j = 0; j < n_out; ++j) v[j] = 0.0f;
@@ -96,11 +96,22 @@ void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, flo
   }
 }
 
+// The whole kernels: the rows shared among the threads of a region of their own.
+void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float* out) {
+  for_row_blocks(plan.out_n, [&](int i0, int i1) { apply_add_rows(plan, in, out, i0, i1); });
+}
+
+void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, float* in) {
+  for_row_blocks(plan.in_n, [&](int r0, int r1) { adjoint_add_rows(plan, out, in, r0, r1); });
+}
+
 }  // namespace
 
 void register_propagation(KernelTable<float>& table) {
   table.bilinear_apply_add = &bilinear_apply_add_openmp;
   table.bilinear_adjoint_add = &bilinear_adjoint_add_openmp;
+  table.bilinear_apply_add_rows = &apply_add_rows;
+  table.bilinear_adjoint_add_rows = &adjoint_add_rows;
 }
 
 }  // namespace fewha::variant_openmp

@@ -1,4 +1,4 @@
-// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `openmp` variant (DESIGN.md 2.3):
+// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the `openmp` variant (docs/mathematics.md, "Shack-Hartmann Gamma"):
 // OpenMP threads over plain loops. Gamma splits the active subapertures; Gamma^T, which scatters
 // onto shared corners, splits the corner rows and gathers each row from the runs of
 // subapertures above and below it (finalize_plan), in the reference's order. B splits the big
@@ -17,16 +17,26 @@ using kernels::ActiveRun;
 using kernels::NgsBinningPlan;
 using kernels::ShackHartmannPlan;
 
-// slopes = Gamma phase, one active subaperture per iteration (the reference's arithmetic).
-void shack_hartmann_openmp(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+// slopes = Gamma phase on subaperture rows [r0, r1), one active subaperture per iteration (the
+// reference's arithmetic).
+void shack_hartmann_rows_openmp(const ShackHartmannPlan& plan, const float* phase, float* slopes,
+                                int r0, int r1) {
+  if (plan.runs_for_n_active != plan.n_active() ||
+      static_cast<int>(plan.row_runs.size()) != plan.n_sub + 1) {
+    kernels::shack_hartmann_rows<float>(plan, phase, slopes, r0, r1);
+    return;
+  }
   const int n_sub = plan.n_sub;
   const std::size_t stride = static_cast<std::size_t>(n_sub) + 1;
   const int n_active = plan.n_active();
   const int* active = plan.active.data();
   float* sx = slopes;
   float* sy = slopes + n_active;
-#pragma omp parallel for schedule(static)
-  for (int m = 0; m < n_active; ++m) {
+  const int first = plan.row_runs[r0] < static_cast<int>(plan.runs.size())
+                        ? plan.runs[plan.row_runs[r0]].first : n_active;
+  const int last = plan.row_runs[r1] < static_cast<int>(plan.runs.size())
+                       ? plan.runs[plan.row_runs[r1]].first : n_active;
+  for (int m = first; m < last; ++m) {
     const std::size_t i = static_cast<std::size_t>(active[m] / n_sub);
     const std::size_t j = static_cast<std::size_t>(active[m] % n_sub);
     const float* top = phase + i * stride + j;
@@ -36,13 +46,14 @@ void shack_hartmann_openmp(const ShackHartmannPlan& plan, const float* phase, fl
   }
 }
 
-// phase = Gamma^T slopes, one corner row i per iteration: subaperture row i - 1 adds to it with
-// its bottom corners, row i with its top corners (ascending subapertures, as the reference).
-void shack_hartmann_adjoint_openmp(const ShackHartmannPlan& plan, const float* slopes,
-                                   float* phase) {
+// phase = Gamma^T slopes on corner rows [r0, r1), one corner row i per iteration: subaperture
+// row i - 1 adds to it with its bottom corners, row i with its top corners (ascending
+// subapertures, as the reference).
+void shack_hartmann_adjoint_rows_openmp(const ShackHartmannPlan& plan, const float* slopes,
+                                        float* phase, int r0, int r1) {
   if (plan.runs_for_n_active != plan.n_active() ||
       static_cast<int>(plan.row_runs.size()) != plan.n_sub + 1) {
-    kernels::shack_hartmann_adjoint<float>(plan, slopes, phase);
+    kernels::shack_hartmann_adjoint_rows<float>(plan, slopes, phase, r0, r1);
     return;
   }
   const int n_sub = plan.n_sub;
@@ -51,8 +62,7 @@ void shack_hartmann_adjoint_openmp(const ShackHartmannPlan& plan, const float* s
   const float* sy = slopes + plan.n_active();
   const ActiveRun* runs = plan.runs.data();
   const int* row_runs = plan.row_runs.data();
-#pragma omp parallel for schedule(static)
-  for (int i = 0; i <= n_sub; ++i) {
+  for (int i = r0; i < r1; ++i) {
     float* row = phase + static_cast<std::size_t>(i) * stride;
     for (std::size_t j = 0; j < stride; ++j) row[j] = 0.0f;
     if (i > 0) {
@@ -74,6 +84,20 @@ void shack_hartmann_adjoint_openmp(const ShackHartmannPlan& plan, const float* s
         }
     }
   }
+}
+
+// The whole kernels: the rows shared among the threads of a region of their own.
+void shack_hartmann_openmp(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+  for_row_blocks(plan.n_sub, [&](int r0, int r1) {
+    shack_hartmann_rows_openmp(plan, phase, slopes, r0, r1);
+  });
+}
+
+void shack_hartmann_adjoint_openmp(const ShackHartmannPlan& plan, const float* slopes,
+                                   float* phase) {
+  for_row_blocks(plan.n_sub + 1, [&](int r0, int r1) {
+    shack_hartmann_adjoint_rows_openmp(plan, slopes, phase, r0, r1);
+  });
 }
 
 // coarse = B fine, one big subaperture per iteration (its x and y sums side by side, as the
@@ -124,6 +148,8 @@ void register_shack_hartmann(KernelTable<float>& table) {
   table.shack_hartmann_adjoint = &shack_hartmann_adjoint_openmp;
   table.ngs_bin = &ngs_bin_openmp;
   table.ngs_bin_adjoint = &ngs_bin_adjoint_openmp;
+  table.shack_hartmann_rows = &shack_hartmann_rows_openmp;
+  table.shack_hartmann_adjoint_rows = &shack_hartmann_adjoint_rows_openmp;
 }
 
 }  // namespace fewha::variant_openmp

@@ -49,7 +49,7 @@ double ordered_sum(const double* partial, std::size_t blocks) {
 template <class Body>
 void for_each_element(std::size_t n, Body body) {
   const long len = static_cast<long>(n);
-  if (n < kMinParallelStream) {
+  if (n < kMinParallelStream || omp_in_parallel()) {  // inside a region: no nested team
     for (long i = 0; i < len; ++i) body(i);
     return;
   }
@@ -78,7 +78,7 @@ double dot_openmp(std::size_t n, const float* x, const float* y) {
   const Partition part(n);
   double partial[kMaxBlocks];
   const long blocks = static_cast<long>(part.blocks);
-  if (n < kMinParallelSum) {
+  if (n < kMinParallelSum || omp_in_parallel()) {
     for (long b = 0; b < blocks; ++b) partial[b] = dot_range(x, y, part.begin(b), part.end(b));
   } else {
 #pragma omp parallel for schedule(static)
@@ -162,38 +162,50 @@ void weight_range(const NoiseWeightJob& job, double mx, double my, std::size_t b
 // thread adds the (at most kMaxBlocks) partials itself, in block order: no extra `single` barrier,
 // the same value in every thread. The two passes use separate partial arrays, so a thread still
 // reading the first set never races with one already writing the second.
-void noise_weight_passes(NoiseWeightJob& job) {
+// body(b) for every block: shared among the threads of the enclosing region (`omp for`, with its
+// barrier), or all on the calling thread. A kernel called by one thread of a team (the weights
+// phase of core/tomography.cpp hands whole WFSs to threads) must not meet an orphaned `omp for`,
+// which would bind to that team.
+template <class Body>
+void for_each_block(bool shared, long blocks, Body body) {
+  if (!shared) {
+    for (long b = 0; b < blocks; ++b) body(b);
+    return;
+  }
+#pragma omp for schedule(static)
+  for (long b = 0; b < blocks; ++b) body(b);
+}
+
+void noise_weight_passes(NoiseWeightJob& job, bool shared) {
   const std::size_t n = static_cast<std::size_t>(job.n);
   const Partition& part = job.part;
   const long blocks = static_cast<long>(part.blocks);
   double mx = 0.0, my = 0.0;
   if (job.tip_tilt) {
-#pragma omp for schedule(static)
-    for (long b = 0; b < blocks; ++b) {
+    for_each_block(shared, blocks, [&](long b) {
       job.in_sum_x[b] = sum_range(job.in, part.begin(b), part.end(b));
       job.in_sum_y[b] = sum_range(job.in + n, part.begin(b), part.end(b));
-    }
+    });
     mx = ordered_sum(job.in_sum_x, part.blocks) / job.n;
     my = ordered_sum(job.in_sum_y, part.blocks) / job.n;
   }
-#pragma omp for schedule(static)
-  for (long b = 0; b < blocks; ++b) {
+  for_each_block(shared, blocks, [&](long b) {
     weight_range(job, mx, my, part.begin(b), part.end(b));
-    if (!job.tip_tilt) continue;
+    if (!job.tip_tilt) return;
     job.out_sum_x[b] = sum_range(job.out, part.begin(b), part.end(b));
     job.out_sum_y[b] = sum_range(job.out + n, part.begin(b), part.end(b));
-  }
+  });
   if (!job.tip_tilt) return;
   // The second (I - T): W does not preserve zero-mean blocks.
   mx = ordered_sum(job.out_sum_x, part.blocks) / job.n;
   my = ordered_sum(job.out_sum_y, part.blocks) / job.n;
   float* out = job.out;
-#pragma omp for schedule(static) nowait
-  for (long b = 0; b < blocks; ++b)
+  for_each_block(shared, blocks, [&](long b) {
     for (std::size_t i = part.begin(b); i < part.end(b); ++i) {
       out[i] = static_cast<float>(out[i] - mx);
       out[n + i] = static_cast<float>(out[n + i] - my);
     }
+  });
 }
 
 // kernels/noise_weight.cpp; paper eq. 6, section 3.2. Threads from kMinParallelSum slopes on.
@@ -215,12 +227,12 @@ void noise_weight_openmp(const kernels::NoiseWeightPlan& plan, const float* in, 
                      in_sum_y,
                      out_sum_x,
                      out_sum_y};
-  if (2 * static_cast<std::size_t>(n) < kMinParallelSum) {
-    noise_weight_passes(job);
+  if (2 * static_cast<std::size_t>(n) < kMinParallelSum || omp_in_parallel()) {
+    noise_weight_passes(job, false);
     return;
   }
 #pragma omp parallel
-  noise_weight_passes(job);
+  noise_weight_passes(job, true);
 }
 
 }  // namespace

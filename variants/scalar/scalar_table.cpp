@@ -3,6 +3,15 @@
 
 namespace fewha {
 
+const char* to_string(ParallelStrategy s) {
+  switch (s) {
+    case ParallelStrategy::serial: return "serial";
+    case ParallelStrategy::local: return "local";
+    case ParallelStrategy::global: return "global";
+  }
+  return "unknown";
+}
+
 template <class T>
 const KernelTable<T>& reference_kernels() {
   static const KernelTable<T> table = [] {
@@ -22,6 +31,14 @@ const KernelTable<T>& reference_kernels() {
     t.xpay = &kernels::xpay<T>;
     t.pointwise_mult = &kernels::pointwise_mult<T>;
     t.copy = &kernels::copy<T>;
+    t.dwt_analyse_rows = &kernels::dwt_analyse_rows<T>;
+    t.dwt_analyse_columns = &kernels::dwt_analyse_columns<T>;
+    t.dwt_synthesise_columns = &kernels::dwt_synthesise_columns<T>;
+    t.dwt_synthesise_rows = &kernels::dwt_synthesise_rows<T>;
+    t.bilinear_apply_add_rows = &kernels::bilinear_apply_add_rows<T>;
+    t.bilinear_adjoint_add_rows = &kernels::bilinear_adjoint_add_rows<T>;
+    t.shack_hartmann_rows = &kernels::shack_hartmann_rows<T>;
+    t.shack_hartmann_adjoint_rows = &kernels::shack_hartmann_adjoint_rows<T>;
     return t;
   }();
   return table;
