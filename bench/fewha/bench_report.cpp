@@ -46,7 +46,8 @@ const char* const kCsvHeader =
     "config,variant,threads,iterations,oversubscribed,physical_cores,frames,warmup,"
     "median_ms,p99_ms,max_ms,min_ms,mean_ms,stddev_ms,frames_per_second,"
     "mean_relative_residual,max_relative_residual,mean_pcg_iterations,breakdowns,"
-    "directions_dropped,memory_bytes,in_iterations_table,in_threads_table,run_wall_s";
+    "directions_dropped,memory_bytes,in_iterations_table,in_threads_table,run_wall_s,"
+    "partition_balance";
 
 bool in_iterations_table(const SweepPlan& p, const RunResult& r) {
   return r.threads == p.iterations_table_threads &&
@@ -92,7 +93,8 @@ std::string csv_text(const BenchReport& r) {
          g(x.mean_pcg_iterations) + "," + std::to_string(x.breakdowns) + "," +
          std::to_string(x.directions_dropped) + "," + std::to_string(x.memory_bytes) + "," +
          (in_iterations_table(r.plan, x) ? "1" : "0") + "," +
-         (in_threads_table(r.plan, x) ? "1" : "0") + "," + g(x.wall_seconds) + "\n";
+         (in_threads_table(r.plan, x) ? "1" : "0") + "," + g(x.wall_seconds) + "," +
+         g(x.partition_balance) + "\n";
   }
   return s;
 }
@@ -135,7 +137,25 @@ std::string json_text(const BenchReport& r) {
                     {"memory_bytes", x.memory_bytes},
                     {"in_iterations_table", in_iterations_table(r.plan, x)},
                     {"in_threads_table", in_threads_table(r.plan, x)},
-                    {"run_wall_seconds", x.wall_seconds}});
+                    {"run_wall_seconds", x.wall_seconds},
+                    {"partition_balance", x.partition_balance}});
+  }
+  json balance = json::array();
+  for (const BalanceRow& b : r.balance) {
+    json phases = json::array();
+    for (const PhaseLoad& p : b.balance.phases)
+      phases.push_back({{"phase", p.name},
+                        {"calls_per_frame", p.calls},
+                        {"largest_thread_flops", p.largest},
+                        {"mean_thread_flops", p.mean},
+                        {"balance", p.balance()}});
+    balance.push_back({{"variant", b.variant},
+                       {"threads", b.threads},
+                       {"iterations", b.iterations},
+                       {"frame_balance", b.balance.frame()},
+                       {"least_balanced_large_phase", b.worst_phase},
+                       {"least_balanced_large_phase_balance", b.worst_phase_balance},
+                       {"phases", phases}});
   }
 
   json j = {
@@ -182,6 +202,12 @@ std::string json_text(const BenchReport& r) {
         {"paper_maory_mb", kPaperMaoryMemoryMB}}},
       {"thread_bindings", bindings},
       {"runs", runs},
+      {"partition_balance",
+       {{"definition",
+         "per phase: FLOPs of the most loaded thread / mean FLOPs per thread (FLOP model of "
+         "roofline/kernel_costs.hpp over the static partition); frame: sum over phases of calls x "
+         "largest / sum of calls x mean"},
+        {"rows", balance}}},
       {"wall_seconds", r.wall_seconds}};
   return j.dump(2) + "\n";
 }
@@ -217,6 +243,8 @@ std::string markdown_text(const BenchReport& r) {
        format_fixed(r.preconditioner_setup_seconds, 3) + " s\n\n";
   s += format_markdown_table(iterations_table(r.plan, r.runs)) + "\n";
   s += format_markdown_table(threads_table(r.plan, r.runs));
+  if (!r.balance.empty())
+    s += "\n" + format_markdown_table(balance_table(r.balance, r.plan.physical_cores));
   return s;
 }
 

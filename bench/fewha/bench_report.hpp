@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/fewha/balance.hpp"
 #include "bench/fewha/options.hpp"
 #include "bench/fewha/run_result.hpp"
 #include "bench/fewha/sweep_plan.hpp"
@@ -28,6 +29,7 @@ struct BenchReport {
   std::size_t stream_bytes = 0;
   std::map<int, std::vector<std::string>> bindings;  // thread count -> set_threads lines
   std::vector<RunResult> runs;
+  std::vector<BalanceRow> balance;     // predicted partition balance per parallel variant
   std::string date_utc;                // ISO 8601, when the sweep started
   double wall_seconds = 0;             // the whole program up to the outputs
 };

@@ -162,9 +162,19 @@ int run(const ResolvedOptions& opt) {
     report.runs.push_back(std::move(r));
   }
   const double sweep_seconds = progress.elapsed_seconds();
+  report.balance = partition_balances(sys, plan.variants, balance_thread_counts(plan.threads),
+                                      plan.threads_table_iterations.front());
+  for (RunResult& r : report.runs) {
+    const std::vector<BalanceRow> own =
+        r.iterations == plan.threads_table_iterations.front()
+            ? report.balance
+            : partition_balances(sys, {r.variant}, {r.threads}, r.iterations);
+    r.partition_balance = r.threads == 1 ? 1.0 : frame_balance_of(own, r.variant, r.threads);
+  }
 
-  std::printf("\n%s\n%s\n%s", format_text_table(iterations_table(plan, report.runs)).c_str(),
+  std::printf("\n%s\n%s\n%s\n%s", format_text_table(iterations_table(plan, report.runs)).c_str(),
               format_text_table(threads_table(plan, report.runs)).c_str(),
+              format_text_table(balance_table(report.balance, plan.physical_cores)).c_str(),
               memory_text(report).c_str());
   std::printf("preconditioner set-up %.3f s; sweep %.1f s\n\n", report.preconditioner_setup_seconds,
               sweep_seconds);

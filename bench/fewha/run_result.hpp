@@ -23,6 +23,8 @@ struct RunResult {
   int directions_dropped = 0;      // frames that dropped the stored directions (Gram not SPD)
   double wall_seconds = 0;         // the whole run, slope generation and warm-up included
   std::size_t memory_bytes = 0;    // Reconstructor::memory_report() total of this run
+  // Frame balance its static partition predicts (bench/fewha/balance.hpp; 1 for one thread).
+  double partition_balance = 1;
 };
 
 }  // namespace fewha::bench
