@@ -175,14 +175,18 @@ double median(std::vector<double> v) {
 
 void ThreadOptions::add_to(CLI::App& app) {
   app.add_option("--threads", threads,
-                 "OpenMP threads, pinned to cores with hwloc (default: the physical cores, " +
-                     std::to_string(machine_topology().physical_cores) + " here)")
+                 "OpenMP threads, pinned with hwloc to the cores this process may use (default: "
+                 "those cores, " + std::to_string(machine_topology().allowed_cores) + " here)")
       ->check(CLI::Range(1, 1024));
+  app.add_flag("--no-pin", no_pin,
+               "Do not pin the threads (pinning is also left to the OpenMP runtime when "
+               "OMP_PLACES or OMP_PROC_BIND is set)");
   app.add_flag("--show-binding", show_binding, "Print the thread-to-core binding used (stderr)");
 }
 
 void ThreadOptions::apply() const {
-  const int n = threads > 0 ? threads : machine_topology().physical_cores;
+  set_pinning(!no_pin);
+  const int n = threads > 0 ? threads : machine_topology().allowed_cores;
   const std::vector<std::string> binding = set_threads(n);
   if (show_binding)
     for (const std::string& line : binding) std::fprintf(stderr, "binding: %s\n", line.c_str());

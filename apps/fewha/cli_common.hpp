@@ -62,11 +62,12 @@ class StagedOutputs {
   std::vector<std::string> paths_;  // final paths; staged under path + ".partial"
 };
 
-// --threads N (default: the physical cores) and --show-binding, shared by every sub-command that
-// runs kernels. apply() sets the OpenMP thread count, pins the threads with hwloc and prints the
-// binding on request (stderr).
+// --threads N (default: the allowed cores), --no-pin and --show-binding, shared by every
+// sub-command that runs kernels. apply() sets the OpenMP thread count, pins the threads with hwloc
+// (unless --no-pin; core/threads.hpp has the rules) and prints the binding on request (stderr).
 struct ThreadOptions {
-  int threads = 0;  // 0: the physical cores
+  int threads = 0;  // 0: the cores this process may run on
+  bool no_pin = false;
   bool show_binding = false;
   void add_to(CLI::App& app);
   void apply() const;
