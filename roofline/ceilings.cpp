@@ -347,9 +347,10 @@ std::string level_of_working_set(const std::vector<CacheLevel>& caches, double b
 
 nlohmann::json measure_ceilings(const CeilingOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  const int cores = machine_topology().physical_cores;
-  const std::vector<int> thread_counts =
-      options.threads.empty() ? default_threads(cores) : options.threads;
+  const int cores = machine_topology().physical_cores;  // the caches' sharing
+  const std::vector<int> thread_counts = options.threads.empty()
+                                             ? default_threads(machine_topology().allowed_cores)
+                                             : options.threads;
   const std::vector<CacheLevel> caches = cache_levels();
   nlohmann::json entry;
   entry["machine"] = machine_json();
@@ -362,8 +363,8 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       {"read", "s += x[i]: 4 bytes per float32 element"},
       {"triad", "a[i] = b[i] + q c[i]: 12 bytes per element (3 streams x 4 B); the "
                 "write-allocate read of a[i] is not counted (16 B move beyond the caches)"},
-      {"working_set", "per thread, each thread sweeps its own buffers; threads pinned to cores "
-                      "0..T-1 (hwloc)"},
+      {"working_set", "per thread, each thread sweeps its own buffers; threads pinned to the "
+                      "first T cores this process may use (hwloc)"},
       {"level_roof", "highest median bandwidth at working sets inside the level's band "
                      "(level_bands in roofline/ceilings.hpp)"},
       {"bandwidth_isa", have_avx2() ? "avx2 (256-bit loads/stores)" : "plain loops (sse2)"},

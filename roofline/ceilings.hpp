@@ -71,7 +71,7 @@ std::string level_of_working_set(const std::vector<CacheLevel>& caches, double b
 
 // ---- The measurement --------------------------------------------------------------------------
 struct CeilingOptions {
-  std::vector<int> threads;          // default: 1, 2, 4, ... up to and including all cores
+  std::vector<int> threads;          // default: 1, 2, 4, ... up to and including the allowed cores
   int repetitions = 21;               // median over these
   double seconds_per_sample = 0.002;  // target duration of one timed sample (short samples
                                       // dodge the time slices of other processes)

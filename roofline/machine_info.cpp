@@ -75,6 +75,7 @@ nlohmann::json machine_json() {
           {"cpu_model", trimmed(m.cpu_model)},
           {"physical_cores", m.physical_cores},
           {"hardware_threads", m.hardware_threads},
+          {"allowed_cores", m.allowed_cores},  // of the CPU set this process inherited
           {"caches_bytes_per_instance", caches},
           {"isa", isa_text()},
           {"compiler", __VERSION__},

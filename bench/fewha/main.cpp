@@ -74,8 +74,13 @@ int run(const ResolvedOptions& opt) {
   report.options = opt;
   report.date_utc = utc_timestamp();
   const MachineTopology& machine = machine_topology();
-  report.plan = make_sweep_plan(opt.variants, opt.threads, opt.iters, machine.physical_cores);
+  report.plan = make_sweep_plan(opt.variants, opt.threads, opt.iters, machine.allowed_cores);
   const SweepPlan& plan = report.plan;
+  if (opt.threads.back() > machine.allowed_cores)  // sorted: the largest count is last
+    std::fprintf(stderr,
+                 "warning: %d threads on %d allowed cores: rows with more threads than cores are "
+                 "oversubscribed\n",
+                 opt.threads.back(), machine.allowed_cores);
   report.config = load_config(opt.given.config);
   prepare_out_dir(opt.out_dir);
   auto t = clock_type::now();
@@ -206,6 +211,7 @@ int main(int argc, char** argv) {
   fewha::bench::add_bench_options(app, options);
   CLI11_PARSE(app, argc, argv);
   try {
+    fewha::set_pinning(!options.no_pin);
     const fewha::bench::ResolvedOptions resolved =
         fewha::bench::resolve_options(options, fewha::machine_topology());
     return fewha::bench::run(resolved);

@@ -40,8 +40,15 @@ Sweep and tables (per variant):
      --iters value when a single one is given.
   Each (variant, threads, iterations) is run once. Every row shows the median, p99 (nearest
   rank) and maximum time per frame, frames per second (1 / mean time) and the mean final
-  relative PCG residual |r|/|b|. Rows with more threads than physical cores are marked
-  "oversubscribed". Threads are pinned with hwloc (thread t to core t mod cores).
+  relative PCG residual |r|/|b|. Rows with more threads than allowed cores are marked
+  "oversubscribed" (a warning says so before the sweep).
+
+Pinning:
+  The allowed cores are those with a PU in the CPU set the process inherited (taskset,
+  cgroups). Thread t is pinned with hwloc to one allowed PU of the t-th allowed core, wrapping
+  around when there are more threads. --no-pin leaves the threads unbound; when OMP_PLACES or
+  OMP_PROC_BIND is set, nothing is pinned and the OpenMP runtime's binding is kept.
+  --show-binding prints the binding of every thread.
 
 Outputs (in --out, default results/<short host name>, relative to the current directory;
 each file is written to a temporary name and renamed):
@@ -78,7 +85,7 @@ void add_bench_options(CLI::App& app, BenchOptions& o) {
                  "known: " + variant_names())
       ->capture_default_str();
   app.add_option("--threads", o.threads,
-                 "Thread counts, a range (default: 1..<physical cores>)");
+                 "Thread counts, a range (default: 1..<allowed cores>)");
   app.add_option("--iters", o.iters, "PCG iterations per frame, a range")->capture_default_str();
   app.add_option("--frames", o.frames, "Timed frames per run")
       ->check(CLI::Range(1, 1000000))
@@ -91,6 +98,9 @@ void add_bench_options(CLI::App& app, BenchOptions& o) {
       ->capture_default_str();
   app.add_flag("--show-binding", o.show_binding,
                "Print the hwloc thread binding used for each thread count");
+  app.add_flag("--no-pin", o.no_pin,
+               "Do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_flag("--no-plots", o.no_plots, "Do not run bench/plot_scaling.py");
   app.add_option("--python", o.python, "Python with matplotlib for the plots")
       ->capture_default_str();
@@ -100,7 +110,7 @@ void add_bench_options(CLI::App& app, BenchOptions& o) {
 ResolvedOptions resolve_options(const BenchOptions& o, const MachineTopology& machine) {
   ResolvedOptions r;
   r.given = o;
-  const std::string default_threads = "1.." + std::to_string(machine.physical_cores);
+  const std::string default_threads = "1.." + std::to_string(machine.allowed_cores);
   r.threads = parse_int_range(o.threads.empty() ? default_threads : o.threads, "--threads",
                               "thread counts", 1, kMaxThreads);
   r.iters = parse_int_range(o.iters, "--iters", "iteration counts", 1, kMaxIterations);

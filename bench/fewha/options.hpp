@@ -1,5 +1,5 @@
 // The bench_fewha command line: options as given, and resolved against this machine (variants
-// available on this CPU, default thread range from the physical cores, the output directory).
+// available on this CPU, default thread range from the allowed cores, the output directory).
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -15,13 +15,14 @@ namespace fewha::bench {
 struct BenchOptions {
   std::string config = "maory";
   std::string variant = "all";
-  std::string threads;         // empty: 1..<physical cores>
+  std::string threads;         // empty: 1..<allowed cores>
   std::string iters = "1..6";
   int frames = 200;
   int warmup = 20;
   std::string out;             // empty: results/<short host name>
   std::uint64_t seed = 1;      // turbulence and noise of the input stream
   bool show_binding = false;
+  bool no_pin = false;
   bool no_plots = false;
   std::string python = "/usr/bin/python3";
 };

@@ -36,6 +36,7 @@ struct Options {
   std::string json_out, write_baseline;
   std::string only;
   int threads = 0;
+  bool no_pin = false;
   int frames = 20;
   double fraction = 0.5;
 };
@@ -113,7 +114,8 @@ int run(const Options& o) {
   }
 
   const json machine = machine_description();
-  const int threads = o.threads > 0 ? o.threads : machine_topology().physical_cores;
+  const int threads = o.threads > 0 ? o.threads : machine_topology().allowed_cores;
+  set_pinning(!o.no_pin);
   set_threads(threads);
   std::printf("perf_gate%s: %s, %d cores, %d threads for openmp/hybrid; commit %s\n",
               o.quick ? " --quick" : "", machine["cpu_model"].get<std::string>().c_str(),
@@ -303,8 +305,13 @@ int main(int argc, char** argv) {
   app.add_option("--only", o.only,
                  "comma-separated parts: dwt, bilinear, shack_hartmann, noise_weight, apply_M, "
                  "frame, deterministic (default: all)");
-  app.add_option("--threads", o.threads, "threads of openmp and hybrid (default: physical cores)")
+  app.add_option("--threads", o.threads,
+                 "threads of openmp and hybrid, pinned to the cores this process may use "
+                 "(default: those cores)")
       ->check(CLI::Range(1, 256));
+  app.add_flag("--no-pin", o.no_pin,
+               "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_option("--frames", o.frames, "frames of the fixed input stream")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));

@@ -1,7 +1,7 @@
 // bench_kernels: Google Benchmark micro-benchmarks of every kernel family x variant x thread
 // count on the MAORY sizes, with FLOP/s and bytes/s from roofline/kernel_costs.hpp
 // (docs/benchmarks.md). Google Benchmark's own flags apply (--benchmark_filter,
-// --benchmark_min_time, --benchmark_format=json, --benchmark_out=FILE, ...).
+// --benchmark_min_time, --benchmark_format=json, --benchmark_out=FILE, ...), and --no-pin.
 #include <benchmark/benchmark.h>
 
 #include <cstdio>
@@ -38,14 +38,22 @@ void describe_machine() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::vector<char*> args(argv, argv + argc);
+  std::vector<char*> args = {argv[0]};
   bool min_time_given = false;
   for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--no-pin") == 0) {  // ours: Google Benchmark would refuse it
+      fewha::set_pinning(false);
+      continue;
+    }
+    args.push_back(argv[i]);
     if (std::strncmp(argv[i], "--benchmark_min_time", 20) == 0) min_time_given = true;
     if (std::strcmp(argv[i], "--help") == 0)
       std::printf(
           "bench_kernels: every kernel family x variant x thread count on MAORY, with FLOP/s and\n"
           "bytes/s counters from roofline/kernel_costs.hpp. Names: family/size/variant/threads:t.\n"
+          "Thread counts 1, 2 and the cores this process may use; threads are pinned to those\n"
+          "cores unless --no-pin is given or OMP_PLACES / OMP_PROC_BIND is set (then the OpenMP\n"
+          "runtime binds).\n"
           "Default --benchmark_min_time is 0.2 s here; see docs/benchmarks.md. Google Benchmark's "
           "flags:\n\n");
   }

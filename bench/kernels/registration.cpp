@@ -7,7 +7,7 @@
 namespace fewha::bench {
 
 std::vector<int> thread_counts() {
-  std::vector<int> t = {1, 2, machine_topology().physical_cores};
+  std::vector<int> t = {1, 2, machine_topology().allowed_cores};
   std::sort(t.begin(), t.end());
   t.erase(std::unique(t.begin(), t.end()), t.end());
   return t;

@@ -29,7 +29,7 @@ struct BenchmarkSpec {
   std::function<const void*(const KernelTable<float>&)> function_of;
 };
 
-// Thread counts worth running: 1, 2 and the physical core count, without repeats.
+// Thread counts worth running: 1, 2 and the cores this process may use, without repeats.
 std::vector<int> thread_counts();
 
 // Registers `spec` for every variant (the unavailable ones too: they skip with an error naming

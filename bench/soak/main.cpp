@@ -13,19 +13,26 @@
 
 #include "bench/soak/soak_report.hpp"
 #include "bench/soak/soak_run.hpp"
+#include "core/threads.hpp"
 #include "variants/registry.hpp"
 
 int main(int argc, char** argv) {
   using namespace fewha::soak;
   SoakOptions o;
   std::string out_dir;
+  bool no_pin = false;
   CLI::App app{"fewha_soak: long closed-loop run; memory, residual drift and slow frames"};
   app.add_option("--config", o.config, "shipped configuration name or TOML file")
       ->capture_default_str();
   app.add_option("--variant", o.variant,
                  "kernel variant (" + fewha::variant_names() + ", or auto: avx2 if available)")
       ->capture_default_str();
-  app.add_option("--threads", o.threads, "OpenMP threads")->capture_default_str();
+  app.add_option("--threads", o.threads,
+                 "OpenMP threads, pinned to the cores this process may use")
+      ->capture_default_str();
+  app.add_flag("--no-pin", no_pin,
+               "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_option("--frames", o.frames, "frames to run (CI: 2000)")->capture_default_str();
   app.add_option("--recorded", o.recorded_frames,
                  "open-loop frames generated and played back and forth")
@@ -59,6 +66,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   try {
+    fewha::set_pinning(!no_pin);
     const SoakResult r = run_soak(o);
     const std::string dir =
         out_dir.empty() ? std::string(FEWHA_SOURCE_DIR) + "/results/" + r.host : out_dir;

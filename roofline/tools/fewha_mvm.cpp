@@ -51,6 +51,7 @@ struct Options {
   int frames = 50, warmup = 10;
   bool estimate_only = false, build_only = false, exact_check = true, estimate = true;
   bool augment = true;  // FEWHA reuses the previous frame's directions (Algorithm 1)
+  bool no_pin = false;
   int exact_max_iterations = 20000;
 };
 
@@ -179,7 +180,7 @@ struct Run {
 json run_json(const Run& r, int warmup) {
   json j = {{"method", r.method},
             {"threads", r.threads},
-            {"oversubscribed", r.threads > machine_topology().physical_cores},
+            {"oversubscribed", r.threads > machine_topology().allowed_cores},
             {"median_ms", 1e3 * median(r.frame_seconds)},
             {"p90_ms", 1e3 * quantile(r.frame_seconds, 0.9)},
             {"min_ms", 1e3 * quantile(r.frame_seconds, 0.0)},
@@ -362,7 +363,7 @@ std::string markdown(const json& j) {
 int run(const Options& o) {
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
-  const int cores = machine_topology().physical_cores;
+  const int cores = machine_topology().allowed_cores;  // the build's thread count
   const KernelTable<float>& kernels = select_variant(o.variant);
   char fp[32];
   std::snprintf(fp, sizeof fp, "%016llx", static_cast<unsigned long long>(config_fingerprint(cfg)));
@@ -514,7 +515,12 @@ int main(int argc, char** argv) {
   app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
   app.add_option("--suffix", o.suffix, "appended to the output names (mvm_<config><suffix>.*)");
   app.add_option("--variant", o.variant, "FEWHA kernel variant")->capture_default_str();
-  app.add_option("--threads", o.threads, "thread counts")->delimiter(',')->capture_default_str();
+  app.add_option("--threads", o.threads,
+                 "thread counts, pinned to the cores this process may use")
+      ->delimiter(',')
+      ->capture_default_str();
+  app.add_flag("--no-pin", o.no_pin, "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_option("--iters", o.iterations, "FEWHA PCG iterations")->delimiter(',')->capture_default_str();
   app.add_option("--frames", o.frames, "timed frames")->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--warmup", o.warmup, "untimed first frames")->check(CLI::NonNegativeNumber)->capture_default_str();
@@ -527,6 +533,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
+    fewha::set_pinning(!o.no_pin);
     return fewha::run(o);
   } catch (const fewha::ConfigError& e) {
     std::fprintf(stderr, "fewha_mvm: %s\n", e.what());

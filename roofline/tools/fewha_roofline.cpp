@@ -9,16 +9,22 @@
 #include <iostream>
 
 #include "core/atomic_file.hpp"
+#include "core/threads.hpp"
 #include "roofline/ceilings.hpp"
 #include "roofline/machine_info.hpp"
 
 int main(int argc, char** argv) {
   fewha::roofline::CeilingOptions o;
   std::string out;
+  bool no_pin = false;
   double dram_cap_mb = o.dram_cap_bytes / (1 << 20);
   CLI::App app{"Peak FLOP/s and memory-level bandwidths of this machine (docs/roofline.md)"};
-  app.add_option("--threads", o.threads, "thread counts (default 1, 2, 4, .. all cores)")
+  app.add_option("--threads", o.threads,
+                 "thread counts, pinned to the cores this process may use (default 1, 2, 4, .. "
+                 "those cores)")
       ->delimiter(',');
+  app.add_flag("--no-pin", no_pin, "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_option("--reps", o.repetitions, "repetitions per point (median)")
       ->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--sample-seconds", o.seconds_per_sample, "target duration of one sample")
@@ -28,6 +34,7 @@ int main(int argc, char** argv) {
   app.add_option("--out", out, "output JSON (default <source>/results/<host>/roofline.json)");
   CLI11_PARSE(app, argc, argv);
   try {
+    fewha::set_pinning(!no_pin);
     o.dram_cap_bytes = dram_cap_mb * (1 << 20);
     const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
     if (out.empty()) out = fewha::default_results_dir() + "/roofline.json";

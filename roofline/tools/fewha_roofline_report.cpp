@@ -44,7 +44,8 @@ struct Options {
   std::string ceilings;  // default results/<host>/roofline.json
   std::string host;      // entry of the ceilings file (default: this host)
   std::string out_dir;
-  int threads = 0;       // for openmp and hybrid (default: all cores)
+  int threads = 0;       // for openmp and hybrid (default: the cores this process may use)
+  bool no_pin = false;
   int iterations = 2;    // PCG iterations of the frame
   int frames = 30, warmup = 10;
   std::string python = "/usr/bin/python3";
@@ -308,8 +309,8 @@ int run(const Options& o) {
 
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
-  const int cores = machine_topology().physical_cores;
-  const int threads = o.threads > 0 ? o.threads : cores;
+  const int cores = machine_topology().physical_cores;  // the caches' sharing
+  const int threads = o.threads > 0 ? o.threads : machine_topology().allowed_cores;
   const auto caches = roofline::cache_levels();
 
   json j;
@@ -472,7 +473,11 @@ int main(int argc, char** argv) {
   app.add_option("--ceilings", o.ceilings, "ceilings JSON (default results/<host>/roofline.json)");
   app.add_option("--host", o.host, "host entry of the ceilings file (default this host)");
   app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
-  app.add_option("--threads", o.threads, "threads of openmp and hybrid (default all cores)");
+  app.add_option("--threads", o.threads,
+                 "threads of openmp and hybrid, pinned to the cores this process may use "
+                 "(default those cores)");
+  app.add_flag("--no-pin", o.no_pin, "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
+               "OMP_PROC_BIND is set)");
   app.add_option("--iters", o.iterations, "PCG iterations of the frame")->capture_default_str();
   app.add_option("--frames", o.frames, "timed frames")->capture_default_str();
   app.add_option("--warmup", o.warmup, "untimed first frames")->capture_default_str();
@@ -481,6 +486,7 @@ int main(int argc, char** argv) {
   app.add_option("--python", o.python, "python with matplotlib for the plot")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
+    fewha::set_pinning(!o.no_pin);
     return fewha::run(o);
   } catch (const fewha::ConfigError& e) {
     std::fprintf(stderr, "fewha_roofline_report: %s\n", e.what());
