@@ -14,5 +14,11 @@ foreach(src ${FEWHA_TEST_SOURCES})
   if(name STREQUAL "test_bench_fewha" AND TARGET bench_fewha)
     add_dependencies(${name} bench_fewha fewha_cli)  # runs the real binary
   endif()
+  if(name STREQUAL "test_pinning")
+    add_dependencies(${name} fewha_cli)  # runs the real binaries
+    if(TARGET bench_fewha)
+      add_dependencies(${name} bench_fewha)
+    endif()
+  endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
