@@ -10,6 +10,8 @@
 // the data size against the file size, and reads the values itself.
 #include "core/npy.hpp"
 
+#include "core/atomic_file.hpp"
+
 #include <xtensor/xadapt.hpp>
 #include <xtensor/xnpy.hpp>
 
@@ -24,7 +26,6 @@
 #include <limits>
 #include <sstream>
 
-#include <unistd.h>  // fsync
 
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
 #error "read_npy/write_npy copy little-endian values without byte swapping"
@@ -253,33 +254,8 @@ void read_values(std::FILE* file, std::size_t count, const std::string& path,
   out.assign(values.begin(), values.end());
 }
 
-// Writes `bytes` to path + ".tmp", flushes it to disk and renames it onto `path`; on any failure
-// the temporary is removed and nothing is renamed.
-void write_file_atomically(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp";
-  std::FILE* file = std::fopen(tmp.c_str(), "wb");
-  if (file == nullptr) {
-    throw NpyError(path + ": cannot write: cannot create temporary file " + tmp + ": " +
-                   system_reason());
-  }
-  const bool written = std::fwrite(bytes.data(), 1, bytes.size(), file) == bytes.size() &&
-                       std::fflush(file) == 0 && ::fsync(fileno(file)) == 0;
-  const std::string write_reason = written ? "" : system_reason();
-  const bool closed = std::fclose(file) == 0;
-  if (!written || !closed) {
-    const std::string reason = !written ? write_reason : system_reason();
-    std::remove(tmp.c_str());
-    throw NpyError(path + ": cannot write: writing " + tmp + " failed: " + reason);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string reason = system_reason();
-    std::remove(tmp.c_str());
-    throw NpyError(path + ": cannot write: cannot rename " + tmp + " onto it: " + reason);
-  }
-}
-
 template <class T>
-void write_npy_typed(const std::string& path, const std::vector<std::size_t>& shape,
+std::string npy_bytes_typed(const std::string& path, const std::vector<std::size_t>& shape,
                      const T* data) {
   const std::size_t count = checked_count(shape, std::numeric_limits<std::size_t>::max() / sizeof(T));
   if (count == NpyArray::npos) {
@@ -290,7 +266,7 @@ void write_npy_typed(const std::string& path, const std::vector<std::size_t>& sh
   }
   // xt::adapt views the caller's values without copying; dump_npy formats header and data.
   const auto view = xt::adapt(data, count, xt::no_ownership(), shape);
-  write_file_atomically(path, xt::dump_npy(view));
+  return xt::dump_npy(view);
 }
 
 }  // namespace
@@ -414,6 +390,29 @@ void require_shape(const NpyArray& a, const std::vector<long>& expected, const s
   throw NpyError(what + ": expected shape " + format_shape(expected) +
                  (purpose.empty() ? "" : " for " + purpose) + ", got " + format_shape(a.shape));
 }
+
+std::string npy_bytes(const std::string& path, const std::vector<std::size_t>& shape,
+                      const float* data) {
+  return npy_bytes_typed(path, shape, data);
+}
+
+std::string npy_bytes(const std::string& path, const std::vector<std::size_t>& shape,
+                      const double* data) {
+  return npy_bytes_typed(path, shape, data);
+}
+
+namespace {
+template <class T>
+void write_npy_typed(const std::string& path, const std::vector<std::size_t>& shape,
+                     const T* data) {
+  const std::string bytes = npy_bytes(path, shape, data);
+  try {
+    write_file_atomically(path, bytes);
+  } catch (const OutputError& e) {
+    throw NpyError(e.what());
+  }
+}
+}  // namespace
 
 void write_npy(const std::string& path, const std::vector<std::size_t>& shape, const float* data) {
   write_npy_typed(path, shape, data);

@@ -46,12 +46,18 @@ std::string format_shape(const std::vector<long>& shape);
 void require_shape(const NpyArray& a, const std::vector<long>& expected, const std::string& what,
                    const std::string& purpose = "");
 
-// Write `shape` values from `data` (C order) as float32 / float64 .npy. The file is written to
-// path + ".tmp" and renamed onto `path` only when complete, so on any error nothing new is left
-// at `path` (an old file there stays as it was) and the temporary is removed; the NpyError
-// names the path and the system's reason.
+// Write `shape` values from `data` (C order) as float32 / float64 .npy, through
+// write_file_atomically (core/atomic_file.hpp): a regular file is replaced only when the new one
+// is complete, a device or FIFO is written directly, a symbolic link's target is written. On any
+// error nothing new is left at `path` and the NpyError names the path and the system's reason.
 void write_npy(const std::string& path, const std::vector<std::size_t>& shape, const float* data);
 void write_npy(const std::string& path, const std::vector<std::size_t>& shape, const double* data);
+
+// The bytes write_npy would write (for OutputGroup); NpyError naming `path` for a bad shape.
+std::string npy_bytes(const std::string& path, const std::vector<std::size_t>& shape,
+                      const float* data);
+std::string npy_bytes(const std::string& path, const std::vector<std::size_t>& shape,
+                      const double* data);
 
 // Index (C order) of the first NaN or +-Inf in a.data, or NpyArray::npos when all are finite.
 std::size_t first_non_finite(const NpyArray& a);

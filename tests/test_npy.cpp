@@ -267,11 +267,11 @@ TEST_F(NpyFiles, FailedWriteLeavesNothing) {
   EXPECT_FALSE(fs::exists(missing_dir));
   EXPECT_FALSE(fs::exists(missing_dir + ".tmp"));
 
-  // Renaming onto a directory fails after the temporary was complete: it must be removed.
+  // A directory is refused before any temporary is made; none is left and the directory stays.
   fs::create_directory(file("a_directory"));
   const std::string onto_dir = file("a_directory");
   const std::string message2 = npy_error_of([&] { fewha::write_npy(onto_dir, {2}, values.data()); });
-  EXPECT_TRUE(contains(message2, onto_dir + ": cannot write: cannot rename")) << message2;
+  EXPECT_TRUE(contains(message2, onto_dir + ": cannot write: is a directory")) << message2;
   EXPECT_FALSE(fs::exists(onto_dir + ".tmp"));
   EXPECT_TRUE(fs::is_directory(onto_dir));
 

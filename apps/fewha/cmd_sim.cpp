@@ -450,6 +450,13 @@ std::string number_text(double v) {
   return buf;
 }
 
+bool has_summary(const std::string& dir) {
+  std::error_code ec;
+  for (const char* name : {"summary.json", "summary.csv", "summary.md"})
+    if (fs::exists(dir + "/" + name, ec)) return true;
+  return false;
+}
+
 int run_simulations(const SimArgs& a) {
   const Parameters p = parse_parameters(a);
   const Config cfg = load_checked_config(a);
@@ -479,7 +486,9 @@ int run_simulations(const SimArgs& a) {
       dirs.push_back(sim::run_directory_name(r));
       results.push_back(std::move(r));
     }
-  if (results.size() > 1) {
+  // One run needs no summary, but a summary left in `out` by an earlier invocation is rewritten
+  // for this one: the summary files never describe runs other than those just made.
+  if (results.size() > 1 || has_summary(out)) {
     StagedOutputs outputs;
     outputs.add_text(out + "/summary.json", sim::summary_json(results, dirs, ctx).dump(2) + "\n");
     outputs.add_text(out + "/summary.csv", sim::summary_csv(results));

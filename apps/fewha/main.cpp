@@ -6,7 +6,9 @@
 #include <string>
 
 #include "apps/fewha/commands.hpp"
+#include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{"FEWHA: the finite element wavelet hybrid algorithm for MCAO tomography"};
@@ -22,6 +24,8 @@ int main(int argc, char** argv) {
       fewha::cli::register_reconstruct_command);
   add("sim", "Closed-loop MCAO simulation: Strehl of FEWHA, exact MAP and LS (and sweeps)",
       fewha::cli::register_sim_command);
+  fewha::refuse_non_finite_options(app);
+  fewha::install_interrupt_cleanup("fewha");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

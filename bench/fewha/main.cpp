@@ -21,7 +21,9 @@
 #include "bench/fewha/run_loop.hpp"
 #include "bench/fewha/sweep_plan.hpp"
 #include "bench/fewha/tables.hpp"
+#include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
@@ -40,15 +42,8 @@ double seconds_since(clock_type::time_point t) {
   return std::chrono::duration<double>(clock_type::now() - t).count();
 }
 
-// Creates the output directory and checks that a file can be written there, before the sweep.
-void prepare_out_dir(const std::string& dir) {
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw std::runtime_error("--out " + dir + ": cannot create the directory: " + ec.message());
-  const std::string probe = (fs::path(dir) / ".bench_fewha_write_test").string();
-  write_file_atomically(probe, "");
-  fs::remove(probe, ec);
-}
+// Creates the output directory and checks that files can be written there, before the sweep.
+void prepare_out_dir(const std::string& dir) { check_output_directory(dir, "--out", true); }
 
 // The recorded stream must fit in memory: refuse more than half of the physical memory.
 void check_stream_size(std::size_t frames, std::size_t n_slopes) {
@@ -172,9 +167,11 @@ int run(const ResolvedOptions& opt) {
   report.wall_seconds = seconds_since(program_start);
   const std::string csv = output_path(report, ".csv"), json = output_path(report, ".json"),
                     md = output_path(report, ".md");
-  write_file_atomically(csv, csv_text(report));
-  write_file_atomically(json, json_text(report));
-  write_file_atomically(md, markdown_text(report));
+  OutputGroup outputs;  // the three files from this run or none of them
+  outputs.add(csv, csv_text(report));
+  outputs.add(json, json_text(report));
+  outputs.add(md, markdown_text(report));
+  outputs.commit();
   std::printf("wrote %s\nwrote %s\nwrote %s\n", csv.c_str(), json.c_str(), md.c_str());
   if (opt.given.no_plots) {
     std::printf("plots skipped (--no-plots); draw them with:\n  %s\n",
@@ -204,7 +201,9 @@ int main(int argc, char** argv) {
       "over kernel variants, thread counts and PCG iterations"};
   fewha::bench::BenchOptions options;
   fewha::bench::add_bench_options(app, options);
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
+  fewha::install_interrupt_cleanup("bench_fewha");
   try {
     const fewha::bench::ResolvedOptions resolved =
         fewha::bench::resolve_options(options, fewha::machine_topology());

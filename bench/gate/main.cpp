@@ -16,7 +16,9 @@
 
 #include "bench/gate/gate_benches.hpp"
 #include "bench/gate/gate_checks.hpp"
+#include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
@@ -96,6 +98,12 @@ int run(const Options& o) {
   const Slowdown slowdown = Slowdown::from_environment();
   const std::set<std::string> parts = parse_only(o.only);
   const Plan plan = make_plan(o, slowdown);
+  // Outputs checked before the measurements, not after them.
+  if (!o.json_out.empty()) check_output_file(o.json_out, "--json");
+  if (!o.write_baseline.empty()) {
+    check_output_file(o.write_baseline, "--write-baseline");
+    require_different_files(o.write_baseline, "--write-baseline", o.baseline, "--baseline");
+  }
   if (!o.write_baseline.empty() && (slowdown.active() || !o.only.empty()))
     throw std::invalid_argument(
         "--write-baseline needs a complete run without FEWHA_GATE_SLOWDOWN (and without --only)");
@@ -262,13 +270,13 @@ int run(const Options& o) {
                              {"margin", c.margin},
                              {"result", status_text(c.status)},
                              {"failure", c.failure}});
-    std::ofstream(o.json_out) << j.dump(2) << "\n";
+    write_file_atomically(o.json_out, j.dump(2) + "\n");
     std::printf("measurements written to %s\n", o.json_out.c_str());
   }
   if (!o.write_baseline.empty()) {
     Rules rules;
     rules.speedup_fraction = o.fraction;
-    std::ofstream(o.write_baseline) << make_baseline(m, rules, run_info).dump(2) << "\n";
+    write_file_atomically(o.write_baseline, make_baseline(m, rules, run_info).dump(2) + "\n");
     std::printf("baseline written to %s (min speed-up = %.2f x measured); inspect and commit it\n",
                 o.write_baseline.c_str(), o.fraction);
   }
@@ -308,7 +316,9 @@ int main(int argc, char** argv) {
   app.add_option("--frames", o.frames, "frames of the fixed input stream")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
+  fewha::install_interrupt_cleanup("perf_gate");
   try {
     return run(o);
   } catch (const std::exception& e) {

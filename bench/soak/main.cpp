@@ -13,6 +13,9 @@
 
 #include "bench/soak/soak_report.hpp"
 #include "bench/soak/soak_run.hpp"
+#include "core/atomic_file.hpp"
+#include "core/finite_options.hpp"
+#include "roofline/machine_info.hpp"
 #include "variants/registry.hpp"
 
 int main(int argc, char** argv) {
@@ -56,12 +59,16 @@ int main(int argc, char** argv) {
                  "fail if the last quarter's mean |r|/|b| exceeds this x the first quarter's")
       ->capture_default_str();
   app.add_option("--out", out_dir, "output folder (default results/<short hostname>)");
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
 
+  fewha::install_interrupt_cleanup("fewha_soak");
   try {
+    const std::string dir = out_dir.empty()
+                                ? std::string(FEWHA_SOURCE_DIR) + "/results/" + fewha::short_hostname()
+                                : out_dir;
+    fewha::check_output_directory(dir, "--out", true);  // before the long run, not after it
     const SoakResult r = run_soak(o);
-    const std::string dir =
-        out_dir.empty() ? std::string(FEWHA_SOURCE_DIR) + "/results/" + r.host : out_dir;
     const std::string stem = "soak-" + o.config + "-" + r.options.variant + "-" +
                              std::to_string(o.threads) + "t-" + std::to_string(o.frames) +
                              (o.refresh_interval ? "-refresh" + std::to_string(o.refresh_interval) : "") +

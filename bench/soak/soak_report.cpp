@@ -1,8 +1,8 @@
 #include "bench/soak/soak_report.hpp"
 
+#include "core/atomic_file.hpp"
+
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -16,12 +16,6 @@ std::string fmt(const char* f, double x) {
   char buf[64];
   std::snprintf(buf, sizeof buf, f, x);
   return buf;
-}
-
-std::ofstream open_out(const std::string& path) {
-  std::ofstream out(path);
-  if (!out) throw std::runtime_error("cannot write " + path);
-  return out;
 }
 
 json summary_json(const SoakResult& r) {
@@ -176,47 +170,34 @@ std::string markdown(const SoakResult& r, const std::string& stem) {
 
 std::vector<std::string> write_soak_report(const SoakResult& r, const std::string& dir,
                                            const std::string& stem) {
-  std::filesystem::create_directories(dir);
+  check_output_directory(dir, "--out", true);
   const std::string base = dir + "/" + stem;
+  std::ostringstream csv, residual, slow;
+  csv << "frame,rss_kib,residual,rhs_norm,residual_level,frame_ms\n";
+  for (const MemorySample& s : r.samples)
+    csv << s.frame << "," << s.rss_kib << "," << s.residual << "," << s.rhs << ","
+        << (s.rhs > 0 ? s.residual / s.rhs : 0) << "," << s.frame_ms << "\n";
+  residual << "frame,recursive_residual,true_residual,difference,rhs_norm,drift\n";
+  for (const ResidualSample& s : r.checks)
+    residual << s.frame << "," << s.recursive << "," << s.true_norm << "," << s.difference << ","
+             << s.rhs << "," << s.drift() << "\n";
+  slow << "frame,ms,cpu_ms,bound_ms\n";
+  for (const SlowFrame& s : r.slow)
+    slow << s.frame << "," << s.ms << "," << s.cpu_ms << "," << r.slow_bound_ms << "\n";
+  // All five files from this run or none of them (core/atomic_file.hpp).
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {base + ".csv", csv.str()},
+      {base + "-true-residual.csv", residual.str()},
+      {base + "-slow-frames.csv", slow.str()},
+      {base + ".json", summary_json(r).dump(2) + "\n"},
+      {base + ".md", markdown(r, stem)}};
+  OutputGroup group;
   std::vector<std::string> paths;
-  {
-    const std::string p = base + ".csv";
-    auto out = open_out(p);
-    out << "frame,rss_kib,residual,rhs_norm,residual_level,frame_ms\n";
-    for (const MemorySample& s : r.samples)
-      out << s.frame << "," << s.rss_kib << "," << s.residual << "," << s.rhs << ","
-          << (s.rhs > 0 ? s.residual / s.rhs : 0) << "," << s.frame_ms << "\n";
-    paths.push_back(p);
+  for (const auto& [path, text] : files) {
+    group.add(path, text);
+    paths.push_back(path);
   }
-  {
-    const std::string p = base + "-true-residual.csv";
-    auto out = open_out(p);
-    out << "frame,recursive_residual,true_residual,difference,rhs_norm,drift\n";
-    for (const ResidualSample& s : r.checks)
-      out << s.frame << "," << s.recursive << "," << s.true_norm << "," << s.difference << ","
-          << s.rhs << "," << s.drift() << "\n";
-    paths.push_back(p);
-  }
-  {
-    const std::string p = base + "-slow-frames.csv";
-    auto out = open_out(p);
-    out << "frame,ms,cpu_ms,bound_ms\n";
-    for (const SlowFrame& s : r.slow)
-      out << s.frame << "," << s.ms << "," << s.cpu_ms << "," << r.slow_bound_ms << "\n";
-    paths.push_back(p);
-  }
-  {
-    const std::string p = base + ".json";
-    auto out = open_out(p);
-    out << summary_json(r).dump(2) << "\n";
-    paths.push_back(p);
-  }
-  {
-    const std::string p = base + ".md";
-    auto out = open_out(p);
-    out << markdown(r, stem);
-    paths.push_back(p);
-  }
+  group.commit();
   return paths;
 }
 

@@ -24,6 +24,7 @@
 #include "core/atomic_file.hpp"
 #include "core/augmented_pcg.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 #include "core/preconditioner.hpp"
 #include "core/prior.hpp"
 #include "core/reconstructor.hpp"
@@ -360,6 +361,8 @@ std::string markdown(const json& j) {
 }
 
 int run(const Options& o) {
+  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
+  check_output_directory(dir, "--out", true);  // before the build and the timing, not after
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
   const int cores = machine_topology().physical_cores;
@@ -489,15 +492,15 @@ int run(const Options& o) {
                  j["exact_check"]["relative_difference_mvm_vs_pcg"].get<double>());
   }
 
-  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
-  std::filesystem::create_directories(dir);
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   j["process_peak_rss_bytes"] = static_cast<double>(usage.ru_maxrss) * 1024.0;
   const std::string base = dir + "/mvm_" + cfg.name + o.suffix;
-  write_file_atomically(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
-  write_file_atomically(base + ".md", md);
+  OutputGroup outputs;  // .json and .md from this run or neither
+  outputs.add(base + ".json", j.dump(1) + "\n");
+  outputs.add(base + ".md", md);
+  outputs.commit();
   std::cout << md;
   std::fprintf(stderr, "[mvm] wrote %s.json and %s.md\n", base.c_str(), base.c_str());
   return 0;
@@ -525,7 +528,9 @@ int main(int argc, char** argv) {
   app.add_flag("!--no-exact-check", o.exact_check, "skip the converged-PCG check of R");
   app.add_option("--exact-max-iters", o.exact_max_iterations, "iteration cap of that check")
       ->capture_default_str();
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
+  fewha::install_interrupt_cleanup("fewha_mvm");
   try {
     return fewha::run(o);
   } catch (const fewha::ConfigError& e) {

@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "core/atomic_file.hpp"
+#include "core/finite_options.hpp"
 #include "roofline/ceilings.hpp"
 #include "roofline/machine_info.hpp"
 
@@ -26,11 +27,14 @@ int main(int argc, char** argv) {
   app.add_option("--dram-cap-mb", dram_cap_mb, "largest per-thread working set, MiB")
       ->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--out", out, "output JSON (default <source>/results/<host>/roofline.json)");
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
+  fewha::install_interrupt_cleanup("fewha_roofline");
   try {
     o.dram_cap_bytes = dram_cap_mb * (1 << 20);
-    const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
     if (out.empty()) out = fewha::default_results_dir() + "/roofline.json";
+    fewha::check_output_file(out, "--out");  // before the minute of measuring, not after it
+    const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
     fewha::write_file_atomically(out, doc.dump(1) + "\n");
     const auto& entry = doc.begin().value();
     for (const auto& [threads, roofs] : entry.at("roofs").items()) {

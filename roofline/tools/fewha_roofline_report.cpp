@@ -21,6 +21,7 @@
 
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 #include "core/prior.hpp"
 #include "core/reconstructor.hpp"
 #include "core/threads.hpp"
@@ -296,6 +297,7 @@ std::string markdown(const json& j) {
 
 int run(const Options& o) {
   const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
+  check_output_directory(dir, "--out", true);  // before the measurements, not after
   const std::string ceilings_path = o.ceilings.empty() ? dir + "/roofline.json" : o.ceilings;
   std::ifstream cf(ceilings_path);
   if (!cf) throw std::runtime_error("cannot read " + ceilings_path + " (run fewha_roofline first)");
@@ -445,11 +447,12 @@ int run(const Options& o) {
     std::fprintf(stderr, "[report] %s done\n", v.name.c_str());
   }
 
-  std::filesystem::create_directories(dir);
   const std::string base = dir + "/roofline_report_" + cfg.name;
-  write_file_atomically(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
-  write_file_atomically(base + ".md", md);
+  OutputGroup outputs;  // .json and .md from this run or neither
+  outputs.add(base + ".json", j.dump(1) + "\n");
+  outputs.add(base + ".md", md);
+  outputs.commit();
   std::cout << md;
   const std::string png = dir + "/roofline_" + cfg.name + ".png";
   const std::string script = std::string(FEWHA_SOURCE_DIR) + "/roofline/plot_roofline.py";
@@ -479,7 +482,9 @@ int main(int argc, char** argv) {
   app.add_option("--roofs", o.roofs, "roofs from the medians (roofs) or best repetitions (roofs_best)")
       ->check(CLI::IsMember({"roofs", "roofs_best"}))->capture_default_str();
   app.add_option("--python", o.python, "python with matplotlib for the plot")->capture_default_str();
+  fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
+  fewha::install_interrupt_cleanup("fewha_roofline_report");
   try {
     return fewha::run(o);
   } catch (const fewha::ConfigError& e) {
