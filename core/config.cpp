@@ -318,7 +318,9 @@ void apply_table(const toml::table& root, const std::string& origin, Config& cfg
     r.value("prior_scale", rc.prior_scale);
     r.value("tip_tilt_removal", rc.tip_tilt_removal);
     r.value("bad_frames", rc.bad_frames);
+    r.value("wfs_field_of_view_arcsec", rc.wfs_field_of_view_arcsec);
     r.value("saturation_limit_arcsec", rc.saturation_limit_arcsec);
+    r.value("dm_stroke_um", rc.dm_stroke_um);
   });
   top.table("science", [&](TableReader& r) {
     r.value("wavelength", cfg.science.wavelength);
@@ -406,6 +408,36 @@ void check_positive(const std::string& key, double v) {
 void check_non_negative(const std::string& key, double v) {
   check_finite(key, v);
   if (!(v >= 0)) invalid(key, fmt(v), "must be >= 0");
+}
+// A value no instrument or atmosphere gives, or one that makes the reconstructor's float32
+// arithmetic meaningless: `why` states the physics in the message.
+void check_physical(const std::string& key, double v, double lo, double hi,
+                    const std::string& why) {
+  check_finite(key, v);
+  if (!(v >= lo && v <= hi))
+    invalid(key, fmt(v), "must be in [" + fmt(lo) + ", " + fmt(hi) + "]: " + why);
+}
+constexpr double kArcsecRad = 3.141592653589793238462643 / (180.0 * 3600.0);
+
+std::string fmt3(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.3g", v);
+  return buf;
+}
+
+const char* const kPhotonPhysics =
+    "photons per subaperture and frame; below 1 there is no spot to centroid, above 1e9 no "
+    "detector holds the charge (full wells are about 1e5 electrons per pixel)";
+// A spot's FWHM: at least the subaperture's diffraction limit lambda / d, at most its field of
+// view (a wider spot cannot be centroided).
+void check_spot(const std::string& key, double fwhm_arcsec, double wavelength, double d,
+                double fov_arcsec) {
+  const double diffraction = wavelength / d / kArcsecRad;
+  if (!(fwhm_arcsec >= diffraction && fwhm_arcsec <= fov_arcsec))
+    invalid(key, fmt(fwhm_arcsec),
+            "must be in [" + fmt3(diffraction) + ", " + fmt(fov_arcsec) +
+                "]: a spot is at least the diffraction limit lambda / d of its subaperture and "
+                "at most the field of view (reconstructor.wfs_field_of_view_arcsec)");
 }
 void check_closed(const std::string& key, double v, double lo, double hi) {
   check_finite(key, v);
@@ -572,6 +604,13 @@ void validate(const Config& cfg) {
   check_int_min("lgs.pixels", lgs.pixels, 1);
   check_finite("lgs.launch_radius", lgs.launch_radius);  // negative means D/2
   check_positive("lgs.photons", lgs.photons);
+  const double fov = cfg.reconstructor.wfs_field_of_view_arcsec;
+  check_physical("reconstructor.wfs_field_of_view_arcsec", fov, 0.1, 3600,
+                 "the field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: about "
+                 "16 arcsec)");
+  const double d = t.diameter / t.n_sub;
+  check_spot("lgs.spot_fwhm_arcsec", lgs.spot_fwhm_arcsec, lgs.wavelength, d, fov);
+  check_physical("lgs.photons", lgs.photons, 1, 1e9, kPhotonPhysics);
 
   // Natural guide stars (the low-order sensor bins the fine subapertures, DESIGN.md 2.3).
   const NgsConfig& ngs = cfg.ngs;
@@ -583,14 +622,24 @@ void validate(const Config& cfg) {
             "must divide telescope.n_sub = " + std::to_string(t.n_sub));
   check_positive("ngs.wavelength", ngs.wavelength);
   check_non_negative("ngs.spot_fwhm_arcsec", ngs.spot_fwhm_arcsec);  // 0 means lambda / d
+  if (ngs.spot_fwhm_arcsec != 0)
+    check_spot("ngs.spot_fwhm_arcsec", ngs.spot_fwhm_arcsec, ngs.wavelength,
+               t.diameter / ngs.n_sub, fov);
   check_positive("ngs.photons", ngs.photons);
+  check_physical("ngs.photons", ngs.photons, 1, 1e9, kPhotonPhysics);
   if (lgs.count + ngs.count < 1)
     throw ConfigError("lgs.count + ngs.count = 0: at least one guide star is needed");
 
   // Atmosphere (simulation).
   const AtmosphereConfig& a = cfg.atmosphere;
   check_positive("atmosphere.r0", a.r0);
+  check_physical("atmosphere.r0", a.r0, 0.02, 1.0,
+                 "the Fried parameter at 500 nm; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 "
+                 "arcsec, beyond any observatory's range (it also sets the prior's strength)");
   check_positive("atmosphere.L0", a.L0);
+  check_physical("atmosphere.L0", a.L0, 1, 1e5,
+                 "the outer scale; sites measure 10 to 100 m, and below 1 m the prior would "
+                 "remove the turbulence a subaperture pair sees");
   check_positive("atmosphere.wavelength", a.wavelength);
   if (a.altitudes.empty())
     throw ConfigError("atmosphere.altitudes is empty: at least one turbulent layer is needed");
@@ -624,12 +673,24 @@ void validate(const Config& cfg) {
   // Reconstructor (DESIGN.md 2.4 - 2.6).
   const ReconstructorConfig& r = cfg.reconstructor;
   check_positive("reconstructor.alpha", r.alpha);
+  check_physical("reconstructor.alpha", r.alpha, 1e-6, 1e6,
+                 "the prior's weight against the noise (MAP is 1); beyond six decades one of the "
+                 "two terms of M is below float32's 7 digits and the solution is noise or zero");
   check_closed("reconstructor.alpha_eta", r.alpha_eta, 0.0, 1.0);
   check_non_negative("reconstructor.tau", r.tau);
+  check_physical("reconstructor.tau", r.tau, 0, 1e6,
+                 "the Jacobi threshold relative to alpha (tuned: 0.3 to 1); beyond 1e6 the "
+                 "preconditioner's floor swamps M in float32");
   check_positive("reconstructor.prior_scale", r.prior_scale);
+  check_physical("reconstructor.prior_scale", r.prior_scale, 1e-3, 1e3,
+                 "the calibration factor on the prior's D (calibrated: 0.35); three decades "
+                 "away the prior no longer describes von Karman turbulence");
   if (r.bad_frames != "strict" && r.bad_frames != "predict")
     invalid("reconstructor.bad_frames", quote(r.bad_frames), "must be \"strict\" or \"predict\"");
   check_non_negative("reconstructor.saturation_limit_arcsec", r.saturation_limit_arcsec);
+  check_positive("reconstructor.dm_stroke_um", r.dm_stroke_um);
+  check_physical("reconstructor.dm_stroke_um", r.dm_stroke_um, 0.1, 1000,
+                 "the DM stroke as wavefront; deformable mirrors have a few to a few hundred um");
 
   // Science evaluation.
   check_positive("science.wavelength", cfg.science.wavelength);
@@ -784,7 +845,9 @@ std::string dump_toml(const Config& cfg) {
   w.key("prior_scale", r.prior_scale);
   w.key("tip_tilt_removal", r.tip_tilt_removal);
   w.key("bad_frames", r.bad_frames, "\"strict\" or \"predict\"");
-  w.key("saturation_limit_arcsec", r.saturation_limit_arcsec, "0 = no check");
+  w.key("wfs_field_of_view_arcsec", r.wfs_field_of_view_arcsec, "of a subaperture");
+  w.key("saturation_limit_arcsec", r.saturation_limit_arcsec, "0 = half the field of view");
+  w.key("dm_stroke_um", r.dm_stroke_um, "wavefront; beyond it the loop is reset");
 
   w.table("science");
   w.key("wavelength", cfg.science.wavelength, "m");

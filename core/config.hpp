@@ -100,9 +100,16 @@ struct ReconstructorConfig {
   // Bad frames (docs/reliability.md): "strict" rejects a frame with a non-finite slope or a
   // missing WFS; "predict" replaces a bad WFS by the model's prediction for that frame.
   std::string bad_frames = "strict";
-  // |slope| above which a WFS counts as saturated under "predict", in arcsec of tilt across a
-  // subaperture; 0 = no saturation check.
+  // Field of view of a Shack-Hartmann subaperture, arcsec: a spot moved by more than half of it
+  // leaves the subaperture, so no measured tilt can be larger (the saturation limit's default).
+  double wfs_field_of_view_arcsec = 16.0;
+  // |slope| above which a WFS counts as saturated, in arcsec of tilt across a subaperture;
+  // 0 = half the field of view. Under "predict" such a WFS is replaced; `fewha reconstruct`
+  // refuses such slopes under "strict".
   double saturation_limit_arcsec = 0.0;
+  // DM stroke as wavefront (optical path), um: a command beyond it cannot be applied, and the
+  // reconstructor resets its solver and the commands when one appears (docs/reliability.md).
+  double dm_stroke_um = 50.0;
 };
 
 struct ScienceConfig {

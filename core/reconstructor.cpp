@@ -22,14 +22,24 @@ ReconstructorOptions ReconstructorOptions::from_config(const Config& cfg) {
   o.gain = cfg.loop.gain;
   const ReconstructorConfig& rc = cfg.reconstructor;
   o.bad_frames = rc.bad_frames == "predict" ? BadFramePolicy::predict : BadFramePolicy::strict;
-  if (rc.saturation_limit_arcsec > 0) {
-    // A tilt of theta across the subaperture d is 2 pi d theta / lambda_ref of phase difference.
-    const double d = cfg.telescope.diameter / cfg.telescope.n_sub;
-    o.saturation_limit =
-        2.0 * M_PI * d * rc.saturation_limit_arcsec * kArcsec / cfg.atmosphere.wavelength;
-  }
+  // A tilt of theta across the subaperture d is 2 pi d theta / lambda_ref of phase difference;
+  // a Shack-Hartmann measures at most half its field of view (the spot then leaves it).
+  const double d = cfg.telescope.diameter / cfg.telescope.n_sub;
+  const double theta = rc.saturation_limit_arcsec > 0 ? rc.saturation_limit_arcsec
+                                                      : 0.5 * rc.wfs_field_of_view_arcsec;
+  o.saturation_limit = 2.0 * M_PI * d * theta * kArcsec / cfg.atmosphere.wavelength;
+  // The commands are phase at lambda_ref: a wavefront stroke s is 2 pi s / lambda_ref of it.
+  o.stroke_limit = 2.0 * M_PI * rc.dm_stroke_um * 1e-6 / cfg.atmosphere.wavelength;
   return o;
 }
+
+namespace {
+bool beyond_stroke(const float* a, std::size_t n, double limit) {
+  for (std::size_t i = 0; i < n; ++i)
+    if (std::fabs(a[i]) > limit) return true;
+  return false;
+}
+}  // namespace
 
 std::size_t first_non_finite(const float* x, std::size_t n) {
   for (std::size_t i = 0; i < n; ++i)
@@ -290,6 +300,14 @@ FrameReport Reconstructor::finish_frame(float* commands, FrameReport& report) {
   if (first_non_finite(commands, n_a) < n_a) {
     k.copy(n_a, a_now.data(), commands);
     report.commands_held = true;
+    cold_restart(report);
+    std::fill(a_fit_.begin(), a_fit_.end(), 0.f);
+  } else if (beyond_stroke(commands, n_a, opt_.stroke_limit)) {
+    // Finite but beyond what the DM can do (a frame of huge slopes): the loop would carry it on
+    // forever. Start again from a flat DM and c = 0.
+    std::fill(commands, commands + n_a, 0.f);
+    for (std::vector<float>& a : history_) std::fill(a.begin(), a.end(), 0.f);
+    report.commands_reset = true;
     cold_restart(report);
     std::fill(a_fit_.begin(), a_fit_.end(), 0.f);
   }

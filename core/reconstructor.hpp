@@ -60,6 +60,10 @@ struct ReconstructorOptions {
   // subaperture; 1 arcsec of tilt = 30.5 rad at d = 0.5 m); infinite = no check. predict only.
   double saturation_limit = std::numeric_limits<double>::infinity();
   bool detect_dead_wfs = true;  // all-zero slopes count as a dead WFS (predict only)
+  // |command| bound (rad of phase at the reference wavelength: the DM stroke as wavefront);
+  // a frame whose commands exceed it resets the solver and the commands to 0 (a flat DM).
+  // Infinite = no bound.
+  double stroke_limit = std::numeric_limits<double>::infinity();
   // Solver: every this many frames replace the recursive residual by r = b - M c (one extra M
   // application); 0 = never. The soak (docs/reliability.md) measured the drift it bounds.
   int residual_refresh_interval = 0;
@@ -87,9 +91,10 @@ struct FrameReport {
   double residual_correction = 0;    // |r_recursive - (b - M c)|: the drift the refresh removed
   bool state_reset = false;          // c, r not usable: cold restart c = 0, r = b, P dropped
   bool commands_held = false;        // the new commands were not finite: the last ones repeated
+  bool commands_reset = false;       // a command beyond the stroke limit: solver and DM reset
   bool replaced(int g) const { return (replaced_wfs & wfs_bit(g)) != 0; }
   bool recovered() const {
-    return frame_skipped || residual_refreshed || state_reset || commands_held;
+    return frame_skipped || residual_refreshed || state_reset || commands_held || commands_reset;
   }
 };
 

@@ -353,7 +353,8 @@ TEST(BadFramesConfig, PolicyAndSaturationLimitFromTheConfiguration) {
   Config cfg = load_config("elt-half");
   ReconstructorOptions o = ReconstructorOptions::from_config(cfg);
   EXPECT_EQ(o.bad_frames, BadFramePolicy::strict);
-  EXPECT_TRUE(std::isinf(o.saturation_limit)) << o.saturation_limit;
+  // By default a slope saturates at half the WFS field of view (16 arcsec): 8 arcsec of tilt.
+  EXPECT_NEAR(o.saturation_limit, 8 * 30.46, 0.5) << o.saturation_limit;
   cfg.reconstructor.bad_frames = "predict";
   cfg.reconstructor.saturation_limit_arcsec = 2.0;
   o = ReconstructorOptions::from_config(cfg);

@@ -83,6 +83,8 @@ void expect_same_config(const Config& a, const Config& b) {
   EXPECT_EQ(a.reconstructor.tip_tilt_removal, b.reconstructor.tip_tilt_removal);
   EXPECT_EQ(a.reconstructor.bad_frames, b.reconstructor.bad_frames);
   EXPECT_EQ(a.reconstructor.saturation_limit_arcsec, b.reconstructor.saturation_limit_arcsec);
+  EXPECT_EQ(a.reconstructor.wfs_field_of_view_arcsec, b.reconstructor.wfs_field_of_view_arcsec);
+  EXPECT_EQ(a.reconstructor.dm_stroke_um, b.reconstructor.dm_stroke_um);
 
   EXPECT_EQ(a.sim.samples_per_subap, b.sim.samples_per_subap);
   EXPECT_EQ(a.sim.profile_layers, b.sim.profile_layers);
@@ -268,19 +270,22 @@ TEST(ConfigDump, RoundTripsAwkwardValuesExactly) {
   c.name = "quote \" backslash \\ tab\t";
   c.telescope.diameter = 0.1 + 0.2;           // 0.30000000000000004 needs 17 digits
   c.telescope.obstruction_ratio = 1.0 / 3.0;
-  c.lgs.photons = 6.02214076e23;
+  c.lgs.photons = 6.02214076e8;               // 9 significant digits (in the physical range)
   c.lgs.wavelength = 589.1234567890123e-9;
   c.lgs.launch_radius = -0.0;
-  c.ngs.spot_fwhm_arcsec = 5e-324;            // the smallest denormal
+  c.lgs.spot_fwhm_arcsec = 10.0 / 3.0;         // above lambda / d = 3.24 arcsec of the 0.3 m pupil
+  c.ngs.spot_fwhm_arcsec = 1.0 / 0.3;
   c.layers[1].cn2_fraction = std::nextafter(0.2, 1.0);
   c.layers[0].cn2_fraction = 1.0 - c.layers[1].cn2_fraction;
   c.atmosphere.seed = 4294967295u;
   c.loop.mode = "open";
   c.reconstructor.tip_tilt_removal = false;
-  c.reconstructor.tau = 1e300;
-  c.science.offsets_arcsec = {-12.5, 1e-5};
+  c.reconstructor.tau = 1e6 - 1e-10;
+  c.science.offsets_arcsec = {-12.5, 1e-5, 5e-324, 1e300};  // the smallest denormal, a huge one
   c.reconstructor.bad_frames = "predict";
   c.reconstructor.saturation_limit_arcsec = 1.0 / 7.0;
+  c.reconstructor.wfs_field_of_view_arcsec = 16.0 + 1e-12;
+  c.reconstructor.dm_stroke_um = 0.1 + 0.2;
   c.sim.samples_per_subap = 3;
   c.sim.profile_layers = 7;
   c.sim.subharmonics = false;
@@ -505,6 +510,27 @@ TEST(ConfigErrors, OtherRanges) {
       {[](Config& c) { c.sim.warmup_frames = -1; }, "sim.warmup_frames = -1: must be an integer >= 0"},
       {[](Config& c) { c.sim.ls_condition = 0.5; }, "sim.ls_condition = 0.5: must be in [1, 1000000000000]"},
       {[](Config& c) { c.sim.ls_gain = 2; }, "sim.ls_gain = 2: must be in [0, 1]"},
+      // Physical ranges: the message says which physics bounds the value.
+      {[](Config& c) { c.lgs.photons = 1e12; },
+       "lgs.photons = 1000000000000: must be in [1, 1000000000]: photons per subaperture and frame"},
+      {[](Config& c) { c.ngs.photons = 0.01; }, "ngs.photons = 0.01: must be in [1, 1000000000]"},
+      {[](Config& c) { c.lgs.spot_fwhm_arcsec = 1e-3; },
+       "lgs.spot_fwhm_arcsec = 0.001: must be in [0.243, 16]: a spot is at least the "
+       "diffraction limit"},
+      {[](Config& c) { c.lgs.spot_fwhm_arcsec = 40; }, "at most the field of view"},
+      {[](Config& c) { c.ngs.spot_fwhm_arcsec = 1e-9; }, "ngs.spot_fwhm_arcsec = 1e-9: must be in [0.0184, 16]"},
+      {[](Config& c) { c.reconstructor.alpha = 1e30; },
+       "reconstructor.alpha = 1e30: must be in [1e-6, 1000000]: the prior's weight"},
+      {[](Config& c) { c.reconstructor.tau = 1e300; }, "reconstructor.tau = 1e300: must be in [0, 1000000]"},
+      {[](Config& c) { c.reconstructor.prior_scale = 1e-9; },
+       "reconstructor.prior_scale = 1e-9: must be in [0.001, 1000]"},
+      {[](Config& c) { c.atmosphere.r0 = 1e-5; },
+       "atmosphere.r0 = 1e-5: must be in [0.02, 1]: the Fried parameter at 500 nm"},
+      {[](Config& c) { c.atmosphere.L0 = 1e9; }, "atmosphere.L0 = 1000000000: must be in [1, 100000]"},
+      {[](Config& c) { c.reconstructor.wfs_field_of_view_arcsec = 0; },
+       "reconstructor.wfs_field_of_view_arcsec = 0: must be in [0.1, 3600]"},
+      {[](Config& c) { c.reconstructor.dm_stroke_um = 1e6; },
+       "reconstructor.dm_stroke_um = 1000000: must be in [0.1, 1000]"},
   };
   for (const Case& test : cases) {
     Config c;

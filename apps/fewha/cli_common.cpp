@@ -6,15 +6,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
-#include <filesystem>
-#include <fstream>
 #include <stdexcept>
 
 #include "core/threads.hpp"
 
 namespace fewha::cli {
-
-namespace fs = std::filesystem;
 
 std::string wfs_list(const System& sys) {
   std::string list;
@@ -117,51 +113,43 @@ void require_finite(const NpyArray& a, const std::string& what,
 }
 
 void require_writable_path(const std::string& path, const std::string& option) {
-  if (path.empty()) throw std::invalid_argument(option + ": empty file name");
-  const fs::path p(path);
-  std::error_code ec;
-  if (fs::is_directory(p, ec))
-    throw std::invalid_argument(option + " " + path + ": is a directory, expected a file name");
-  const fs::path dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
-  if (!fs::is_directory(dir, ec))
-    throw std::invalid_argument(option + " " + path + ": directory '" + dir.string() +
-                                "' does not exist");
-}
-
-StagedOutputs::~StagedOutputs() {
-  std::error_code ec;
-  for (const std::string& p : paths_) fs::remove(p + ".partial", ec);
+  check_output_file(path, option);
 }
 
 void StagedOutputs::add_npy(const std::string& path, const std::vector<std::size_t>& shape,
                             const float* data) {
-  paths_.push_back(path);
-  write_npy(path + ".partial", shape, data);
+  group_.add(path, npy_bytes(path, shape, data));
 }
 
 void StagedOutputs::add_npy(const std::string& path, const std::vector<std::size_t>& shape,
                             const double* data) {
-  paths_.push_back(path);
-  write_npy(path + ".partial", shape, data);
+  group_.add(path, npy_bytes(path, shape, data));
 }
 
 void StagedOutputs::add_text(const std::string& path, const std::string& text) {
-  paths_.push_back(path);
-  const std::string staged = path + ".partial";
-  std::ofstream out(staged, std::ios::binary | std::ios::trunc);
-  if (out) out.write(text.data(), static_cast<std::streamsize>(text.size()));
-  out.close();
-  if (!out) throw std::runtime_error("cannot write " + path + ": " + std::strerror(errno));
+  group_.add(path, text);
 }
 
-void StagedOutputs::commit() {
-  for (const std::string& p : paths_) {
-    std::error_code ec;
-    fs::rename(p + ".partial", p, ec);
-    if (ec)
-      throw std::runtime_error("cannot rename " + p + ".partial onto " + p + ": " + ec.message());
-  }
-  paths_.clear();
+void StagedOutputs::commit() { group_.commit(); }
+
+void HealthCounts::add(const FrameReport& r) {
+  skipped += r.frame_skipped;
+  replaced += r.replaced_wfs != 0;
+  state_reset += r.state_reset;
+  refreshed += r.residual_refreshed;
+  held += r.commands_held;
+  commands_reset += r.commands_reset;
+  frames_with_events_ += r.frame_skipped || r.replaced_wfs != 0 || r.recovered();
+}
+
+int HealthCounts::events() const { return frames_with_events_; }
+
+std::string HealthCounts::summary(std::size_t frames) const {
+  return "health: " + std::to_string(frames) + " frames, " + std::to_string(skipped) +
+         " skipped, " + std::to_string(replaced) + " with WFSs replaced, " +
+         std::to_string(state_reset) + " solver resets, " + std::to_string(refreshed) +
+         " residual refreshes, " + std::to_string(held) + " commands held, " +
+         std::to_string(commands_reset) + " commands reset (beyond the DM stroke)";
 }
 
 double median(std::vector<double> v) {

@@ -9,7 +9,9 @@
 #include <string>
 #include <vector>
 
+#include "core/atomic_file.hpp"
 #include "core/npy.hpp"
+#include "core/reconstructor.hpp"
 #include "core/system.hpp"
 
 namespace fewha::cli {
@@ -39,27 +41,36 @@ std::string index_text(const std::vector<std::size_t>& shape, std::size_t i);
 void require_finite(const NpyArray& a, const std::string& what,
                     const std::function<std::string(std::size_t)>& detail = {});
 
-// Fails early (std::invalid_argument naming the option) when `path` cannot be an output file:
-// its directory does not exist or it is a directory itself.
+// Fails early (OutputError naming the option) when `path` cannot be an output file: its
+// directory does not exist or is not writable, it is a directory, ... (check_output_file).
 void require_writable_path(const std::string& path, const std::string& option);
 
-// Output files written together. Each add_* writes the complete file under a staging name
-// (path + ".partial"); commit() renames all of them onto their paths. Files not committed are
-// removed by the destructor, so an error part-way leaves no new output behind.
+// Output files written together (core/atomic_file.hpp, OutputGroup): each add_* writes the
+// complete file under a unique temporary name next to it; commit() renames all of them onto
+// their paths. Temporaries not committed are removed, so an error part-way leaves no new output.
 class StagedOutputs {
  public:
-  StagedOutputs() = default;
-  StagedOutputs(const StagedOutputs&) = delete;
-  StagedOutputs& operator=(const StagedOutputs&) = delete;
-  ~StagedOutputs();
-
   void add_npy(const std::string& path, const std::vector<std::size_t>& shape, const float* data);
   void add_npy(const std::string& path, const std::vector<std::size_t>& shape, const double* data);
   void add_text(const std::string& path, const std::string& text);
   void commit();
 
  private:
-  std::vector<std::string> paths_;  // final paths; staged under path + ".partial"
+  OutputGroup group_;
+};
+
+// The health of a run of frames, for the summary on stderr and --strict-health: how many frames
+// were skipped (no usable data), had WFSs replaced by the prediction, had the solver state reset
+// (cold restart), the residual refreshed, the commands held (not finite) or reset (beyond the
+// DM stroke).
+struct HealthCounts {
+  int skipped = 0, replaced = 0, state_reset = 0, refreshed = 0, held = 0, commands_reset = 0;
+  void add(const FrameReport& r);
+  int events() const;  // frames with any of these
+  std::string summary(std::size_t frames) const;
+
+ private:
+  int frames_with_events_ = 0;
 };
 
 // --threads N (default: the physical cores) and --show-binding, shared by every sub-command that

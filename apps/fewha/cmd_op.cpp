@@ -130,6 +130,11 @@ struct SolveSettings {
   int max_iterations = 500;
 };
 
+// A finite input whose result is not finite in the working precision (message: what overflowed).
+struct NonFiniteResult : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
 template <class T>
 struct OpResult {
   std::vector<T> out;
@@ -174,6 +179,11 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
   std::vector<T> b(n), r(n);
   res.out.assign(n, T(0));
   op.rhs(slopes, b.data());
+  // A b that overflowed would make the solver return c = 0 as if converged: silent zeros.
+  for (std::size_t i = 0; i < n; ++i)
+    if (!std::isfinite(b[i]))
+      throw NonFiniteResult("its right-hand side b (index " + std::to_string(i) + ") is " +
+                            (std::isnan(b[i]) ? "NaN" : "Inf"));
   r = b;  // residual of the zero start
   AugmentedPcg<T> pcg(n, 1, k);
   const auto t1 = clock::now();
@@ -368,6 +378,32 @@ std::string shapes_footer(std::string config) {
 
 }  // namespace
 
+// A finite input whose result overflows (huge slopes through noise-weight, rhs or solve) is
+// refused rather than written as Inf / NaN: the message names the input and its largest value.
+[[noreturn]] void refuse_overflow(const NpyArray& in, const std::string& path, const char* op,
+                                  const char* dtype, const std::string& what) {
+  std::size_t largest = 0;
+  for (std::size_t i = 1; i < in.data.size(); ++i)
+    if (std::fabs(in.data[i]) > std::fabs(in.data[largest])) largest = i;
+  char value[64];
+  std::snprintf(value, sizeof value, "%.6g", in.data.empty() ? 0.0 : in.data[largest]);
+  throw std::invalid_argument("--in " + path + ": " + op + " of this input is not finite in " +
+                              dtype + " (" + what + "); the input is too large (largest |value| " +
+                              value + " at index " + index_text(in.shape, largest) +
+                              "); nothing was written");
+}
+
+template <class T>
+void require_finite_result(const std::vector<T>& out, const NpyArray& in, const std::string& path,
+                           const char* op, const char* dtype) {
+  std::size_t bad = 0;
+  while (bad < out.size() && std::isfinite(out[bad])) ++bad;
+  if (bad == out.size()) return;
+  refuse_overflow(in, path, op, dtype,
+                  "output index " + std::to_string(bad) + " is " +
+                      non_finite_name(static_cast<double>(out[bad])));
+}
+
 Runner register_op_command(CLI::App& app) {
   struct Args {
     ThreadOptions threads;
@@ -415,10 +451,13 @@ Runner register_op_command(CLI::App& app) {
     const KernelTable<float>& variant_kernels = select_variant(a->variant);
     a->threads.apply();
     require_writable_path(a->out, "--out");
+    require_different_files(a->out, "--out", a->in, "--in");
+    require_different_files(a->out, "--out", a->config, "--config");
     if (nodal->count()) {
       require_writable_path(a->nodal_out, "--nodal-out");
-      if (a->nodal_out == a->out)
-        throw std::invalid_argument("--nodal-out and --out name the same file " + a->out);
+      require_different_files(a->nodal_out, "--nodal-out", a->out, "--out");
+      require_different_files(a->nodal_out, "--nodal-out", a->in, "--in");
+      require_different_files(a->nodal_out, "--nodal-out", a->config, "--config");
     }
 
     NpyArray in;
@@ -448,8 +487,14 @@ Runner register_op_command(CLI::App& app) {
     const Shape nodal_shape = {sys.n_coeffs};
     if (in.dtype == "float32") {
       const std::vector<float> x(in.data.begin(), in.data.end());  // exact: values were float32
-      OpResult<float> r =
-          apply_operator<float>(spec.kind, sys, sel, variant_kernels, x, shapes, a->solve);
+      OpResult<float> r;
+      try {
+        r = apply_operator<float>(spec.kind, sys, sel, variant_kernels, x, shapes, a->solve);
+      } catch (const NonFiniteResult& e) {
+        refuse_overflow(in, a->in, spec.name, "float32", e.what());
+      }
+      require_finite_result(r.out, in, a->in, spec.name, "float32");
+      require_finite_result(r.nodal, in, a->in, spec.name, "float32");
       outputs.add_npy(a->out, shapes.out, r.out.data());
       if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
       report = r.report;
@@ -460,8 +505,15 @@ Runner register_op_command(CLI::App& app) {
                      "fewha op: note: float64 input runs the double reference kernels; "
                      "--variant %s applies to float32 input only\n",
                      a->variant.c_str());
-      OpResult<double> r = apply_operator<double>(spec.kind, sys, sel, reference_kernels<double>(),
-                                                  in.data, shapes, a->solve);
+      OpResult<double> r;
+      try {
+        r = apply_operator<double>(spec.kind, sys, sel, reference_kernels<double>(), in.data,
+                                   shapes, a->solve);
+      } catch (const NonFiniteResult& e) {
+        refuse_overflow(in, a->in, spec.name, "float64", e.what());
+      }
+      require_finite_result(r.out, in, a->in, spec.name, "float64");
+      require_finite_result(r.nodal, in, a->in, spec.name, "float64");
       outputs.add_npy(a->out, shapes.out, r.out.data());
       if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
       report = r.report;

@@ -33,7 +33,7 @@ double seconds_since(clock_type::time_point t) {
 // With `allow_non_finite` (the predict policy) NaN / Inf slopes are passed on to the
 // reconstructor, which replaces the WFS they belong to for that frame.
 std::vector<float> read_slopes(const std::string& path, const System& sys, std::size_t& frames,
-                               bool allow_non_finite) {
+                               bool allow_non_finite, double saturation_limit) {
   NpyArray s;
   try {
     s = read_npy(path);
@@ -69,6 +69,21 @@ std::vector<float> read_slopes(const std::string& path, const System& sys, std::
                                 std::to_string(k) + " (" + describe_slope(sys, k) + ") is " + kind +
                                 "; no frame was reconstructed (--bad-frames predict replaces "
                                 "such a WFS by the model's prediction instead)");
+  }
+  // A slope beyond the saturation limit is more tilt than a subaperture can measure: under
+  // strict it is refused, as it would drive the loop far away (predict replaces the WFS).
+  for (std::size_t i = 0; i < slopes.size() && !allow_non_finite; ++i) {
+    if (!(std::fabs(slopes[i]) > saturation_limit)) continue;
+    const std::size_t f = i / sys.n_slopes, k = i % sys.n_slopes;
+    char value[96];
+    std::snprintf(value, sizeof value, "%.6g beyond the saturation limit %.4g", slopes[i],
+                  saturation_limit);
+    throw std::invalid_argument(
+        what + ": frame " + std::to_string(f) + ", slope index " + std::to_string(k) + " (" +
+        describe_slope(sys, k) + ") is " + value +
+        " (half the field of view, reconstructor.wfs_field_of_view_arcsec, or "
+        "reconstructor.saturation_limit_arcsec; slope units, docs/configuration.md); no frame "
+        "was reconstructed (--bad-frames predict replaces such a WFS instead)");
   }
   return slopes;
 }
@@ -108,6 +123,7 @@ Runner register_reconstruct_command(CLI::App& app) {
     std::string config, slopes, out, variant = "scalar", loop, residuals, bad_frames;
     int iterations = 0;
     double gain = 0;
+    bool strict_health = false;
   };
   auto a = std::make_shared<Args>();
   app.add_option("--config", a->config, "Shipped configuration name or TOML file")->required();
@@ -132,6 +148,9 @@ Runner register_reconstruct_command(CLI::App& app) {
                      "saturated (reconstructor.saturation_limit_arcsec) or all-zero slopes by the "
                      "model's prediction for that frame (default: reconstructor.bad_frames)")
           ->check(CLI::IsMember({"strict", "predict"}));
+  app.add_flag("--strict-health", a->strict_health,
+               "Exit with status 3 when any frame was skipped, had a WFS replaced, or had its "
+               "solver or commands reset or held (the health summary on stderr counts them)");
   a->threads.add_to(app);
   app.footer(
       "The slopes may be float32 or float64 (converted to float32: the frame path is float32). "
@@ -142,10 +161,13 @@ Runner register_reconstruct_command(CLI::App& app) {
     const KernelTable<float>& kernels = select_variant(a->variant);
     a->threads.apply();
     require_writable_path(a->out, "--out");
+    require_different_files(a->out, "--out", a->slopes, "--slopes");
+    require_different_files(a->out, "--out", a->config, "--config");
     if (!a->residuals.empty()) {
       require_writable_path(a->residuals, "--residuals");
-      if (a->residuals == a->out)
-        throw std::invalid_argument("--residuals and --out name the same file " + a->out);
+      require_different_files(a->residuals, "--residuals", a->out, "--out");
+      require_different_files(a->residuals, "--residuals", a->slopes, "--slopes");
+      require_different_files(a->residuals, "--residuals", a->config, "--config");
     }
 
     Config cfg = load_config(a->config);
@@ -157,11 +179,13 @@ Runner register_reconstruct_command(CLI::App& app) {
     const System sys = build_system(cfg);
     const bool predict = cfg.reconstructor.bad_frames == "predict";
 
+    const ReconstructorOptions options = ReconstructorOptions::from_config(cfg);
     std::size_t frames = 0;
-    const std::vector<float> slopes = read_slopes(a->slopes, sys, frames, predict);
+    const std::vector<float> slopes =
+        read_slopes(a->slopes, sys, frames, predict, options.saturation_limit);
 
     const auto setup_start = clock_type::now();
-    Reconstructor rec(sys, kernels, ReconstructorOptions::from_config(cfg));
+    Reconstructor rec(sys, kernels, options);
     const double setup = seconds_since(setup_start);
 
     const std::size_t n_s = sys.n_slopes, n_a = sys.n_actuators;
@@ -172,6 +196,7 @@ Runner register_reconstruct_command(CLI::App& app) {
         "relative_final_residual,breakdown,replaced_wfs,frame_skipped,recovered,time_ms\n";
     double residual_sum = 0, relative_sum = 0;
     int breakdowns = 0, frames_with_replacements = 0, replaced_wfs_frames = 0, skipped = 0;
+    HealthCounts health;
     Progress progress(frames);
     for (std::size_t f = 0; f < frames; ++f) {
       const auto t = clock_type::now();
@@ -185,6 +210,7 @@ Runner register_reconstruct_command(CLI::App& app) {
       frames_with_replacements += replaced > 0 ? 1 : 0;
       replaced_wfs_frames += replaced;
       skipped += r.frame_skipped ? 1 : 0;
+      health.add(r);
       char line[320];
       std::snprintf(line, sizeof line, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%d,%d,%d,%d,%.6f\n", f,
                     r.pcg.iterations, r.rhs_norm, r.pcg.initial_residual, r.pcg.projected_residual,
@@ -225,6 +251,12 @@ Runner register_reconstruct_command(CLI::App& app) {
     if (breakdowns > 0)
       std::fprintf(stderr, "fewha reconstruct: warning: PCG breakdown in %d of %zu frames\n",
                    breakdowns, frames);
+    std::fprintf(stderr, "fewha reconstruct: %s\n", health.summary(frames).c_str());
+    if (a->strict_health && health.events() > 0) {
+      std::fprintf(stderr, "fewha reconstruct: --strict-health: %d frames needed recovery\n",
+                   health.events());
+      return 3;
+    }
     return 0;
   };
 }
