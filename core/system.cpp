@@ -6,6 +6,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/memory_estimate.hpp"
+
 namespace fewha {
 namespace {
 
@@ -340,6 +342,7 @@ void set_photons(System& sys, double lgs_photons, double ngs_photons) {
 }
 
 System build_system(const Config& cfg) {
+  require_memory_fits(cfg);  // a clear refusal instead of std::bad_alloc part-way
   System sys;
   sys.config = cfg;
   build_pupil(sys);

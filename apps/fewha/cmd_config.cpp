@@ -5,6 +5,8 @@
 
 #include "apps/fewha/commands.hpp"
 #include "core/config.hpp"
+#include "core/memory_estimate.hpp"
+#include "core/system.hpp"
 
 namespace fewha::cli {
 
@@ -39,7 +41,8 @@ Runner register_config_command(CLI::App& app) {
                                    "Print the effective configuration as TOML");
   CLI::Option* list = app.add_flag("--list", options->list, "List the shipped configurations");
   CLI::Option* check = app.add_flag("--check", options->check,
-                                    "Validate the configuration and print 'ok: NAME'");
+                                    "Validate the configuration and run the cheap set-up checks (geometry, active "
+                                    "subapertures, footprints, memory estimate); print 'ok: NAME'");
   dump->excludes(list)->excludes(check);
   list->excludes(check);
 
@@ -47,6 +50,11 @@ Runner register_config_command(CLI::App& app) {
     if (options->list) return list_shipped();
     if (options->check) {
       const Config cfg = load_config(options->config);  // throws ConfigError when invalid
+      // The set-up checks that need no heavy computation: the memory estimate, then the
+      // geometry (active subapertures, guide-star footprints inside the layer grids, the
+      // interpolation and noise plans) -- the preconditioner and the solve are not run.
+      require_memory_fits(cfg);
+      (void)build_system(cfg);
       std::printf("ok: %s\n", cfg.name.c_str());
       return 0;
     }

@@ -119,7 +119,7 @@ void finish_statistics(SoakResult& r) {
     r.failures.push_back(std::to_string(r.non_finite_frames) +
                          " frames with non-finite commands or state");
   const double growth = r.rss_last_quarter_kib - r.rss_first_quarter_kib;
-  if (!(growth <= o.max_rss_growth_kib)) {
+  if (std::isfinite(growth) && !(growth <= o.max_rss_growth_kib)) {
     std::snprintf(buf, sizeof buf, "resident memory grew by %.0f KiB (bound %.0f KiB)", growth,
                   o.max_rss_growth_kib);
     r.failures.push_back(buf);
@@ -129,8 +129,18 @@ void finish_statistics(SoakResult& r) {
                   r.drift_max, o.max_recursion_drift);
     r.failures.push_back(buf);
   }
-  if (std::isfinite(r.residual_level_first) && std::isfinite(r.residual_level_last) &&
-      !(r.residual_level_last <= o.max_residual_level_growth * r.residual_level_first)) {
+  // A check without samples cannot pass: a NaN mean (an empty quarter) or no residual checks
+  // at all fail it, naming the options that left it empty.
+  if (!std::isfinite(growth))
+    r.failures.push_back("memory check has no samples in the first or last quarter (--frames "
+                         "too small for --sample-every)");
+  if (r.checks.empty())
+    r.failures.push_back("drift check has no samples (--true-residual-every larger than "
+                         "--frames)");
+  if (!std::isfinite(r.residual_level_first) || !std::isfinite(r.residual_level_last))
+    r.failures.push_back("residual-level check has no samples in the first or last quarter "
+                         "(--frames too small for --sample-every)");
+  else if (!(r.residual_level_last <= o.max_residual_level_growth * r.residual_level_first)) {
     std::snprintf(buf, sizeof buf,
                   "solver residual level grew: mean |r|/|b| %.4g in the last quarter vs %.4g in "
                   "the first (bound x%.2f)",
