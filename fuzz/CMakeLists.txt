@@ -1,6 +1,8 @@
 # libFuzzer targets for the two readers of outside input (docs/reliability.md, "Fuzzing"):
 #   fuzz_config  TOML text  -> fewha::parse_config
 #   fuzz_npy     .npy bytes -> fewha::read_npy
+#   fuzz_cli_number  a command-line value -> CLI11 + refuse_non_finite_options, and an output
+#                    file name -> check_output_file / write_file_atomically
 # Configure with clang, FEWHA_BUILD_FUZZ=ON and FEWHA_SANITIZE=address,undefined; scripts/fuzz.sh
 # does that and runs both for a bounded time on the seed corpora in fuzz/corpus/.
 #
@@ -16,7 +18,10 @@ add_custom_command(
   COMMENT "Embedding shipped configurations for the fuzz targets")
 
 add_library(fewha_fuzz_inputs STATIC ${CMAKE_SOURCE_DIR}/core/config.cpp
-                                     ${CMAKE_SOURCE_DIR}/core/npy.cpp ${fuzz_shipped_configs})
+                                     ${CMAKE_SOURCE_DIR}/core/npy.cpp
+                                     ${CMAKE_SOURCE_DIR}/core/atomic_file.cpp
+                                     ${CMAKE_SOURCE_DIR}/core/finite_options.cpp
+                                     ${fuzz_shipped_configs})
 target_include_directories(fewha_fuzz_inputs PUBLIC ${CMAKE_SOURCE_DIR})
 # Debian's toml++ is a prebuilt shared library (TOML_HEADER_ONLY=0), which libFuzzer can neither
 # see into nor sanitize. The same toml++ version is compiled here header-only instead, so that
@@ -31,10 +36,10 @@ target_compile_definitions(fewha_fuzz_inputs PUBLIC TOML_HEADER_ONLY=1)
 target_compile_options(fewha_fuzz_inputs PRIVATE
                        -include ${CMAKE_CURRENT_SOURCE_DIR}/toml_asserts_off.hpp
                        -fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/ubsan_ignorelist.txt)
-target_link_libraries(fewha_fuzz_inputs PUBLIC xtensor)
+target_link_libraries(fewha_fuzz_inputs PUBLIC xtensor CLI11::CLI11)
 target_compile_options(fewha_fuzz_inputs PRIVATE -fsanitize=fuzzer-no-link)
 
-foreach(name fuzz_config fuzz_npy)
+foreach(name fuzz_config fuzz_npy fuzz_cli_number)
   add_executable(${name} ${name}.cpp)
   target_link_libraries(${name} PRIVATE fewha_fuzz_inputs)
   target_compile_options(${name} PRIVATE -fsanitize=fuzzer)

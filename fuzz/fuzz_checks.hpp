@@ -11,11 +11,18 @@
 // breaks a stated guarantee (checked below; these throw FuzzFinding).
 #pragma once
 
+#include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/finite_options.hpp"
 #include "core/npy.hpp"
 
+#include <CLI/CLI.hpp>
+
 #include <cerrno>
+#include <cmath>
 #include <cstddef>
+#include <cstdlib>
+#include <filesystem>
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
@@ -119,6 +126,55 @@ inline void check_npy_bytes(const std::uint8_t* data, std::size_t size,
     throw FuzzFinding("write_npy -> read_npy of an accepted array changed it (shape " +
                       format_shape(array.shape) + " -> " + format_shape(back.shape) + ")");
   }
+}
+
+// A command-line value for a floating-point option, through CLI11 with the finite validator
+// (core/finite_options.hpp): a ParseError is the expected refusal; an accepted value must be
+// finite, and is_non_finite_number must agree with strtod. Then the text as an output file name
+// in `scratch_dir` (core/atomic_file.hpp): OutputError is the expected refusal; a name that is
+// accepted must be written completely, read back the same, and leave no temporary.
+inline void check_cli_number_text(const std::string& text, const std::string& scratch_dir) {
+  const std::string value(text.c_str());  // argv strings end at the first NUL
+  char* end = nullptr;
+  const double direct = std::strtod(value.c_str(), &end);
+  if (is_non_finite_number(value) && end != value.c_str() && std::isfinite(direct))
+    throw FuzzFinding("is_non_finite_number('" + value + "') but strtod reads a finite value");
+  CLI::App app{"fuzz"};
+  double x = 0;
+  std::vector<double> list;
+  app.add_option("--x", x);
+  app.add_option("--list", list)->delimiter(',');
+  refuse_non_finite_options(app);
+  for (const char* option : {"--x", "--list"}) {
+    try {
+      app.parse(std::vector<std::string>{value, option});  // CLI11 takes them in reverse
+      if (!std::isfinite(x)) throw FuzzFinding(std::string(option) + " accepted non-finite '" + value + "'");
+      for (double v : list)
+        if (!std::isfinite(v)) throw FuzzFinding("--list accepted non-finite '" + value + "'");
+    } catch (const CLI::ParseError&) {
+    }
+    app.clear();
+  }
+
+  if (value.empty() || value.find('/') != std::string::npos || value == "." || value == "..")
+    return;
+  const std::string path = scratch_dir + "/" + value;
+  try {
+    check_output_file(path, "--out");
+    write_file_atomically(path, value);
+  } catch (const OutputError&) {
+    return;
+  }
+  std::error_code ec;
+  std::size_t entries = 0;
+  for (const auto& e : std::filesystem::directory_iterator(scratch_dir, ec)) {
+    (void)e;
+    ++entries;
+  }
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  std::filesystem::remove(path, ec);
+  if (size != value.size()) throw FuzzFinding("output '" + value + "' not written completely");
+  if (entries != 1) throw FuzzFinding("output '" + value + "' left a temporary behind");
 }
 
 }  // namespace fewha::fuzz

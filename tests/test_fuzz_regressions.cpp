@@ -69,6 +69,9 @@ std::string replay(const std::string& target, const fs::path& input) {
   try {
     if (target == "config") {
       fewha::fuzz::check_config_text(std::string(bytes.begin(), bytes.end()));
+    } else if (target == "cli_number") {
+      const ScratchDir scratch;
+      fewha::fuzz::check_cli_number_text(std::string(bytes.begin(), bytes.end()), scratch.str());
     } else {
       const ScratchDir scratch;
       fewha::fuzz::check_npy_bytes(bytes.data(), bytes.size(), scratch.str());
@@ -147,6 +150,12 @@ TEST(FuzzCorpus, ConfigSeedsAreAcceptedOrRefusedCleanly) {
   }
   EXPECT_GE(accepted, 5) << "of " << seeds.size() << " config seeds (the shipped ones and the "
                          << "valid edge cases) only " << accepted << " were accepted";
+}
+
+TEST(FuzzCorpus, CliNumberSeedsAreAcceptedOrRefusedCleanly) {
+  const std::vector<fs::path> seeds = files_in(kCorpus / "cli_number");
+  ASSERT_GE(seeds.size(), 10u) << "seed corpus missing: " << kCorpus / "cli_number";
+  for (const fs::path& seed : seeds) EXPECT_EQ(replay("cli_number", seed), "") << seed;
 }
 
 TEST(FuzzCorpus, NpySeedsAreAcceptedOrRefusedCleanly) {
