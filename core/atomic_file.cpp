@@ -140,9 +140,11 @@ Target resolve(const std::string& path) {
                  "; outputs must be regular files, character devices or FIFOs");
 }
 
-bool write_all(int fd, const std::string& bytes) {
-  const char* p = bytes.data();
-  std::size_t left = bytes.size();
+}  // namespace
+
+bool write_all(int fd, const void* data, std::size_t size) {
+  const char* p = static_cast<const char*>(data);
+  std::size_t left = size;
   while (left > 0) {
     const ssize_t n = ::write(fd, p, left);
     if (n < 0 && errno == EINTR) continue;
@@ -152,6 +154,8 @@ bool write_all(int fd, const std::string& bytes) {
   }
   return true;
 }
+
+namespace {
 
 mode_t new_file_mode() {
   static const mode_t mode = [] {
@@ -200,8 +204,7 @@ void check_output_directory(const std::string& dir, const std::string& what, boo
   if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
     throw OutputError(name + ": cannot write: exists and is not a directory");
   if (!fs::exists(dir, ec)) {
-    if (!create)
-      throw OutputError(name + ": cannot write: directory does not exist");
+    if (!create) throw OutputError(name + ": cannot write: directory does not exist");
     fs::create_directories(dir, ec);
     if (ec) throw OutputError(name + ": cannot write: cannot create it: " + ec.message());
   }
@@ -234,7 +237,7 @@ struct OutputGroup::Staged {
   Target target;
   std::string temp;   // regular targets: the complete temporary
   int slot = -1;      // its entry in the signal handler's table
-  std::string bytes;  // stream targets: written at commit
+  OutputGroup::Writer write;  // stream targets: run at commit
   bool done = false;
 };
 
@@ -248,6 +251,11 @@ OutputGroup::~OutputGroup() {
 }
 
 void OutputGroup::add(const std::string& path, const std::string& bytes) {
+  // A copy: for a device or FIFO the writer runs only at commit().
+  add_written(path, [bytes](int fd) { return write_all(fd, bytes.data(), bytes.size()); });
+}
+
+void OutputGroup::add_written(const std::string& path, Writer write) {
   auto s = std::make_unique<Staged>();
   s->requested = path;
   s->target = resolve(path);
@@ -255,7 +263,7 @@ void OutputGroup::add(const std::string& path, const std::string& bytes) {
     if (other->target.path == s->target.path)
       fail(path, "named twice among the outputs of one run");
   if (s->target.kind == TargetKind::stream) {
-    s->bytes = bytes;
+    s->write = std::move(write);
     staged_.push_back(std::move(s));
     return;
   }
@@ -266,16 +274,17 @@ void OutputGroup::add(const std::string& path, const std::string& bytes) {
   {
     BlockInterrupts blocked;
     fd = ::mkstemps(templ.data(), 4);
-    if (fd < 0) fail(path, "cannot create a temporary file in '" +
-                               directory_of(s->target.path) + "': " + reason(errno));
+    if (fd < 0)
+      fail(path, "cannot create a temporary file in '" + directory_of(s->target.path) +
+                     "': " + reason(errno));
     s->temp = templ;
     s->slot = register_temp(templ);
   }
   Staged& staged = *s;
   staged_.push_back(std::move(s));  // from here on the destructor removes the temporary
-  const mode_t mode = staged.target.kind == TargetKind::regular ? staged.target.mode
-                                                                : new_file_mode();
-  const bool written = write_all(fd, bytes) && ::fchmod(fd, mode) == 0 && ::fsync(fd) == 0;
+  const mode_t mode =
+      staged.target.kind == TargetKind::regular ? staged.target.mode : new_file_mode();
+  const bool written = write(fd) && ::fchmod(fd, mode) == 0 && ::fsync(fd) == 0;
   const int write_errno = errno;
   const bool closed = ::close(fd) == 0;
   if (!written || !closed)
@@ -317,7 +326,7 @@ void OutputGroup::commit() {
   for (std::size_t i = 0; i < staged_.size(); ++i) {
     Staged& s = *staged_[i];
     if (fds[i] < 0) continue;
-    if (!write_all(fds[i], s.bytes)) fail(s.requested, reason(errno));
+    if (!s.write(fds[i])) fail(s.requested, reason(errno));
     s.done = true;
   }
 }

@@ -12,6 +12,7 @@
 // install_interrupt_cleanup() makes SIGINT / SIGTERM remove the temporaries too.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -53,12 +54,20 @@ class OutputGroup {
   ~OutputGroup();
 
   void add(const std::string& path, const std::string& bytes);
+  // The same for data too large to copy into a string: `write` puts the bytes on the file
+  // descriptor (write_all does that for one buffer) and returns false on a failed write. For a
+  // device or FIFO target it runs at commit().
+  using Writer = std::function<bool(int fd)>;
+  void add_written(const std::string& path, Writer write);
   void commit();
 
  private:
   struct Staged;
   std::vector<std::unique_ptr<Staged>> staged_;
 };
+
+// Writes all `size` bytes at `data` to `fd` (retrying short writes); false on an error (errno).
+bool write_all(int fd, const void* data, std::size_t size);
 
 // One file on its own (an OutputGroup of one).
 void write_file_atomically(const std::string& path, const std::string& text);

@@ -10,8 +10,8 @@
 namespace fewha {
 
 struct MemoryEstimate {
-  double bytes = 0;        // the reconstructor's own buffers (a lower bound of the process)
-  std::string breakdown;   // "subaperture grid 5.5 MB, slopes 1.2 MB, ..."
+  double bytes = 0;       // the reconstructor's own buffers (a lower bound of the process)
+  std::string breakdown;  // "subaperture grid 5.5 MB, slopes 1.2 MB, ..."
 };
 
 // From the sizes alone: subaperture grid, slope buffers and noise weights, wavelet coefficients

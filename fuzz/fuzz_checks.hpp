@@ -148,7 +148,8 @@ inline void check_cli_number_text(const std::string& text, const std::string& sc
   for (const char* option : {"--x", "--list"}) {
     try {
       app.parse(std::vector<std::string>{value, option});  // CLI11 takes them in reverse
-      if (!std::isfinite(x)) throw FuzzFinding(std::string(option) + " accepted non-finite '" + value + "'");
+      if (!std::isfinite(x))
+        throw FuzzFinding(std::string(option) + " accepted non-finite '" + value + "'");
       for (double v : list)
         if (!std::isfinite(v)) throw FuzzFinding("--list accepted non-finite '" + value + "'");
     } catch (const CLI::ParseError&) {

@@ -14,6 +14,7 @@
 #include <memory>
 #include <stdexcept>
 
+#include "core/atomic_file.hpp"
 #include "core/prior.hpp"
 #include "core/tomography.hpp"
 #include "kernels/bilinear.hpp"
@@ -301,17 +302,13 @@ void MvmReconstructor::save(const std::string& path) const {
   put_text(header, kOffConfigName, kNameBytes, config_name_);
   put_text(header, kOffCommit, kCommitBytes, built_commit_);
   put_text(header, kOffFlags, kFlagsBytes, built_flags_);
-  const std::string tmp = path + ".partial";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error("cannot write the MVM cache " + tmp);
-    out.write(header, kHeaderBytes);
-    out.write(reinterpret_cast<const char*>(matrix_.get()),
-              static_cast<std::streamsize>(rows_ * cols_ * sizeof(float)));
-    if (!out) throw std::runtime_error("writing the MVM cache " + tmp + " failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0)
-    throw std::runtime_error("cannot rename " + tmp + " to " + path);
+  // Streamed (the matrix is gigabytes on MAORY) through the shared output helper.
+  OutputGroup out;
+  out.add_written(path, [&](int fd) {
+    return write_all(fd, header, kHeaderBytes) &&
+           write_all(fd, matrix_.get(), rows_ * cols_ * sizeof(float));
+  });
+  out.commit();
 }
 
 MvmReconstructor MvmReconstructor::load(const std::string& path, const System& sys) {

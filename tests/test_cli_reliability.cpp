@@ -104,27 +104,31 @@ TEST_F(CliReliability, EveryFloatingPointOptionRefusesNonFiniteValuesByName) {
   std::vector<Case> cases;
   for (const std::string bad : {"nan", "NaN", "-nan", "inf", "-inf"}) {
     const bool is_nan = bad.find("nan") != std::string::npos || bad == "NaN";
-    cases.push_back({FEWHA_CLI, "reconstruct --config tiny --slopes '" + in + "' --out '" + out +
-                                    "' --gain " + bad, "--gain", is_nan});
-    cases.push_back({FEWHA_CLI, "op solve --config tiny --in '" + in + "' --out '" + out +
-                                    "' --tol " + bad, "--tol", is_nan});
+    cases.push_back(
+        {FEWHA_CLI,
+         "reconstruct --config tiny --slopes '" + in + "' --out '" + out + "' --gain " + bad,
+         "--gain", is_nan});
+    cases.push_back({FEWHA_CLI,
+                     "op solve --config tiny --in '" + in + "' --out '" + out + "' --tol " + bad,
+                     "--tol", is_nan});
   }
 #ifdef FEWHA_SOAK
-  cases.push_back({FEWHA_SOAK, "--frames 10 --out '" + path("soak") + "' --slow-factor nan",
-                   "--slow-factor"});
-  cases.push_back({FEWHA_SOAK, "--frames 10 --out '" + path("soak") + "' --max-drift NaN",
-                   "--max-drift"});
+  cases.push_back(
+      {FEWHA_SOAK, "--frames 10 --out '" + path("soak") + "' --slow-factor nan", "--slow-factor"});
+  cases.push_back(
+      {FEWHA_SOAK, "--frames 10 --out '" + path("soak") + "' --max-drift NaN", "--max-drift"});
   cases.push_back({FEWHA_SOAK, "--frames 10 --out '" + path("soak") + "' --saturation-limit inf",
                    "--saturation-limit", false});
 #endif
 #ifdef FEWHA_ROOFLINE
-  cases.push_back({FEWHA_ROOFLINE, "--out '" + path("r.json") + "' --sample-seconds -nan",
-                   "--sample-seconds"});
-  cases.push_back({FEWHA_ROOFLINE, "--out '" + path("r.json") + "' --dram-cap-mb inf",
-                   "--dram-cap-mb", false});
+  cases.push_back(
+      {FEWHA_ROOFLINE, "--out '" + path("r.json") + "' --sample-seconds -nan", "--sample-seconds"});
+  cases.push_back(
+      {FEWHA_ROOFLINE, "--out '" + path("r.json") + "' --dram-cap-mb inf", "--dram-cap-mb", false});
 #endif
 #ifdef FEWHA_PERF_GATE
-  cases.push_back({FEWHA_PERF_GATE, "--json '" + path("g.json") + "' --fraction nan", "--fraction"});
+  cases.push_back(
+      {FEWHA_PERF_GATE, "--json '" + path("g.json") + "' --fraction nan", "--fraction"});
 #endif
   for (const Case& c : cases) {
     const Result r = run(c.program, c.args);
@@ -144,8 +148,8 @@ TEST_F(CliReliability, EveryFloatingPointOptionRefusesNonFiniteValuesByName) {
 
 TEST_F(CliReliability, FiniteValuesStillAccepted) {
   const std::string in = write_slopes("s.npy");
-  const Result r = fewha("reconstruct --config tiny --slopes '" + in + "' --out '" +
-                         path("a.npy") + "' --gain 5e-1");
+  const Result r = fewha("reconstruct --config tiny --slopes '" + in + "' --out '" + path("a.npy") +
+                         "' --gain 5e-1");
   EXPECT_EQ(r.code, 0) << r.err;
 }
 
@@ -187,7 +191,8 @@ TEST_F(CliReliability, UnwritableOutputsAreRefusedBeforeAnyComputation) {
   std::vector<Case> cases = {
       {FEWHA_CLI, "reconstruct --config tiny --slopes '" + in + "' --out '" + path("d") + "'",
        "--out " + path("d") + ": cannot write: is a directory"},
-      {FEWHA_CLI, "reconstruct --config tiny --slopes '" + in + "' --out '" + path("no/a.npy") + "'",
+      {FEWHA_CLI,
+       "reconstruct --config tiny --slopes '" + in + "' --out '" + path("no/a.npy") + "'",
        "does not exist"},
       {FEWHA_CLI, "op noise-weight --config tiny --in '" + in + "' --out '" + path("d") + "'",
        "is a directory"},
@@ -197,7 +202,8 @@ TEST_F(CliReliability, UnwritableOutputsAreRefusedBeforeAnyComputation) {
   cases.push_back({FEWHA_ROOFLINE, "--out '" + path("d") + "'", "is a directory"});
 #endif
 #ifdef FEWHA_SOAK
-  cases.push_back({FEWHA_SOAK, "--frames 100000 --out '" + in + "'", "exists and is not a directory"});
+  cases.push_back(
+      {FEWHA_SOAK, "--frames 100000 --out '" + in + "'", "exists and is not a directory"});
 #endif
   for (const Case& c : cases) {
     const Result r = run(c.program, c.args);
@@ -213,8 +219,8 @@ TEST_F(CliReliability, OutputThroughASymbolicLinkKeepsTheLink) {
   const std::string in = write_slopes("s.npy");
   fs::create_directory(path("real"));
   fs::create_symlink(path("real/commands.npy"), path("link.npy"));
-  const Result r = fewha("reconstruct --config tiny --slopes '" + in + "' --out '" +
-                         path("link.npy") + "'");
+  const Result r =
+      fewha("reconstruct --config tiny --slopes '" + in + "' --out '" + path("link.npy") + "'");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_TRUE(fs::is_symlink(path("link.npy")));
   EXPECT_EQ(read_npy(path("real/commands.npy")).shape.size(), 2u);
@@ -296,7 +302,7 @@ TEST_F(CliReliability, HugeSlopesAreRefusedOrCountedNeverSilent) {
 TEST_F(CliReliability, OpRefusesAnInputWhoseResultOverflows) {
   const System sys = build_system(load_config("tiny"));
   std::vector<float> s(sys.n_slopes, 3e38f);  // finite, near the float32 maximum
-  s[7] = -3.4e38f;                             // the largest
+  s[7] = -3.4e38f;                            // the largest
   write_npy(path("big.npy"), {sys.n_slopes}, s.data());
   for (const char* op : {"noise-weight", "rhs", "solve"}) {
     const Result r = fewha(std::string("op ") + op + " --config tiny --in '" + path("big.npy") +
@@ -336,9 +342,10 @@ TEST_F(CliReliability, ConfigCheckRunsTheSetUpChecks) {
 #ifdef FEWHA_SOAK
 // A soak too short for its samples has checks with nothing to judge: they fail, not pass.
 TEST_F(CliReliability, SoakChecksWithoutSamplesFail) {
-  const Result r = run(FEWHA_SOAK, "--config tiny --variant scalar --frames 8 --recorded 8 "
-                                   "--sample-every 1000 --true-residual-every 1000 --out '" +
-                                       path("soak") + "'");
+  const Result r = run(FEWHA_SOAK,
+                       "--config tiny --variant scalar --frames 8 --recorded 8 "
+                       "--sample-every 1000 --true-residual-every 1000 --out '" +
+                           path("soak") + "'");
   EXPECT_EQ(r.code, 1) << r.out << r.err;
   EXPECT_NE(r.out.find("has no samples"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("soak FAILED"), std::string::npos) << r.out;

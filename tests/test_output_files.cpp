@@ -102,7 +102,7 @@ TEST_F(OutputFiles, FifoWrittenDirectlyNotReplaced) {
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
   std::string received;
   std::thread reader([&] { received = slurp(fifo); });  // blocks until the writer opens
-  const std::string text(200000, 'x');  // more than a pipe buffer
+  const std::string text(200000, 'x');                  // more than a pipe buffer
   write_file_atomically(fifo, text);
   reader.join();
   EXPECT_EQ(received, text);
@@ -126,8 +126,8 @@ TEST_F(OutputFiles, DirectoriesAndMissingDirectoriesRefusedBeforeWriting) {
                        "--out " + path("d") + ": cannot write: is a directory"));
   EXPECT_TRUE(contains(message_of([&] { check_output_file(path("no/x.npy"), "--out"); }),
                        "directory '" + path("no") + "' does not exist"));
-  EXPECT_TRUE(contains(message_of([&] { write_file_atomically(path("d"), "x"); }),
-                       "is a directory"));
+  EXPECT_TRUE(
+      contains(message_of([&] { write_file_atomically(path("d"), "x"); }), "is a directory"));
   EXPECT_TRUE(fs::is_directory(path("d")));
   EXPECT_NO_THROW(check_output_file(path("new.npy"), "--out"));
   EXPECT_EQ(names(), std::set<std::string>{"d"}) << "a check creates nothing";
@@ -161,11 +161,12 @@ TEST_F(OutputFiles, NothingTheUserMadeIsRemoved) {
 TEST_F(OutputFiles, OutputEqualToInputRefused) {
   write_file_atomically(path("in.npy"), "input");
   fs::create_symlink(path("in.npy"), path("alias.npy"));
-  const std::string m = message_of(
-      [&] { require_different_files(path("in.npy"), "--out", path("in.npy"), "--in"); });
+  const std::string m =
+      message_of([&] { require_different_files(path("in.npy"), "--out", path("in.npy"), "--in"); });
   EXPECT_TRUE(contains(m, "--out " + path("in.npy") + ": is the same file as --in")) << m;
   EXPECT_TRUE(contains(message_of([&] {
-                         require_different_files(path("alias.npy"), "--out", path("in.npy"), "--in");
+                         require_different_files(path("alias.npy"), "--out", path("in.npy"),
+                                                 "--in");
                        }),
                        "is the same file as --in"));
   EXPECT_TRUE(contains(message_of([&] {
@@ -183,6 +184,31 @@ TEST_F(OutputFiles, OutputEqualToInputRefused) {
   EXPECT_NO_THROW(require_different_files("/dev/null", "--out", "/dev/null", "--in"))
       << "writing a device destroys nothing";
   EXPECT_EQ(slurp(path("in.npy")), "input");
+}
+
+// Data too large to copy (the MVM cache) is streamed by a writer; a writer that fails leaves
+// nothing, and the old file stays.
+TEST_F(OutputFiles, StreamedWriterAllOrNothing) {
+  const std::vector<float> big(1 << 20, 2.5f);
+  {
+    OutputGroup g;
+    g.add_written(path("cache.bin"), [&](int fd) {
+      return write_all(fd, "HDR", 3) && write_all(fd, big.data(), big.size() * sizeof(float));
+    });
+    g.commit();
+  }
+  EXPECT_EQ(fs::file_size(path("cache.bin")), 3 + big.size() * sizeof(float));
+  const std::string m = message_of([&] {
+    OutputGroup g;
+    g.add_written(path("cache.bin"), [](int fd) {
+      errno = ENOSPC;
+      return write_all(fd, "partial", 7) && false;
+    });
+    g.commit();
+  });
+  EXPECT_TRUE(contains(m, path("cache.bin") + ": cannot write: writing ")) << m;
+  EXPECT_EQ(fs::file_size(path("cache.bin")), 3 + big.size() * sizeof(float)) << "old file kept";
+  EXPECT_EQ(names(), std::set<std::string>{"cache.bin"});
 }
 
 // Several processes commit the same pair of files at once, with a reader watching: each file is
@@ -213,7 +239,8 @@ TEST_F(OutputFiles, ConcurrentWritersNeverMixTheirFiles) {
   int incomplete = 0;
   for (int i = 0; i < 200; ++i) {
     const std::string seen = slurp(path("result.csv"));
-    if (!seen.empty() && (seen.size() < 100000 || seen.find_first_not_of(seen[0]) != std::string::npos))
+    if (!seen.empty() &&
+        (seen.size() < 100000 || seen.find_first_not_of(seen[0]) != std::string::npos))
       ++incomplete;
   }
   for (pid_t pid : children) {
@@ -235,7 +262,7 @@ void expect_interrupt_cleans_up(const fs::path& dir, int sig) {
   const pid_t pid = ::fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
-    ::signal(SIGINT, SIG_DFL);  // as in a program started from a terminal, even under a
+    ::signal(SIGINT, SIG_DFL);   // as in a program started from a terminal, even under a
     ::signal(SIGTERM, SIG_DFL);  // test runner that ignores them
     install_interrupt_cleanup("test_output_files");
     OutputGroup g;

@@ -1,5 +1,7 @@
 #include "apps/fewha/cli_common.hpp"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -114,6 +116,11 @@ void require_finite(const NpyArray& a, const std::string& what,
 
 void require_writable_path(const std::string& path, const std::string& option) {
   check_output_file(path, option);
+}
+
+bool is_file(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0 && !S_ISDIR(st.st_mode);
 }
 
 void StagedOutputs::add_npy(const std::string& path, const std::vector<std::size_t>& shape,

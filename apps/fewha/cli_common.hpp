@@ -45,6 +45,9 @@ void require_finite(const NpyArray& a, const std::string& what,
 // directory does not exist or is not writable, it is a directory, ... (check_output_file).
 void require_writable_path(const std::string& path, const std::string& option);
 
+// True when `path` names an existing file (--config may be a shipped name instead).
+bool is_file(const std::string& path);
+
 // Output files written together (core/atomic_file.hpp, OutputGroup): each add_* writes the
 // complete file under a unique temporary name next to it; commit() renames all of them onto
 // their paths. Temporaries not committed are removed, so an error part-way leaves no new output.

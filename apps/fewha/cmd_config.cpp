@@ -40,9 +40,10 @@ Runner register_config_command(CLI::App& app) {
   CLI::Option* dump = app.add_flag("--dump", options->dump,
                                    "Print the effective configuration as TOML");
   CLI::Option* list = app.add_flag("--list", options->list, "List the shipped configurations");
-  CLI::Option* check = app.add_flag("--check", options->check,
-                                    "Validate the configuration and run the cheap set-up checks (geometry, active "
-                                    "subapertures, footprints, memory estimate); print 'ok: NAME'");
+  CLI::Option* check =
+      app.add_flag("--check", options->check,
+                   "Validate the configuration and run the cheap set-up checks (geometry, active "
+                   "subapertures, footprints, memory estimate); print 'ok: NAME'");
   dump->excludes(list)->excludes(check);
   list->excludes(check);
 

@@ -452,12 +452,13 @@ Runner register_op_command(CLI::App& app) {
     a->threads.apply();
     require_writable_path(a->out, "--out");
     require_different_files(a->out, "--out", a->in, "--in");
-    require_different_files(a->out, "--out", a->config, "--config");
+    if (is_file(a->config)) require_different_files(a->out, "--out", a->config, "--config");
     if (nodal->count()) {
       require_writable_path(a->nodal_out, "--nodal-out");
       require_different_files(a->nodal_out, "--nodal-out", a->out, "--out");
       require_different_files(a->nodal_out, "--nodal-out", a->in, "--in");
-      require_different_files(a->nodal_out, "--nodal-out", a->config, "--config");
+      if (is_file(a->config))
+        require_different_files(a->nodal_out, "--nodal-out", a->config, "--config");
     }
 
     NpyArray in;

@@ -162,12 +162,13 @@ Runner register_reconstruct_command(CLI::App& app) {
     a->threads.apply();
     require_writable_path(a->out, "--out");
     require_different_files(a->out, "--out", a->slopes, "--slopes");
-    require_different_files(a->out, "--out", a->config, "--config");
+    if (is_file(a->config)) require_different_files(a->out, "--out", a->config, "--config");
     if (!a->residuals.empty()) {
       require_writable_path(a->residuals, "--residuals");
       require_different_files(a->residuals, "--residuals", a->out, "--out");
       require_different_files(a->residuals, "--residuals", a->slopes, "--slopes");
-      require_different_files(a->residuals, "--residuals", a->config, "--config");
+      if (is_file(a->config))
+        require_different_files(a->residuals, "--residuals", a->config, "--config");
     }
 
     Config cfg = load_config(a->config);

@@ -64,9 +64,9 @@ int main(int argc, char** argv) {
 
   fewha::install_interrupt_cleanup("fewha_soak");
   try {
-    const std::string dir = out_dir.empty()
-                                ? std::string(FEWHA_SOURCE_DIR) + "/results/" + fewha::short_hostname()
-                                : out_dir;
+    const std::string dir =
+        out_dir.empty() ? std::string(FEWHA_SOURCE_DIR) + "/results/" + fewha::short_hostname()
+                        : out_dir;
     fewha::check_output_directory(dir, "--out", true);  // before the long run, not after it
     const SoakResult r = run_soak(o);
     const std::string stem = "soak-" + o.config + "-" + r.options.variant + "-" +
