@@ -5,6 +5,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
 #include <sys/wait.h>
@@ -211,22 +212,23 @@ TEST_F(OutputFiles, StreamedWriterAllOrNothing) {
   EXPECT_EQ(names(), std::set<std::string>{"cache.bin"});
 }
 
-// Several processes commit the same pair of files at once, with a reader watching: each file is
-// always complete, the pair on disk always comes from one run, and no temporary is left.
+// Several processes commit the same set of files at once. A reader holding a shared flock on
+// the directory (the commit holds it exclusively, core/atomic_file.hpp) must always find one
+// complete set from one writer; no writer fails and no temporary is left.
 TEST_F(OutputFiles, ConcurrentWritersNeverMixTheirFiles) {
-  constexpr int kWriters = 4, kRounds = 20;
+  constexpr int kWriters = 4, kRounds = 15, kFiles = 16;
+  auto name = [&](int f) { return path("part" + std::to_string(f) + ".csv"); };
   std::vector<pid_t> children;
   for (int w = 0; w < kWriters; ++w) {
     const pid_t pid = ::fork();
     ASSERT_GE(pid, 0);
     if (pid == 0) {
-      const std::string payload(100000 + w, static_cast<char>('a' + w));
+      const std::string payload(20000 + w, static_cast<char>('a' + w));
       int status = 0;
       for (int round = 0; round < kRounds; ++round) {
         try {
           OutputGroup g;
-          g.add(path("result.csv"), payload);
-          g.add(path("result.json"), payload);
+          for (int f = 0; f < kFiles; ++f) g.add(name(f), payload);
           g.commit();
         } catch (...) {
           status = 1;
@@ -236,21 +238,32 @@ TEST_F(OutputFiles, ConcurrentWritersNeverMixTheirFiles) {
     }
     children.push_back(pid);
   }
-  int incomplete = 0;
-  for (int i = 0; i < 200; ++i) {
-    const std::string seen = slurp(path("result.csv"));
-    if (!seen.empty() &&
-        (seen.size() < 100000 || seen.find_first_not_of(seen[0]) != std::string::npos))
-      ++incomplete;
+  // Watch until every writer is done.
+  int mixed = 0, checks = 0;
+  const int dir_fd = ::open(dir_.c_str(), O_RDONLY | O_DIRECTORY);
+  ASSERT_GE(dir_fd, 0);
+  std::vector<int> statuses(children.size(), -1);
+  for (std::size_t done = 0; done < children.size();) {
+    ::flock(dir_fd, LOCK_SH);
+    std::set<std::string> contents;
+    for (int f = 0; f < kFiles; ++f) contents.insert(slurp(name(f)));
+    ::flock(dir_fd, LOCK_UN);
+    ++checks;
+    const std::string any = *contents.begin();
+    if (contents.size() > 1 || (!any.empty() && any.find_first_not_of(any[0]) != std::string::npos))
+      ++mixed;
+    for (std::size_t w = 0; w < children.size(); ++w)
+      if (statuses[w] < 0 && ::waitpid(children[w], &statuses[w], WNOHANG) == children[w]) ++done;
   }
-  for (pid_t pid : children) {
-    int status = 0;
-    ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ::close(dir_fd);
+  for (int status : statuses)
     EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "a writer failed";
-  }
-  EXPECT_EQ(incomplete, 0) << "a reader saw a half-written or mixed file";
-  EXPECT_EQ(slurp(path("result.csv")), slurp(path("result.json"))) << "files of two runs";
-  EXPECT_EQ(names(), (std::set<std::string>{"result.csv", "result.json"}));
+  EXPECT_EQ(mixed, 0) << "of " << checks << " looks at the set, " << mixed
+                      << " found files of different runs or a half-written file";
+  std::set<std::string> last;
+  for (int f = 0; f < kFiles; ++f) last.insert(slurp(name(f)));
+  EXPECT_EQ(last.size(), 1u) << "the final set mixes runs";
+  EXPECT_EQ(names().size(), std::size_t(kFiles)) << "a temporary was left";
 }
 
 // A child stages an output, then SIGTERM / SIGINT arrives before the commit: the temporary is
