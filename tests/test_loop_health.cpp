@@ -20,6 +20,7 @@ namespace {
 
 struct LoopOutcome {
   int resets = 0;
+  int recoveries = 0;  // frames with any recovery (what --strict-health fails on)
   int first_reset = -1;
   double last_max_abs = 0;  // max |command| over the last 5 frames
 };
@@ -51,6 +52,7 @@ LoopOutcome replay(const System& sys, ReconstructorOptions opt, std::vector<floa
   LoopOutcome out;
   for (int f = 0; f < kFrames; ++f) {
     const FrameReport r = rec.reconstruct_frame(&slopes[f * sys.n_slopes], a.data());
+    out.recoveries += r.recovered() || r.replaced_wfs != 0;
     if (r.commands_reset) {
       ++out.resets;
       if (out.first_reset < 0) out.first_reset = f;
@@ -82,6 +84,7 @@ TEST(LoopHealth, AFrameOfHugeSlopesResetsTheLoopInsteadOfPoisoningIt) {
   const std::vector<float> slopes = recorded_slopes(sys);
   const LoopOutcome healthy = replay(sys, opt, slopes, 1.f);
   EXPECT_EQ(healthy.resets, 0) << "the stroke bound must not touch a healthy loop";
+  EXPECT_EQ(healthy.recoveries, 0) << "a healthy loop must pass fewha reconstruct --strict-health";
   ASSERT_LT(healthy.last_max_abs, opt.stroke_limit);
 
   // Without the bound the spike stays in the loop (the scenario is a real one).
