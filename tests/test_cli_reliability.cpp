@@ -178,6 +178,18 @@ TEST_F(CliReliability, AnOutputThatIsAnInputIsRefusedAndTheInputKept) {
     EXPECT_NE(r.code, 0) << c.args;
     EXPECT_NE(r.err.find(c.expected), std::string::npos) << c.args << "\nstderr: " << r.err;
   }
+#ifdef FEWHA_PERF_GATE
+  const std::string baseline = path("baseline.json");
+  std::ofstream(baseline) << "{}\n";
+  const Result gate =
+      run(FEWHA_PERF_GATE, "--json '" + baseline + "' --baseline '" + baseline + "'");
+  EXPECT_NE(gate.code, 0);
+  EXPECT_NE(gate.err.find("--json " + baseline + ": is the same file as --baseline"),
+            std::string::npos)
+      << gate.err;
+  EXPECT_LT(gate.seconds, 20.0) << "refused only after measuring";
+  EXPECT_EQ(slurp(baseline), "{}\n");
+#endif
   EXPECT_EQ(slurp(in), before) << "the input was overwritten";
   EXPECT_TRUE(fs::is_symlink(path("alias.npy")));
 }

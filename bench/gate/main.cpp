@@ -99,7 +99,10 @@ int run(const Options& o) {
   const std::set<std::string> parts = parse_only(o.only);
   const Plan plan = make_plan(o, slowdown);
   // Outputs checked before the measurements, not after them.
-  if (!o.json_out.empty()) check_output_file(o.json_out, "--json");
+  if (!o.json_out.empty()) {
+    check_output_file(o.json_out, "--json");
+    require_different_files(o.json_out, "--json", o.baseline, "--baseline");
+  }
   if (!o.write_baseline.empty()) {
     check_output_file(o.write_baseline, "--write-baseline");
     require_different_files(o.write_baseline, "--write-baseline", o.baseline, "--baseline");
