@@ -51,12 +51,15 @@ add_custom_command(
   DEPENDS ${FEWHA_SHIPPED_CONFIGS} ${CMAKE_SOURCE_DIR}/cmake/embed_configs.cmake
   COMMENT "Embedding shipped configurations")
 
-# Git commit for result metadata.
-execute_process(COMMAND git -C ${CMAKE_SOURCE_DIR} rev-parse --short=12 HEAD
-                OUTPUT_VARIABLE FEWHA_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT FEWHA_GIT_COMMIT)
-  set(FEWHA_GIT_COMMIT "unknown")
-endif()
+# Commit of the source tree for the result metadata, taken at every build (not at configure
+# time) with a dirty flag: generated/fewha_build_info.hpp, rewritten only when it changes.
+set(FEWHA_BUILD_INFO_HPP ${CMAKE_BINARY_DIR}/generated/fewha_build_info.hpp)
+add_custom_target(fewha_build_info
+  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_BUILD_INFO_HPP} -DSOURCE_DIR=${CMAKE_SOURCE_DIR}
+          -P ${CMAKE_SOURCE_DIR}/cmake/build_info.cmake
+  BYPRODUCTS ${FEWHA_BUILD_INFO_HPP}
+  COMMENT "Recording the source commit"
+  VERBATIM)
 
 file(GLOB FEWHA_KERNEL_SOURCES CONFIGURE_DEPENDS kernels/*.cpp)
 file(GLOB FEWHA_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
@@ -70,8 +73,9 @@ file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp roofline/*.cpp)
 add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
                          ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
+target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
+add_dependencies(fewha fewha_build_info)
 target_compile_definitions(fewha PUBLIC
-  FEWHA_GIT_COMMIT="${FEWHA_GIT_COMMIT}"
   FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}"
   FEWHA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW

@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Plots the two scalability curves of a bench_fewha run (as the paper's scalability figure).
 
-    /usr/bin/python3 bench/plot_scaling.py results/<host>/bench_fewha_<config>.json
+    /usr/bin/python3 bench/plot_scaling.py fewha-results/<host>/bench_fewha_<config>.json
 
 writes, next to the JSON (or under --out-prefix):
   <prefix>_iterations.png  time per frame versus PCG iterations at the iterations-table thread
@@ -68,7 +68,7 @@ def draw_series(ax, xs, runs, color, label, oversubscribed=None):
 def subtitle(data):
     m = data["machine"]
     return (f"{data['config']} on {m['host']} ({m['cpu_model']}, {m['physical_cores']} cores), "
-            f"{data['sweep']['frames']} frames, commit {data['build']['commit']}")
+            f"{data['sweep']['frames']} frames, commit {data['machine']['commit']}")
 
 
 def legend_notes(ax):

@@ -1,4 +1,4 @@
-# Programs of the roofline and MVM comparison (issue 5). Library code of roofline/ (the FLOP/byte
+# Programs of the roofline and MVM comparison. Library code of roofline/ (the FLOP/byte
 # model) is part of the fewha library; each roofline/tools/<name>.cpp is one program.
 file(GLOB FEWHA_ROOFLINE_TOOLS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*.cpp)
 foreach(src ${FEWHA_ROOFLINE_TOOLS})

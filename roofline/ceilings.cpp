@@ -352,10 +352,6 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       options.threads.empty() ? default_threads(cores) : options.threads;
   const std::vector<CacheLevel> caches = cache_levels();
   nlohmann::json entry;
-  entry["machine"] = machine_json();
-  double load[3] = {0, 0, 0};
-  if (getloadavg(load, 3) == 3)
-    entry["load_average_at_start"] = {load[0], load[1], load[2]};
   entry["conventions"] = {
       {"flop", "a fused multiply-add counts 2 FLOPs, as do a multiply and an add"},
       {"GB", "1e9 bytes"},
@@ -476,7 +472,7 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       entry[set][std::to_string(threads)] = roofs;
     }
   }
-  if (getloadavg(load, 3) == 3) entry["load_average_at_end"] = {load[0], load[1], load[2]};
+  entry["machine"] = machine_json();  // with the load average at the start and at the end
   entry["seconds_total"] =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return {{short_hostname(), entry}};

@@ -17,6 +17,7 @@
 #include "core/prior.hpp"
 #include "core/tomography.hpp"
 #include "kernels/bilinear.hpp"
+#include "roofline/machine_info.hpp"
 
 namespace fewha {
 
@@ -201,7 +202,7 @@ MvmReconstructor MvmReconstructor::build(const System& sys, const MvmProgressFn&
   r.cols_ = n_s;
   r.fingerprint_ = config_fingerprint(sys.config);
   r.config_name_ = sys.config.name;
-  r.built_commit_ = FEWHA_GIT_COMMIT;
+  r.built_commit_ = build_commit();
   r.built_flags_ = build_flags();
   r.built_threads_ = omp_get_max_threads();
   auto ops = operators_per_thread(sys);

@@ -3,7 +3,7 @@
 bandwidth of each memory level (solid: 1 thread, dashed: all threads), and one labelled point per
 kernel x variant (operators and the frame drawn larger, with a black edge).
 
-    /usr/bin/python3 roofline/plot_roofline.py results/<host>/roofline_report_maory.json out.png
+    /usr/bin/python3 roofline/plot_roofline.py fewha-results/<host>/roofline_report_maory.json out.png
 """
 import json
 import sys

@@ -16,3 +16,13 @@ foreach(src ${FEWHA_TEST_SOURCES})
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
+
+# Without --out, every program writes to fewha-results/<host>/ in the current directory, never
+# into the source tree (tests/check_default_output.sh).
+if(TARGET bench_fewha AND TARGET fewha_roofline)
+  add_test(NAME default_output_outside_source
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_default_output.sh ${CMAKE_SOURCE_DIR}
+                   ${CMAKE_BINARY_DIR})
+  set_tests_properties(default_output_outside_source PROPERTIES TIMEOUT 600)
+endif()
+

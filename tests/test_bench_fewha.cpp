@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -314,10 +315,19 @@ TEST_F(BenchBinary, TinySweepWritesCsvJsonMarkdownAndPlots) {
   const nlohmann::json j = nlohmann::json::parse(slurp(out / "bench_fewha_tiny.json"));
   EXPECT_EQ(j["tool"], "bench_fewha");
   EXPECT_EQ(j["config"], "tiny");
-  EXPECT_GE(j["machine"]["physical_cores"].get<int>(), 1);
-  EXPECT_FALSE(j["build"]["compiler"].get<std::string>().empty());
-  EXPECT_FALSE(j["build"]["commit"].get<std::string>().empty());
-  EXPECT_EQ(j["date_utc"].get<std::string>().size(), 20u) << j["date_utc"];
+  // The run record of roofline/machine_info.hpp, as in every other result file.
+  const nlohmann::json& m = j["machine"];
+  EXPECT_EQ(m["schema"], "fewha-run-record");
+  EXPECT_EQ(m["schema_version"], 1);
+  EXPECT_EQ(m["program"], "bench_fewha");
+  EXPECT_NE(m["command_line"].get<std::string>().find("--config tiny"), std::string::npos) << m;
+  EXPECT_GE(m["physical_cores"].get<int>(), 1);
+  EXPECT_FALSE(m["compiler"].get<std::string>().empty());
+  EXPECT_FALSE(m["commit"].get<std::string>().empty());
+  EXPECT_TRUE(m["commit_dirty"].is_boolean());
+  EXPECT_EQ(m["date_utc"].get<std::string>().size(), 20u) << m["date_utc"];
+  EXPECT_EQ(m["load_average_start"].size(), 3u) << m;
+  EXPECT_EQ(m["load_average_end"].size(), 3u) << m;
   // The full effective configuration reads back to the same system.
   EXPECT_EQ(dump_toml(parse_config(j["config_toml"].get<std::string>(), "json")),
             j["config_toml"].get<std::string>());
@@ -335,6 +345,11 @@ TEST_F(BenchBinary, TinySweepWritesCsvJsonMarkdownAndPlots) {
     const double rel = run["mean_relative_residual"].get<double>();
     EXPECT_TRUE(rel > 0 && rel < 1) << "mean |r|/|b| " << rel << " at " << run["iterations"];
     EXPECT_EQ(run["frames"], 6);
+    // The raw per-frame times: one per timed frame, their maximum is the reported maximum.
+    ASSERT_EQ(run["frame_times_ms"].size(), 6u);
+    double max_ms = 0;
+    for (const auto& ms : run["frame_times_ms"]) max_ms = std::max(max_ms, ms.get<double>());
+    EXPECT_EQ(max_ms, t["max"].get<double>());
   }
   // More iterations reach a smaller residual (same stream, same thread count).
   double r1 = 0, r3 = 0;

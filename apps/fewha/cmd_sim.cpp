@@ -1,4 +1,4 @@
-// `fewha sim` and `fewha sim sweep`: the closed-loop simulator of issue 6 (sim/closed_loop.hpp)
+// `fewha sim` and `fewha sim sweep`: the closed-loop simulator (sim/closed_loop.hpp)
 // from the command line, with its result files (sim/sim_report.hpp) and plots (sim/plot_sim.py).
 // docs/simulation.md describes the options and the files.
 //
@@ -577,8 +577,9 @@ Runner register_sim_command(CLI::App& app) {
       "Photons per subaperture per frame, the same for LGS and NGS, comma list (> 0): one "
       "simulation per value and r0 (default: lgs.photons and ngs.photons of the config)");
   a->o_out = app.add_option("--out", a->out,
-                            "Output directory, created if missing (default: results/<host>/sim "
-                            "in the source tree; required for sweep)");
+                            "Output directory, created if missing (default: "
+                            "fewha-results/<host>/sim in the current directory; required for "
+                            "sweep)");
   a->o_alpha = app.add_option("--alpha", a->alpha,
                               "FEWHA/MAP regularisation weight alpha > 0 (default: "
                               "reconstructor.alpha; sweep: comma list)");
@@ -638,7 +639,7 @@ Runner register_sim_command(CLI::App& app) {
       "result.json, strehl.csv and field.csv of the simulation, and sweep.png (LE Strehl at the "
       "centre and the field mean against each swept parameter). Example:\n"
       "  fewha sim sweep --config elt-half --alpha 0.5,1,2 --gain 0.4,0.6,0.8 --photons 500 "
-      "--frames 300 --out results/sweep-low");
+      "--frames 300 --out fewha-results/sweep-low");
   sweep->fallthrough();  // the options belong to `sim`: `fewha sim sweep --config C ...` works
   app.require_subcommand(0, 1);
 

@@ -7,8 +7,10 @@
 
 #include "apps/fewha/commands.hpp"
 #include "core/config.hpp"
+#include "roofline/machine_info.hpp"
 
 int main(int argc, char** argv) {
+  fewha::begin_run_record("fewha", argc, argv);
   CLI::App app{"FEWHA: the finite element wavelet hybrid algorithm for MCAO tomography"};
   app.require_subcommand(1);
   std::map<CLI::App*, fewha::cli::Runner> runners;

@@ -12,13 +12,7 @@
 #include "bench/fewha/ranges.hpp"
 #include "bench/fewha/tables.hpp"
 #include "core/threads.hpp"
-
-#ifndef FEWHA_GIT_COMMIT
-#define FEWHA_GIT_COMMIT "unknown"
-#endif
-#ifndef FEWHA_CXX_FLAGS
-#define FEWHA_CXX_FLAGS "unknown"
-#endif
+#include "roofline/machine_info.hpp"
 
 namespace fewha::bench {
 
@@ -60,17 +54,6 @@ bool in_threads_table(const SweepPlan& p, const RunResult& r) {
 
 std::string g(double v) { return format_general(v, 9); }
 
-// The compiler as __VERSION__ gives it, with its name for GCC (whose __VERSION__ is a bare number).
-std::string compiler_text() {
-#if defined(__clang__)
-  return __VERSION__;
-#elif defined(__GNUC__)
-  return std::string("GCC ") + __VERSION__;
-#else
-  return __VERSION__;
-#endif
-}
-
 }  // namespace
 
 std::string output_path(const BenchReport& r, const std::string& suffix) {
@@ -99,9 +82,6 @@ std::string csv_text(const BenchReport& r) {
 
 std::string json_text(const BenchReport& r) {
   using nlohmann::json;
-  const MachineTopology& m = machine_topology();
-  json caches = json::object();
-  for (const auto& [level, bytes] : m.caches) caches[level] = bytes;
   json bindings = json::object();
   for (const auto& [threads, lines] : r.bindings) bindings[std::to_string(threads)] = lines;
   json memory = json::array();
@@ -135,22 +115,17 @@ std::string json_text(const BenchReport& r) {
                     {"memory_bytes", x.memory_bytes},
                     {"in_iterations_table", in_iterations_table(r.plan, x)},
                     {"in_threads_table", in_threads_table(r.plan, x)},
-                    {"run_wall_seconds", x.wall_seconds}});
+                    {"run_wall_seconds", x.wall_seconds},
+                    {"frame_times_ms", [&] {
+                       std::vector<double> ms;
+                       for (double t : x.frame_seconds) ms.push_back(1e3 * t);
+                       return ms;
+                     }()}});
   }
 
   json j = {
       {"tool", "bench_fewha"},
-      {"date_utc", r.date_utc},
-      {"machine",
-       {{"host", short_host_name()},
-        {"cpu_model", cpu_model_text()},
-        {"physical_cores", m.physical_cores},
-        {"hardware_threads", m.hardware_threads},
-        {"caches_bytes", caches}}},
-      {"build",
-       {{"compiler", compiler_text()},
-        {"flags", range_detail::trim(FEWHA_CXX_FLAGS)},
-        {"commit", FEWHA_GIT_COMMIT}}},
+      {"machine", machine_json()},  // the run record (roofline/machine_info.hpp)
       {"config", r.config.name},
       {"config_toml", dump_toml(r.config)},
       {"problem",
@@ -199,12 +174,8 @@ std::string memory_text(const BenchReport& r) {
 }
 
 std::string markdown_text(const BenchReport& r) {
-  const MachineTopology& m = machine_topology();
   std::string s = "# bench_fewha: " + r.config.name + " on " + short_host_name() + "\n\n";
-  s += "- " + r.date_utc + ", commit " + FEWHA_GIT_COMMIT + ", " + cpu_model_text() + ", " +
-       std::to_string(m.physical_cores) + " physical cores, " +
-       std::to_string(m.hardware_threads) + " hardware threads; " + compiler_text() + " " +
-       range_detail::trim(FEWHA_CXX_FLAGS) + "\n";
+  s += "- " + machine_markdown() + "\n";
   s += "- " + std::to_string(r.options.given.frames) + " timed frames per run after " +
        std::to_string(r.options.given.warmup) +
        " warm-up frames, closed loop (delay " + std::to_string(r.config.loop.delay_frames) +

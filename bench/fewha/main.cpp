@@ -202,6 +202,7 @@ int main(int argc, char** argv) {
   CLI::App app{
       "bench_fewha: scalability of the FEWHA per-frame reconstruction (Algorithm 1, closed loop)\n"
       "over kernel variants, thread counts and PCG iterations"};
+  fewha::begin_run_record("bench_fewha", argc, argv);
   fewha::bench::BenchOptions options;
   fewha::bench::add_bench_options(app, options);
   CLI11_PARSE(app, argc, argv);

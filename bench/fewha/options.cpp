@@ -5,6 +5,7 @@
 #include <stdexcept>
 
 #include "bench/fewha/ranges.hpp"
+#include "roofline/machine_info.hpp"
 #include "variants/registry.hpp"
 
 namespace fewha::bench {
@@ -43,11 +44,12 @@ Sweep and tables (per variant):
   relative PCG residual |r|/|b|. Rows with more threads than physical cores are marked
   "oversubscribed". Threads are pinned with hwloc (thread t to core t mod cores).
 
-Outputs (in --out, default results/<short host name>, relative to the current directory;
+Outputs (in --out, default fewha-results/<short host name> in the current directory;
 each file is written to a temporary name and renamed):
   bench_fewha_<config>.csv              one row per run with all statistics
-  bench_fewha_<config>.json             the same plus machine (CPU, cores, caches), compiler,
-                                        flags, commit, date, memory footprint, preconditioner
+  bench_fewha_<config>.json             the same plus the run record (machine, compiler, flags,
+                                        commit, date, load average, command line), the raw
+                                        per-frame times, memory footprint, preconditioner
                                         set-up time and the full effective configuration
   bench_fewha_<config>.md               both tables in Markdown
   bench_fewha_<config>_iterations.png   plots by bench/plot_scaling.py, when --python has
@@ -86,7 +88,9 @@ void add_bench_options(CLI::App& app, BenchOptions& o) {
   app.add_option("--warmup", o.warmup, "Untimed frames before them, per run")
       ->check(CLI::Range(0, 1000000))
       ->capture_default_str();
-  app.add_option("--out", o.out, "Output directory (default: results/<short host name>)");
+  app.add_option("--out", o.out,
+                 "Output directory (default: fewha-results/<short host name> in the current "
+                 "directory)");
   app.add_option("--seed", o.seed, "Seed of the input stream's turbulence and noise")
       ->capture_default_str();
   app.add_flag("--show-binding", o.show_binding,
@@ -127,7 +131,7 @@ ResolvedOptions resolve_options(const BenchOptions& o, const MachineTopology& ma
   }
   if (r.variants.empty())
     throw std::invalid_argument("--variant " + o.variant + ": no variant runs on this CPU");
-  r.out_dir = o.out.empty() ? "results/" + short_host_name() : o.out;
+  r.out_dir = o.out.empty() ? default_results_dir() : o.out;
   return r;
 }
 

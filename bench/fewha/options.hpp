@@ -19,7 +19,7 @@ struct BenchOptions {
   std::string iters = "1..6";
   int frames = 200;
   int warmup = 20;
-  std::string out;             // empty: results/<short host name>
+  std::string out;             // empty: fewha-results/<short host name> (default_results_dir)
   std::uint64_t seed = 1;      // turbulence and noise of the input stream
   bool show_binding = false;
   bool no_plots = false;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
 namespace fewha::bench {
@@ -55,6 +56,7 @@ RunResult run_frames(const RunInputs& in, const RunSpec& spec, const KernelTable
     progress.frame_done(i);
   }
   r.time = summarize_times(times);
+  r.frame_seconds = std::move(times);
   r.frames_per_second = r.time.mean > 0 ? 1.0 / r.time.mean : 0.0;
   r.mean_relative_residual = residual_sum / in.frames;
   r.mean_pcg_iterations = iterations_sum / in.frames;

@@ -3,6 +3,7 @@
 
 #include <cstddef>
 #include <string>
+#include <vector>
 
 #include "bench/fewha/statistics.hpp"
 
@@ -15,6 +16,7 @@ struct RunResult {
   bool oversubscribed = false;  // more threads than physical cores
   int frames = 0, warmup = 0;   // timed frames, untimed frames before them
   TimeStatistics time;          // of reconstruct_frame alone, timed frames only (seconds)
+  std::vector<double> frame_seconds;  // the same times, raw, in frame order
   double frames_per_second = 0; // 1 / mean time per frame: the sustained frame rate
   // |r| / |b| at the end of each timed frame's PCG (r the recursively updated residual).
   double mean_relative_residual = 0, max_relative_residual = 0;

@@ -8,6 +8,7 @@
 #include <ctime>
 
 #include "core/threads.hpp"
+#include "roofline/machine_info.hpp"
 
 namespace fewha::gate {
 
@@ -225,33 +226,7 @@ void print_table(const std::vector<Check>& checks) {
   for (const Check& c : checks) row(c.name, c.measured, c.threshold, c.margin, status_text(c.status));
 }
 
-json machine_description() {
-  const MachineTopology& t = machine_topology();
-  json caches = json::object();
-  for (const auto& [name, bytes] : t.caches) caches[name] = bytes;
-  char host[256] = "unknown";
-  gethostname(host, sizeof host - 1);
-  char date[64];
-  const std::time_t now = std::time(nullptr);
-  std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
-  std::string cpu = t.cpu_model;  // hwloc keeps the CPUID string's padding
-  while (!cpu.empty() && cpu.back() == ' ') cpu.pop_back();
-  return {{"host", host},
-          {"cpu_model", cpu},
-          {"physical_cores", t.physical_cores},
-          {"hardware_threads", t.hardware_threads},
-          {"caches_bytes", caches},
-#if defined(__clang__)
-          {"compiler", std::string("clang ") + __clang_version__},
-#elif defined(__GNUC__)
-          {"compiler", std::string("gcc ") + __VERSION__},
-#else
-          {"compiler", "unknown"},
-#endif
-          {"cxx_flags", FEWHA_CXX_FLAGS},
-          {"commit", FEWHA_GIT_COMMIT},
-          {"date", date}};
-}
+json machine_description() { return machine_json(); }
 
 json measurements_json(const Measurements& m) {
   json j;

@@ -57,7 +57,7 @@ std::vector<Check> evaluate(const Measurements& m, const nlohmann::json& baselin
 
 void print_table(const std::vector<Check>& checks);
 
-// The machine and build the numbers come from (core/threads.hpp, FEWHA_GIT_COMMIT, ...).
+// The machine and build the numbers come from: the run record of roofline/machine_info.hpp.
 nlohmann::json machine_description();
 
 nlohmann::json measurements_json(const Measurements& m);

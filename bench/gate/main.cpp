@@ -1,4 +1,4 @@
-// perf_gate: the CI performance gate (issue 4; docs/perf-gate.md).
+// perf_gate: the CI performance gate (docs/perf-gate.md).
 //
 // In one run it measures the speed-up of every variant over the scalar reference, kernel family
 // by kernel family and for the operator M and a whole frame, from interleaved short samples; and
@@ -21,6 +21,7 @@
 #include "core/system.hpp"
 #include "core/threads.hpp"
 #include "roofline/kernel_costs.hpp"
+#include "roofline/machine_info.hpp"
 #include "variants/registry.hpp"
 
 namespace {
@@ -117,12 +118,12 @@ int run(const Options& o) {
   set_threads(threads);
   std::printf("perf_gate%s: %s, %d cores, %d threads for openmp/hybrid; commit %s\n",
               o.quick ? " --quick" : "", machine["cpu_model"].get<std::string>().c_str(),
-              machine_topology().physical_cores, threads, FEWHA_GIT_COMMIT);
+              machine_topology().physical_cores, threads, build_commit().c_str());
   if (baseline.contains("machine")) {
     const json& bm = baseline["machine"];
     std::printf("baseline: %s, %s, commit %s, %s\n", bm.value("cpu_model", "?").c_str(),
                 bm.value("compiler", "?").c_str(), bm.value("commit", "?").c_str(),
-                bm.value("date", "?").c_str());
+                bm.value("date_utc", bm.value("date", "?")).c_str());
     if (bm.value("cpu_model", "") != machine["cpu_model"] ||
         bm.value("physical_cores", 0) != machine_topology().physical_cores)
       std::printf("NOTE: the baseline comes from another machine; its speed-up thresholds may "
@@ -251,7 +252,7 @@ int run(const Options& o) {
                          {"seconds", elapsed()}};
   if (!o.json_out.empty()) {
     json j = measurements_json(m);
-    j["machine"] = machine;
+    j["machine"] = machine_description();  // again, for the load average at the end
     j["run"] = run_info;
     j["slowdown"] = slowdown.describe();
     j["checks"] = json::array();
@@ -280,6 +281,7 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  fewha::begin_run_record("perf_gate", argc, argv);
   CLI::App app{
       "perf_gate: the CI performance gate. Measures, in one run, the speed-up of every variant\n"
       "over the scalar reference (interleaved rounds of short samples; medians of the samples\n"

@@ -13,6 +13,7 @@
 #include "bench/kernels/markers.hpp"
 #include "bench/kernels/registration.hpp"
 #include "core/threads.hpp"
+#include "roofline/machine_info.hpp"
 
 namespace {
 
@@ -22,7 +23,8 @@ constexpr const char* kDefaultMinTime = "--benchmark_min_time=0.2";
 
 void describe_machine() {
   const fewha::MachineTopology& m = fewha::machine_topology();
-  benchmark::AddCustomContext("fewha_commit", FEWHA_GIT_COMMIT);
+  benchmark::AddCustomContext("fewha_commit", fewha::build_commit());
+  benchmark::AddCustomContext("fewha_commit_dirty", fewha::build_commit_dirty() ? "yes" : "no");
   benchmark::AddCustomContext("fewha_cxx_flags", FEWHA_CXX_FLAGS);
   benchmark::AddCustomContext("cpu_model", m.cpu_model);
   benchmark::AddCustomContext("physical_cores", std::to_string(m.physical_cores));

@@ -5,7 +5,8 @@
 //
 // Reports resident-memory growth (first vs last quarter), the solver residual's level and the
 // drift of the recursive residual from b - M c, and every frame slower than --slow-factor x the
-// median; writes CSV, JSON and Markdown to results/<host>/ (or --out). Exit status: 0 passed,
+// median; writes CSV, JSON and Markdown to fewha-results/<host>/ in the current
+// directory (or --out). Exit status: 0 passed,
 // 1 a threshold failed (memory growth, drift, residual growth, non-finite output), 2 bad usage.
 #include <CLI/CLI.hpp>
 #include <cstdio>
@@ -13,10 +14,12 @@
 
 #include "bench/soak/soak_report.hpp"
 #include "bench/soak/soak_run.hpp"
+#include "roofline/machine_info.hpp"
 #include "variants/registry.hpp"
 
 int main(int argc, char** argv) {
   using namespace fewha::soak;
+  fewha::begin_run_record("fewha_soak", argc, argv);
   SoakOptions o;
   std::string out_dir;
   CLI::App app{"fewha_soak: long closed-loop run; memory, residual drift and slow frames"};
@@ -55,13 +58,14 @@ int main(int argc, char** argv) {
   app.add_option("--max-residual-growth", o.max_residual_level_growth,
                  "fail if the last quarter's mean |r|/|b| exceeds this x the first quarter's")
       ->capture_default_str();
-  app.add_option("--out", out_dir, "output folder (default results/<short hostname>)");
+  app.add_option("--out", out_dir,
+                 "output folder (default fewha-results/<short hostname> in the current directory)");
   CLI11_PARSE(app, argc, argv);
 
   try {
+    const std::string dir = out_dir.empty() ? fewha::default_results_dir() : out_dir;
+    fewha::prepare_results_dir(dir);  // before the run, not after it
     const SoakResult r = run_soak(o);
-    const std::string dir =
-        out_dir.empty() ? std::string(FEWHA_SOURCE_DIR) + "/results/" + r.host : out_dir;
     const std::string stem = "soak-" + o.config + "-" + r.options.variant + "-" +
                              std::to_string(o.threads) + "t-" + std::to_string(o.frames) +
                              (o.refresh_interval ? "-refresh" + std::to_string(o.refresh_interval) : "") +

@@ -7,6 +7,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "roofline/machine_info.hpp"
+
 namespace fewha::soak {
 
 namespace {
@@ -31,14 +33,7 @@ json summary_json(const SoakResult& r) {
   for (const SlowFrame& s : r.slow)
     if (slow.size() < 200) slow.push_back({{"frame", s.frame}, {"ms", s.ms}, {"cpu_ms", s.cpu_ms}});
   return {
-      {"machine",
-       {{"host", r.host},
-        {"cpu_model", r.cpu_model},
-        {"physical_cores", r.physical_cores},
-        {"hardware_threads", r.hardware_threads},
-        {"commit", r.commit},
-        {"cxx_flags", r.cxx_flags},
-        {"date", r.date}}},
+      {"machine", machine_json()},
       {"run",
        {{"config", o.config},
         {"variant", o.variant},
@@ -109,9 +104,7 @@ std::string markdown(const SoakResult& r, const std::string& stem) {
   std::ostringstream md;
   md << "# Soak: " << o.frames << " " << o.config << " frames, " << o.variant << ", " << o.threads
      << " thread(s)\n\n"
-     << "Machine `" << r.host << "`: " << r.cpu_model << ", " << r.physical_cores << " cores / "
-     << r.hardware_threads << " hardware threads; commit `" << r.commit << "`, flags `"
-     << r.cxx_flags << "`; " << r.date << ".\n\n"
+     << "Machine: " << machine_markdown() << ".\n\n"
      << "Closed loop (Algorithm 1, 2-frame command delay line) on the model stream: the open-loop "
         "slopes of "
      << o.recorded_frames

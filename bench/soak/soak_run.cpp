@@ -17,6 +17,7 @@
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
+#include "roofline/machine_info.hpp"
 #include "sim/model_stream.hpp"
 #include "variants/registry.hpp"
 
@@ -145,16 +146,10 @@ void describe_machine(SoakResult& r) {
   r.cpu_model.erase(r.cpu_model.find_last_not_of(" \t") + 1);
   r.physical_cores = t.physical_cores;
   r.hardware_threads = t.hardware_threads;
-  r.commit = FEWHA_GIT_COMMIT;
+  r.commit = build_commit() + (build_commit_dirty() ? " (dirty)" : "");
   r.cxx_flags = FEWHA_CXX_FLAGS;
-  char host[256] = {0};
-  gethostname(host, sizeof host - 1);
-  r.host = host;
-  r.host = r.host.substr(0, r.host.find('.'));
-  char date[64];
-  const std::time_t now = std::time(nullptr);
-  std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
-  r.date = date;
+  r.host = short_hostname();
+  r.date = utc_timestamp();
 }
 }  // namespace
 

@@ -1,4 +1,4 @@
-// fewha_mvm: the MVM reconstructor against FEWHA on one input stream (issue 5, docs/mvm.md).
+// fewha_mvm: the MVM reconstructor against FEWHA on one input stream (docs/mvm.md).
 //
 //   fewha_mvm --config maory --estimate          what a build would cost here, then exit
 //   fewha_mvm --config maory --build-only        build R (or check the cache) and exit
@@ -6,7 +6,8 @@
 //       per-frame time of R s (GEMV) and of FEWHA (k iterations, variant, threads), memory,
 //       |a_FEWHA,k - a_MVM| / |a_MVM| per frame on open-loop slopes, set-up and update costs,
 //       and R s against a converged float64 PCG on one frame.
-// Outputs results/<host>/mvm_<config>.json and .md (with the machine).
+// Outputs <--out>/mvm_<config>.json and .md (with the run record), --out defaulting to
+// fewha-results/<host> in the current directory.
 #include <CLI/CLI.hpp>
 #include <omp.h>
 #include <sys/resource.h>
@@ -43,7 +44,7 @@ namespace {
 struct Options {
   std::string config = "maory";
   std::string cache;   // default: mvm_<config>_<fingerprint>.bin in the working directory
-  std::string out_dir;  // default: results/<host> of the source tree
+  std::string out_dir;  // default: fewha-results/<host> in the current directory
   std::string variant = "hybrid";
   std::string suffix;   // appended to the output file names (mvm_<config><suffix>.json)
   std::vector<int> threads = {1, 2};
@@ -414,6 +415,8 @@ int run(const Options& o) {
                     {"load_seconds", load_seconds},
                     {"cache_file", cache}};
   if (o.build_only) return 0;
+  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
+  prepare_results_dir(dir);  // before the comparison, not after it
 
   // The input stream and FEWHA's set-up.
   const int total = o.warmup + o.frames;
@@ -489,8 +492,8 @@ int run(const Options& o) {
                  j["exact_check"]["relative_difference_mvm_vs_pcg"].get<double>());
   }
 
-  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
-  std::filesystem::create_directories(dir);
+  j["machine"] = machine_json();  // again, for the load average at the end
+  j["machine_markdown"] = machine_markdown();
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   j["process_peak_rss_bytes"] = static_cast<double>(usage.ru_maxrss) * 1024.0;
@@ -507,11 +510,13 @@ int run(const Options& o) {
 }  // namespace fewha
 
 int main(int argc, char** argv) {
+  fewha::begin_run_record("fewha_mvm", argc, argv);
   fewha::Options o;
   CLI::App app{"The MVM reconstructor against FEWHA on one input stream (docs/mvm.md)"};
   app.add_option("--config", o.config, "shipped configuration or TOML file")->capture_default_str();
   app.add_option("--cache", o.cache, "R cache file (default mvm_<config>_<fingerprint>.bin here)");
-  app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
+  app.add_option("--out", o.out_dir,
+                 "output directory (default fewha-results/<host> in the current directory)");
   app.add_option("--suffix", o.suffix, "appended to the output names (mvm_<config><suffix>.*)");
   app.add_option("--variant", o.variant, "FEWHA kernel variant")->capture_default_str();
   app.add_option("--threads", o.threads, "thread counts")->delimiter(',')->capture_default_str();

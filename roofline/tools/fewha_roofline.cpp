@@ -1,5 +1,6 @@
 // fewha_roofline: this machine's ceilings (peak FLOP/s per ISA and thread count, bandwidth of
-// L1/L2/L3/DRAM from a working-set sweep) as JSON keyed by host: results/<host>/roofline.json.
+// L1/L2/L3/DRAM from a working-set sweep) as JSON keyed by host: <--out>/roofline.json, --out
+// defaulting to fewha-results/<host> in the current directory.
 // Conventions: roofline/ceilings.hpp and docs/roofline.md. A full run takes about a minute.
 #include <CLI/CLI.hpp>
 
@@ -14,7 +15,8 @@
 
 int main(int argc, char** argv) {
   fewha::roofline::CeilingOptions o;
-  std::string out;
+  fewha::begin_run_record("fewha_roofline", argc, argv);
+  std::string out_dir;
   double dram_cap_mb = o.dram_cap_bytes / (1 << 20);
   CLI::App app{"Peak FLOP/s and memory-level bandwidths of this machine (docs/roofline.md)"};
   app.add_option("--threads", o.threads, "thread counts (default 1, 2, 4, .. all cores)")
@@ -25,12 +27,16 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)->capture_default_str();
   app.add_option("--dram-cap-mb", dram_cap_mb, "largest per-thread working set, MiB")
       ->check(CLI::PositiveNumber)->capture_default_str();
-  app.add_option("--out", out, "output JSON (default <source>/results/<host>/roofline.json)");
+  app.add_option("--out", out_dir,
+                 "output directory for roofline.json (default fewha-results/<host> in the "
+                 "current directory)");
   CLI11_PARSE(app, argc, argv);
   try {
     o.dram_cap_bytes = dram_cap_mb * (1 << 20);
+    if (out_dir.empty()) out_dir = fewha::default_results_dir();
+    fewha::prepare_results_dir(out_dir);  // fail before a minute of measuring, not after it
+    const std::string out = (std::filesystem::path(out_dir) / "roofline.json").string();
     const nlohmann::json doc = fewha::roofline::measure_ceilings(o);
-    if (out.empty()) out = fewha::default_results_dir() + "/roofline.json";
     fewha::write_file_atomically(out, doc.dump(1) + "\n");
     const auto& entry = doc.begin().value();
     for (const auto& [threads, roofs] : entry.at("roofs").items()) {

@@ -1,5 +1,5 @@
 // fewha_roofline_report: every kernel x variant at MAORY size against this machine's roofline
-// (results/<host>/roofline.json from fewha_roofline). For each kernel: arithmetic intensity
+// (<--out>/roofline.json from fewha_roofline). For each kernel: arithmetic intensity
 // from roofline/kernel_costs.hpp, achieved GFLOP/s (timed here: median of 31 samples of >= 1 ms),
 // the roof of the memory level that holds its compulsory working set, and the percentage of
 // the attainable performance min(peak, AI x bandwidth) reached. For apply_M, the right-hand side
@@ -8,6 +8,7 @@
 // roofline_<config>.png (roofline/plot_roofline.py). docs/roofline.md explains how to read it.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -41,7 +42,7 @@ namespace {
 
 struct Options {
   std::string config = "maory";
-  std::string ceilings;  // default results/<host>/roofline.json
+  std::string ceilings;  // default <out_dir>/roofline.json
   std::string host;      // entry of the ceilings file (default: this host)
   std::string out_dir;
   int threads = 0;       // for openmp and hybrid (default: all cores)
@@ -305,6 +306,7 @@ int run(const Options& o) {
     throw std::runtime_error(ceilings_path + " has no entry for host \"" + host +
                              "\" (use --host)");
   const json& entry = ceilings.at(host);
+  prepare_results_dir(dir);  // before the measurements, not after them
 
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
@@ -341,7 +343,11 @@ int run(const Options& o) {
     r["other_1"] = entry[other]["1"]["bandwidth_GBps"][lvl].value("triad", 0.0);
     r["other_all"] = entry[other][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
   }
-  if (entry.contains("load_average_at_start")) j["ceilings_load_average"] = entry["load_average_at_start"];
+  const json& cm = entry.at("machine");
+  if (cm.contains("load_average_start") && !cm["load_average_start"].empty())
+    j["ceilings_load_average"] = cm["load_average_start"];
+  else if (entry.contains("load_average_at_start"))  // ceilings files before the run record
+    j["ceilings_load_average"] = entry["load_average_at_start"];
 
   const auto cases = kernel_cases(sys);
   const auto variants = fewha::variants();
@@ -420,7 +426,8 @@ int run(const Options& o) {
       ro.loop = LoopMode::closed;
       static const JacobiPreconditioner jacobi = make_reconstructor_preconditioner(sys);
       const int total = o.warmup + o.frames;
-      RecordedSlopeStream stream(sys, ModelStreamOptions{}, total, k);
+      constexpr int kRecordedFrames = 4;  // the call-recording pass below
+      RecordedSlopeStream stream(sys, ModelStreamOptions{}, std::max(total, kRecordedFrames), k);
       std::vector<float> slopes(sys.n_slopes), commands(sys.n_actuators);
       Reconstructor rec(sys, k, ro, jacobi);
       Reconstructor recorded(sys, recorder.kernels(), ro, jacobi);
@@ -433,7 +440,7 @@ int run(const Options& o) {
         if (i >= o.warmup) times.push_back(t);
       }
       // The recorded frame: a steady-state frame (stored directions present) of the same stream.
-      for (int i = 0; i < 4; ++i) {
+      for (int i = 0; i < kRecordedFrames; ++i) {
         stream.closed_loop_slopes(i, mirror2.applied().data(), slopes.data());
         recorder.clear();
         recorded.reconstruct_frame(slopes.data(), commands.data());
@@ -445,7 +452,8 @@ int run(const Options& o) {
     std::fprintf(stderr, "[report] %s done\n", v.name.c_str());
   }
 
-  std::filesystem::create_directories(dir);
+  j["machine"] = machine_json();  // again, for the load average at the end
+  j["machine_markdown"] = machine_markdown();
   const std::string base = dir + "/roofline_report_" + cfg.name;
   write_file_atomically(base + ".json", j.dump(1) + "\n");
   const std::string md = markdown(j);
@@ -466,12 +474,16 @@ int run(const Options& o) {
 }  // namespace fewha
 
 int main(int argc, char** argv) {
+  fewha::begin_run_record("fewha_roofline_report", argc, argv);
   fewha::Options o;
   CLI::App app{"Every kernel x variant against this machine's roofline (docs/roofline.md)"};
   app.add_option("--config", o.config, "configuration")->capture_default_str();
-  app.add_option("--ceilings", o.ceilings, "ceilings JSON (default results/<host>/roofline.json)");
+  app.add_option("--ceilings", o.ceilings,
+                 "ceilings JSON (default roofline.json in the --out directory, where "
+                 "fewha_roofline --out writes it)");
   app.add_option("--host", o.host, "host entry of the ceilings file (default this host)");
-  app.add_option("--out", o.out_dir, "output directory (default <source>/results/<host>)");
+  app.add_option("--out", o.out_dir,
+                 "output directory (default fewha-results/<host> in the current directory)");
   app.add_option("--threads", o.threads, "threads of openmp and hybrid (default all cores)");
   app.add_option("--iters", o.iterations, "PCG iterations of the frame")->capture_default_str();
   app.add_option("--frames", o.frames, "timed frames")->capture_default_str();
