@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Reproduces the closed-loop results of issue 6 (README "Does FEWHA reconstruct?",
+# Reproduces the closed-loop results (README "Does FEWHA reconstruct?",
 # docs/simulation.md) with `fewha sim`: the tuning sweeps, the comparison of FEWHA-2, FEWHA-4,
 # exact MAP and LS at high and low flux on MAORY and elt-half, and the r0 series.
 #
 #   bash scripts/sim-paper.sh [BUILD_DIR] [OUT_DIR] [STEP ...]
 #
-# BUILD_DIR defaults to build-sim, OUT_DIR to results/<host>/sim. STEPs (default: all, in this
+# BUILD_DIR defaults to build-sim, OUT_DIR to fewha-results/<host>/sim. STEPs (default: all, in this
 # order): tune-gain tune-noise tune-ls compare r0 elt-half iters. The tuned values live in
 # configs/maory-high-flux.toml and configs/maory-low-flux.toml: the sweeps of tune-* start from
 # them, and compare / r0 use them. Each MAORY step takes minutes (docs/simulation.md has the
@@ -13,7 +13,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build-sim}
-out=${2:-results/$(hostname)/sim}
+out=${2:-fewha-results/$(hostname -s)/sim}
 shift $(( $# > 2 ? 2 : $# ))
 steps=("$@")
 [ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters)

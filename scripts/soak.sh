@@ -7,7 +7,7 @@
 #
 #   bash scripts/soak.sh BUILD_DIR [extra fewha_soak options]
 #
-# The full run (about 4 minutes here): BUILD_DIR/bench/fewha_soak   (100,000 frames, results/<host>/)
+# The full run (about 4 minutes here): BUILD_DIR/bench/fewha_soak   (100,000 frames, fewha-results/<host>/)
 set -euo pipefail
 
 if [ $# -lt 1 ]; then

@@ -1,0 +1,86 @@
+#!/usr/bin/env bash
+# Re-runs the reference results that README and docs quote, on this machine, into
+# results/reference/<short host name>/ (the only command that writes there; every program
+# writes to fewha-results/<host>/ in the current directory by default). Run it on a quiet
+# machine: it refuses to start when the 1-minute load average exceeds half the cores (set
+# FEWHA_REFRESH_FORCE=1 to run anyway; the load is recorded either way), and it records the load
+# average before and after every step in refresh-reference.log beside the results (each result
+# file also carries it in its run record).
+#
+#   bash scripts/refresh-reference.sh [BUILD_DIR] [STEP ...]
+#
+# BUILD_DIR defaults to build-reference (configured Release, portable, as the committed results).
+# STEPs (default: all, in this order):
+#   bench     bench_fewha --config maory (the default sweep)
+#   roofline  fewha_roofline, then fewha_roofline_report (MAORY)
+#   mvm       fewha_mvm --config maory, and the two convergence runs of docs/mvm.md
+#   soak      fewha_soak: 100,000 MAORY frames clean, with --refresh-interval 1000, and with
+#             --fault-every 50
+#   sim       scripts/sim-paper.sh (the closed-loop results; the longest step, hours on 2 cores)
+# Then review the diff (git diff --stat results/reference/) and commit it; docs/benchmarks.md
+# ("Reference results") says what to update in README and docs.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+build=${1:-build-reference}
+shift $(( $# > 0 ? 1 : 0 ))
+steps=("$@")
+[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak sim)
+for s in "${steps[@]}"; do
+  case $s in bench|roofline|mvm|soak|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
+done
+
+host=$(hostname -s)
+ref=results/reference/$host
+mkdir -p "$ref"
+log=$ref/refresh-reference.log
+cores=$(nproc)
+load() { cut -d' ' -f1-3 /proc/loadavg; }
+note() { echo "$(date -u +%Y-%m-%dT%H:%M:%SZ) $*" | tee -a "$log"; }
+
+load1=$(cut -d' ' -f1 /proc/loadavg)
+if awk -v l="$load1" -v c="$cores" 'BEGIN { exit !(l > 0.5 * c) }'; then
+  if [ "${FEWHA_REFRESH_FORCE:-0}" != 1 ]; then
+    echo "refresh-reference: load average $load1 on $cores cores: not a quiet machine" >&2
+    echo "(wait, or set FEWHA_REFRESH_FORCE=1 to measure anyway; the load is recorded)" >&2
+    exit 1
+  fi
+  note "WARNING: started with load average $load1 on $cores cores (FEWHA_REFRESH_FORCE=1)"
+fi
+
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF
+cmake --build "$build" -j"$cores" --target bench_fewha fewha_cli fewha_roofline \
+  fewha_roofline_report fewha_mvm fewha_soak
+note "refresh in $ref, commit $(git rev-parse --short=12 HEAD)$(git diff --quiet HEAD -- || echo ' (dirty)'), steps ${steps[*]}"
+
+run_step() {
+  local name=$1
+  shift
+  note "$name: start, load average $(load)"
+  "$@"
+  note "$name: end, load average $(load)"
+}
+
+for s in "${steps[@]}"; do
+  case $s in
+    bench)
+      run_step bench "$build/bench/bench_fewha" --config maory --out "$ref" ;;
+    roofline)
+      run_step roofline "$build/roofline/fewha_roofline" --out "$ref"
+      run_step roofline_report "$build/roofline/fewha_roofline_report" --config maory --out "$ref" ;;
+    mvm)
+      run_step mvm "$build/roofline/fewha_mvm" --config maory --out "$ref"
+      run_step mvm_convergence "$build/roofline/fewha_mvm" --config maory --out "$ref" \
+        --threads 1 --iters 2,4,10,30,100 --suffix _convergence
+      run_step mvm_convergence_no_augment "$build/roofline/fewha_mvm" --config maory \
+        --out "$ref" --threads 1 --iters 2,4,10,30,100,300 --no-augment \
+        --suffix _convergence_no_augment ;;
+    soak)
+      run_step soak "$build/bench/fewha_soak" --out "$ref" || true  # a failed bound is a result too
+      run_step soak_refresh "$build/bench/fewha_soak" --refresh-interval 1000 --out "$ref" || true
+      run_step soak_faults "$build/bench/fewha_soak" --fault-every 50 --out "$ref" || true ;;
+    sim)
+      run_step sim bash scripts/sim-paper.sh "$build" "$ref/sim" ;;
+  esac
+done
+note "done"
+echo "review: git status results/reference/; git diff --stat results/reference/"
