@@ -512,7 +512,7 @@ Config load_config(const std::string& name_or_path) {
 void validate(const Config& cfg) {
   if (cfg.name.empty()) throw ConfigError("name = \"\": must not be empty");
 
-  // Telescope (DESIGN.md 2.1).
+  // Telescope (docs/mathematics.md, Grids).
   const TelescopeConfig& t = cfg.telescope;
   check_positive("telescope.diameter", t.diameter);
   check_half_open("telescope.obstruction_ratio", t.obstruction_ratio, 0.0, 1.0);
@@ -573,7 +573,8 @@ void validate(const Config& cfg) {
   check_finite("lgs.launch_radius", lgs.launch_radius);  // negative means D/2
   check_positive("lgs.photons", lgs.photons);
 
-  // Natural guide stars (the low-order sensor bins the fine subapertures, DESIGN.md 2.3).
+  // Natural guide stars (the low-order sensor bins the fine subapertures, docs/mathematics.md,
+  // Shack-Hartmann Gamma).
   const NgsConfig& ngs = cfg.ngs;
   check_star_count("ngs", ngs.count, ngs.azimuths_deg);
   check_non_negative("ngs.asterism_diameter_arcsec", ngs.asterism_diameter_arcsec);
@@ -621,7 +622,7 @@ void validate(const Config& cfg) {
   check_closed("loop.gain", loop.gain, 0.0, 1.0);
   check_int_range("loop.iterations", loop.iterations, 1, 50);
 
-  // Reconstructor (DESIGN.md 2.4 - 2.6).
+  // Reconstructor (docs/mathematics.md, Noise C_eta to System, preconditioner and solver).
   const ReconstructorConfig& r = cfg.reconstructor;
   check_positive("reconstructor.alpha", r.alpha);
   check_closed("reconstructor.alpha_eta", r.alpha_eta, 0.0, 1.0);

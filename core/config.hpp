@@ -1,8 +1,9 @@
 // Configuration of the AO system and the reconstructor.
 //
-// The defaults of every field are the MAORY system of DESIGN.md section 3. A TOML file overrides
-// any value; shipped configurations (configs/*.toml, embedded at build time) are such overrides.
-// Units: metres and radians inside the code; arcsec and degrees only in the TOML text.
+// The defaults of every field are the MAORY system of docs/mathematics.md, The MAORY default
+// configuration. A TOML file overrides any value; shipped configurations (configs/*.toml, embedded
+// at build time) are such overrides. Units: metres and radians inside the code; arcsec and degrees
+// only in the TOML text.
 #pragma once
 
 #include <stdexcept>
@@ -93,8 +94,9 @@ struct ReconstructorConfig {
   // 1e5 turns J into alpha tau I (plain CG). 1.0 gave the fewest PCG iterations on elt-half
   // (tests/test_preconditioner.cpp scan); the closed-loop tuning refines it.
   double tau = 1.0;
-  // Calibration constant on D (DESIGN.md 2.5): the variance of simulated von Karman wavelet
-  // coefficients is 2.83 / D at the fine scales (docs/prior-calibration.md), so D is scaled by 0.35.
+  // Calibration constant on D (docs/mathematics.md, Wavelets W and the prior D): the variance of
+  // simulated von Karman wavelet coefficients is 2.83 / D at the fine scales
+  // (docs/prior-calibration.md), so D is scaled by 0.35.
   double prior_scale = 0.35;
   bool tip_tilt_removal = true; // (I - T) C^-1 (I - T) for the LGS
   // Bad frames (docs/reliability.md): "strict" rejects a frame with a non-finite slope or a

@@ -1,4 +1,5 @@
-// Von Karman phase screens and frozen-flow layers for the closed-loop simulation (DESIGN.md 2).
+// Von Karman phase screens and frozen-flow layers for the closed-loop simulation
+// (docs/mathematics.md).
 //
 // A screen is drawn by FFT (FFTW3, double) from the spectrum
 //   Phi(kappa) = 0.023 r0^(-5/3) (kappa^2 + L0^-2)^(-11/6)   (kappa in cycles/m)

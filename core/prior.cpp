@@ -1,4 +1,5 @@
-// The diagonal wavelet-domain prior D (DESIGN.md 2.5; core/prior.hpp).
+// The diagonal wavelet-domain prior D (docs/mathematics.md, Wavelets W and the prior D;
+// core/prior.hpp).
 #include "core/prior.hpp"
 
 #include <cmath>

@@ -1,4 +1,5 @@
-// The prior D: a diagonal approximation of C_phi^-1 in the wavelet domain (DESIGN.md 2.5).
+// The prior D: a diagonal approximation of C_phi^-1 in the wavelet domain (docs/mathematics.md,
+// Wavelets W and the prior D).
 //   D_{l,j} = prior_scale / Phi(kappa_j),  kappa_j = 2^j / L_l,  L_l = n_l delta_l,
 //   Phi(kappa) = 0.023 gamma_l r0^(-5/3) (kappa^2 + L0^-2)^(-11/6)   (von Karman, cycles/m)
 // with j the scale of the coefficient (kernels::dwt2_scale_of).

@@ -1,4 +1,5 @@
-// Builds the discretised AO system from a Config (DESIGN.md 2.1-2.4; see core/system.hpp).
+// Builds the discretised AO system from a Config (docs/mathematics.md, Grids to Noise C_eta; see
+// core/system.hpp).
 #include "core/system.hpp"
 
 #include <algorithm>
@@ -51,7 +52,7 @@ double disk_rectangle_area(double R, double x0, double x1, double y0, double y1)
   return area;
 }
 
-// Fraction of subaperture (row i, column j) inside the annulus (DESIGN.md 2.1).
+// Fraction of subaperture (row i, column j) inside the annulus (docs/mathematics.md, Grids).
 double annulus_fraction(int i, int j, int n_sub, double d, double r_out, double r_in) {
   const double x0 = (j - 0.5 * n_sub) * d, y0 = (i - 0.5 * n_sub) * d;
   const double inside = disk_rectangle_area(r_out, x0, x0 + d, y0, y0 + d) -
@@ -167,7 +168,8 @@ void build_wavefront_sensors(System& sys) {
     w.theta_y = r_ngs * std::sin(az);
     w.height = kInfiniteHeight;
     w.photons = c.ngs.photons;
-    // Diffraction-limited spot of the big subaperture unless configured (DESIGN.md 3).
+    // Diffraction-limited spot of the big subaperture unless configured (docs/mathematics.md, The
+    // MAORY default configuration).
     w.spot_fwhm = c.ngs.spot_fwhm_arcsec > 0 ? c.ngs.spot_fwhm_arcsec * kArcsec
                                              : c.ngs.wavelength / (sys.diameter / c.ngs.n_sub);
     // Slopes are means of fine slopes, so they are in units of the fine subaperture d (2.4).
@@ -280,8 +282,8 @@ void build_interpolation_plans(System& sys) {
   }
 }
 
-// C_g^-1 at unit sigma (DESIGN.md 2.4): per LGS subaperture the Sherman-Morrison inverse of
-// I + k beta beta^T, k = alpha_eta^2 / f^2, beta = (FWHM_Na / H^2)(xbar - x_LL).
+// C_g^-1 at unit sigma (docs/mathematics.md, Noise C_eta): per LGS subaperture the Sherman-Morrison
+// inverse of I + k beta beta^T, k = alpha_eta^2 / f^2, beta = (FWHM_Na / H^2)(xbar - x_LL).
 void build_noise_plans(System& sys) {
   const Config& c = sys.config;
   const int n_sub = sys.n_sub;

@@ -1,7 +1,7 @@
 // The discretised AO system: pupil mask, guide stars, layer and DM grids, and the plans of the
 // kernels (interpolation, Shack-Hartmann, NGS binning, noise weights), built once from a Config.
 //
-// Coordinates (DESIGN.md 2.1), metres, x across columns and y down rows:
+// Coordinates (docs/mathematics.md, Grids), metres, x across columns and y down rows:
 //   pupil corner p:  x_p = (p - n_sub/2) d,          p = 0 .. n_sub, d = D / n_sub
 //   layer node k:    x_k = (k - n_l/2) delta_l,      k = 0 .. n_l - 1
 //   DM actuator k:   x_k = (k - (n_act-1)/2) pitch,  k = 0 .. n_act - 1 (centred on the axis)
@@ -91,8 +91,9 @@ struct System {
 // leaves a layer grid, an n_sub that the NGS sensor does not divide).
 System build_system(const Config& cfg);
 
-// Slope noise standard deviation (DESIGN.md 2.4): photon-noise-limited centroid of a spot of
-// FWHM f with n photons, expressed as 500 nm phase difference across the subaperture d:
+// Slope noise standard deviation (docs/mathematics.md, Noise C_eta): photon-noise-limited centroid
+// of a spot of FWHM f with n photons, expressed as 500 nm phase difference across the subaperture
+// d:
 //   sigma = (2 pi d / lambda_ref) * f / (2.355 sqrt(n)).
 double slope_noise_sigma(double subap_size, double spot_fwhm, double photons, double lambda_ref);
 

@@ -1,6 +1,7 @@
 // The simulated atmosphere: turbulence profile, its compression, frozen-flow von Karman layers
 // sampled along lines of sight with the LGS cone effect, and the theoretical structure function
-// (sim/atmosphere.hpp; the ESO 35-layer profile is DESIGN.md section 3).
+// (sim/atmosphere.hpp; the ESO 35-layer profile is docs/mathematics.md, The MAORY default
+// configuration).
 #include "sim/atmosphere.hpp"
 
 #include <algorithm>

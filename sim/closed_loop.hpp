@@ -1,4 +1,4 @@
-// The closed-loop MCAO simulation (issue 6, docs/simulation.md). Every frame i (t = i / rate):
+// The closed-loop MCAO simulation (docs/simulation.md). Every frame i (t = i / rate):
 //   1. the atmosphere (sim/atmosphere.hpp) is sampled once along every WFS line of sight and
 //      every science direction on the simulator's fine grid;
 //   2. for each controller (all run in lockstep on the same turbulence and the same noise):

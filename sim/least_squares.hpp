@@ -1,4 +1,4 @@
-// The least-squares reconstructor as COMPASS builds it, for the comparison of issue 6:
+// The least-squares reconstructor as COMPASS builds it, for the comparison with FEWHA and MAP:
 //   1. interaction matrix D: each valid actuator is poked (unit command) and its slopes are
 //      measured through the simulator's own WFS model (sim/wfs_model.hpp: fine grid, mean
 //      gradient), in every WFS direction with the LGS cone; LGS rows have their tip-tilt removed

@@ -1,5 +1,5 @@
 // The simulator's sensors, mirrors and noise on its fine phase grid (see sim/wfs_model.hpp;
-// DESIGN.md 2.1-2.4).
+// docs/mathematics.md, Grids to Noise C_eta).
 #include "sim/wfs_model.hpp"
 
 #include <algorithm>
@@ -16,7 +16,8 @@ namespace {
 
 constexpr double kPi = 3.141592653589793238462643;
 
-// Cone scale 1 - h/H of a line of sight at altitude h (1 for a star at infinity), DESIGN.md 2.2.
+// Cone scale 1 - h/H of a line of sight at altitude h (1 for a star at infinity),
+// docs/mathematics.md, Geometric propagation P.
 double cone_scale(double altitude, double height) {
   return std::isinf(height) ? 1.0 : 1.0 - altitude / height;
 }
@@ -57,7 +58,7 @@ namespace {
 // Fine slopes of every active subaperture of `sh`, [x (n_active); y (n_active)]: the phase
 // difference across the subaperture averaged along its edge by the trapezoidal rule over the
 // samples + 1 grid nodes (weights 1/2, 1, ..., 1, 1/2, over samples). With samples = 1 this is the
-// corner difference of DESIGN.md 2.3.
+// corner difference of docs/mathematics.md, Shack-Hartmann Gamma.
 template <class T>
 void mean_gradient_slopes(const kernels::ShackHartmannPlan& sh, const PhaseGrid& grid,
                           const double* phase, T* out) {
@@ -145,11 +146,12 @@ void MirrorSurfaces::phase(int k, const float* commands, double* out) const {
 // ---------------------------------------------------------------------------------------------
 // SlopeNoise
 
-// The LGS covariance per subaperture (DESIGN.md 2.4) is C_ij = sigma^2 (I + k beta beta^T). The
-// System's NoiseWeightPlan stores its unit-sigma inverse (wxx, wxy, wyy, Sherman-Morrison, built
-// with the System's alpha_eta); the tip-tilt projection (I - T) is a separate flag applied by the
-// kernel, not folded into these fields, so the 2 x 2 inverse of (wxx, wxy; wxy, wyy) is exactly
-// C_ij / sigma^2. The simulator's System is built with alpha_eta = 1 (the physical elongation).
+// The LGS covariance per subaperture (docs/mathematics.md, Noise C_eta) is C_ij = sigma^2 (I + k
+// beta beta^T). The System's NoiseWeightPlan stores its unit-sigma inverse (wxx, wxy, wyy,
+// Sherman-Morrison, built with the System's alpha_eta); the tip-tilt projection (I - T) is a
+// separate flag applied by the kernel, not folded into these fields, so the 2 x 2 inverse of (wxx,
+// wxy; wxy, wyy) is exactly C_ij / sigma^2. The simulator's System is built with alpha_eta = 1 (the
+// physical elongation).
 NoiseCholesky lgs_noise_cholesky(const System& sys) {
   NoiseCholesky chol;
   for (const WavefrontSensor& w : sys.wfs) {

@@ -8,8 +8,9 @@
 //     slope is the mean of the fine slopes of the active subapertures of its big subaperture.
 //   - MirrorSurfaces: the DMs as bilinear surfaces between actuators (zero beyond the outermost
 //     ones) at their altitudes, seen along a line of sight with the LGS cone.
-//   - SlopeNoise: Gaussian slope noise from the configured noise model (C_g of DESIGN.md 2.4 with
-//     the LGS spot elongation; sigma from the photon flux) and random LGS tip-tilt jitter.
+//   - SlopeNoise: Gaussian slope noise from the configured noise model (C_g of
+//     docs/mathematics.md, Noise C_eta, with the LGS spot elongation; sigma from the photon flux)
+//     and random LGS tip-tilt jitter.
 //
 // The reconstructor instead differences the phase at the 4 corners of each subaperture: with
 // samples > 1 the two models differ, which is the point (no inverse crime).

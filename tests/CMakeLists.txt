@@ -26,3 +26,9 @@ if(TARGET bench_fewha AND TARGET fewha_roofline)
   set_tests_properties(default_output_outside_source PROPERTIES TIMEOUT 600)
 endif()
 
+# No tracked file refers to a path outside the repository (DESIGN.md, ../shared/, /work/...):
+# scripts/check-self-contained.sh. It lists every offending line when it fails; label
+# `self_contained` (ctest -L self_contained).
+add_test(NAME self_contained_repository
+         COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-self-contained.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(self_contained_repository PROPERTIES LABELS self_contained TIMEOUT 60)

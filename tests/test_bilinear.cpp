@@ -1,6 +1,6 @@
-// Bilinear plans and the kernel P / P^T (DESIGN.md 2.2): hand cases for the 1-D plans, exact
-// reproduction of (bi)linear functions on NGS- and LGS-like geometries, the adjoint identity and
-// the accumulate semantics.
+// Bilinear plans and the kernel P / P^T (docs/mathematics.md, Geometric propagation P): hand cases
+// for the 1-D plans, exact reproduction of (bi)linear functions on NGS- and LGS-like geometries,
+// the adjoint identity and the accumulate semantics.
 #include "kernels/bilinear.hpp"
 
 #include <gtest/gtest.h>

@@ -1,6 +1,7 @@
-// Tests of the scalar 2-D periodic db3 DWT (kernels/dwt.hpp, DESIGN.md 2.5): agreement with
-// PyWavelets' reference vectors (tests/data, see its README.md) and the mathematics of W
-// (orthonormality, adjointness, perfect reconstruction, linearity, constants, scale index).
+// Tests of the scalar 2-D periodic db3 DWT (kernels/dwt.hpp, docs/mathematics.md, Wavelets W and
+// the prior D): agreement with PyWavelets' reference vectors (tests/data, see its README.md) and
+// the mathematics of W (orthonormality, adjointness, perfect reconstruction, linearity, constants,
+// scale index).
 #include "kernels/dwt.hpp"
 
 #include <gtest/gtest.h>

@@ -1,6 +1,6 @@
 // Tests of the per-kernel FLOP and compulsory-byte model (roofline/kernel_costs.hpp) on the tiny
 // configuration, against counts made by hand from the loops of kernels/*.cpp, and sanity
-// figures on MAORY (DESIGN.md 2.7). Bytes are float32 (4 per element).
+// figures on MAORY (docs/mathematics.md, Cost of one frame). Bytes are float32 (4 per element).
 #include "roofline/kernel_costs.hpp"
 
 #include <gtest/gtest.h>
@@ -371,17 +371,21 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
 TEST(KernelCosts, MaorySanity) {
   const System& sys = maory();
   const KernelCost m = apply_M_cost(sys);
-  // DESIGN.md 2.7: about 5 MFLOP per M apply, two DWT sets of about 0.8 MFLOP each.
+  // docs/mathematics.md, Cost of one frame: about 5 MFLOP per M apply, two DWT sets of about 0.8
+  // MFLOP each.
   KernelCost dwts;
   for (const LayerGrid& l : sys.layers) dwts += dwt2_cost(l.n, l.levels);
   EXPECT_NEAR(dwts.flops, 32.0 * (16384 - 1 + 2 * (4096 - 1)), 0.5);  // 786,336
-  EXPECT_GT(m.flops, 3e6) << "apply_M " << m.flops << " FLOP, DESIGN.md 2.7 says about 5e6";
-  EXPECT_LT(m.flops, 8e6) << "apply_M " << m.flops << " FLOP, DESIGN.md 2.7 says about 5e6";
+  EXPECT_GT(m.flops, 3e6) << "apply_M " << m.flops
+                          << " FLOP, docs/mathematics.md (Cost of one frame) says about 5e6";
+  EXPECT_LT(m.flops, 8e6) << "apply_M " << m.flops
+                          << " FLOP, docs/mathematics.md (Cost of one frame) says about 5e6";
   // Gamma on 3836 active subapertures: 8 FLOPs each.
   EXPECT_EQ(shack_hartmann_cost(sys.sh).flops, 8.0 * 3836);
   // LGS onto the ground layer: the full 75 x 75 pupil computed, 10 FLOPs per sample.
   EXPECT_EQ(bilinear_cost(sys.layer_to_pupil[0][0]).flops, 10.0 * 75 * 75);
-  // A frame with 2 iterations is about 3 M-apply equivalents (DESIGN.md 2.7).
+  // A frame with 2 iterations is about 3 M-apply equivalents (docs/mathematics.md, Cost of one
+  // frame).
   const KernelCost frame2 = frame_cost(sys, 2, 2, true);
   const double ratio = frame2.flops / m.flops;
   EXPECT_GT(ratio, 2.5) << "frame(2) / apply_M = " << ratio;

@@ -1,4 +1,4 @@
-// Tests of the noise weighting C_g^-1 (kernels/noise_weight.hpp, DESIGN.md 2.4).
+// Tests of the noise weighting C_g^-1 (kernels/noise_weight.hpp, docs/mathematics.md, Noise C_eta).
 #include "kernels/noise_weight.hpp"
 
 #include <gtest/gtest.h>

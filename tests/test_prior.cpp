@@ -1,6 +1,6 @@
-// The prior D (core/prior.hpp, DESIGN.md 2.5): values by hand, monotony, size, and its
-// calibration against the wavelet-coefficient variance of simulated von Karman layers
-// (docs/prior-calibration.md is this test's printed table).
+// The prior D (core/prior.hpp, docs/mathematics.md, Wavelets W and the prior D): values by hand,
+// monotony, size, and its calibration against the wavelet-coefficient variance of simulated von
+// Karman layers (docs/prior-calibration.md is this test's printed table).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -20,7 +20,8 @@ using fewha::Config;
 using fewha::LayerGrid;
 using fewha::System;
 
-// The layer part of a System, laid out as build_system does (DESIGN.md 2.1), without the optics:
+// The layer part of a System, laid out as build_system does (docs/mathematics.md, Grids), without
+// the optics:
 // make_prior needs nothing else, and these tests should not depend on the WFS geometry.
 System layers_only_system(const Config& cfg) {
   System sys;
@@ -121,7 +122,7 @@ TEST(Prior, MaoryPriorSize) {
   const std::vector<double> d = fewha::make_prior(sys);
   EXPECT_EQ(d.size(), 24576u) << "128^2 + 2 x 64^2 coefficients";
   EXPECT_EQ(d, fewha::make_prior(layers_only_system(cfg)))
-      << "build_system's layer layout differs from DESIGN.md 2.1";
+      << "build_system's layer layout differs from docs/mathematics.md, Grids";
 }
 
 TEST(Prior, RejectsNonPositiveCn2Fraction) {
@@ -131,7 +132,8 @@ TEST(Prior, RejectsNonPositiveCn2Fraction) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Calibration (DESIGN.md 2.5): var_j of c = delta W f over simulated layers against 1/D_j.
+// Calibration (docs/mathematics.md, Wavelets W and the prior D): var_j of c = delta W f over
+// simulated layers against 1/D_j.
 
 // seam[k][p]: the level-k 1-D basis function at position p (either type: the scaling function and
 // the wavelet of one level share their support) crosses the periodic seam between node n-1 and

@@ -1,5 +1,6 @@
-// Shack-Hartmann Gamma, Gamma^T and the NGS binning B (DESIGN.md 2.3): exact slopes of tilts and
-// of x*y, the active-subaperture ordering, adjoint identities, and float against double.
+// Shack-Hartmann Gamma, Gamma^T and the NGS binning B (docs/mathematics.md, Shack-Hartmann Gamma):
+// exact slopes of tilts and of x*y, the active-subaperture ordering, adjoint identities, and float
+// against double.
 #include "kernels/shack_hartmann.hpp"
 
 #include <gtest/gtest.h>

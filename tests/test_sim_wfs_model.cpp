@@ -1,8 +1,8 @@
-// The simulator's WFS model, mirrors and noise (sim/wfs_model.hpp; DESIGN.md 2.1-2.4): with one
-// sample per subaperture it is the reconstructor's model exactly; with more it is the mean
-// gradient (exact on tilts and quadratics, the trapezoidal rule's known error on a cubic) and
-// differs from the corner model on von Karman phase; the mirrors along lines of sight; the noise
-// covariance, the LGS jitter and determinism; and the speed on MAORY.
+// The simulator's WFS model, mirrors and noise (sim/wfs_model.hpp; docs/mathematics.md, Grids to
+// Noise C_eta): with one sample per subaperture it is the reconstructor's model exactly; with more
+// it is the mean gradient (exact on tilts and quadratics, the trapezoidal rule's known error on a
+// cubic) and differs from the corner model on von Karman phase; the mirrors along lines of sight;
+// the noise covariance, the LGS jitter and determinism; and the speed on MAORY.
 #include "sim/wfs_model.hpp"
 
 #include <gtest/gtest.h>
@@ -75,7 +75,7 @@ double max_abs_diff(const std::vector<double>& a, const std::vector<double>& b) 
   return m;
 }
 
-// Centre of active subaperture a (DESIGN.md 2.1).
+// Centre of active subaperture a (docs/mathematics.md, Grids).
 void subap_centre(const System& sys, int a, double* x, double* y) {
   const int i = sys.sh.active[a] / sys.n_sub, j = sys.sh.active[a] % sys.n_sub;
   *x = (j + 0.5 - 0.5 * sys.n_sub) * sys.subap_size;
@@ -106,7 +106,8 @@ TEST(LineOfSight, TakesTheGuideStarDirectionAndHeight) {
   EXPECT_TRUE(std::isinf(ngs.height));
 }
 
-// With samples = 1 the fine model is Gamma of DESIGN.md 2.3 (and B Gamma for an NGS).
+// With samples = 1 the fine model is Gamma of docs/mathematics.md, Shack-Hartmann Gamma (and B
+// Gamma for an NGS).
 void expect_one_sample_is_gamma(const System& sys) {
   const PhaseGrid grid = make_phase_grid(sys, 1);
   const FineShackHartmann sh(sys, grid);
@@ -372,7 +373,8 @@ TEST(SlopeNoise, NgsVarianceIsSigmaSquared) {
 }
 
 // One strongly elongated LGS subaperture: its 2x2 sample covariance against
-// sigma^2 (I + beta beta^T / f^2) computed here from the geometry (DESIGN.md 2.4).
+// sigma^2 (I + beta beta^T / f^2) computed here from the geometry (docs/mathematics.md, Noise
+// C_eta).
 TEST(SlopeNoise, LgsSubapertureCovarianceIsTheElongatedSpot) {
   const System& sys = tiny_physical();
   const WavefrontSensor& w = sys.wfs[0];

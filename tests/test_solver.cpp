@@ -1,4 +1,5 @@
-// The system M = W^-T A^T C^-1 A W^-1 + alpha D and its solvers (DESIGN.md 2.6):
+// The system M = W^-T A^T C^-1 A W^-1 + alpha D and its solvers (docs/mathematics.md, System,
+// preconditioner and solver):
 // M is symmetric positive definite, PCG converges to the dense Cholesky solution, and the
 // augmented PCG needs fewer iterations than plain PCG on correlated right-hand sides.
 #include <gtest/gtest.h>

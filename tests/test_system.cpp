@@ -1,4 +1,5 @@
-// Tests of the discretised AO system (core/system.hpp, DESIGN.md 2.1-2.4 and 3).
+// Tests of the discretised AO system (core/system.hpp, docs/mathematics.md, Grids to Noise C_eta
+// and The MAORY default configuration).
 #include "core/system.hpp"
 
 #include <gtest/gtest.h>
@@ -77,7 +78,7 @@ TEST(System, MaoryActiveSubaperturesMatchAnIndependentSampling) {
               active, n * n, sampled_active, borderline);
   EXPECT_EQ(disagreements, 0);
   EXPECT_EQ(active, sampled_active);
-  EXPECT_EQ(active, 3836) << "DESIGN.md 2.1 quotes 3836 for 74 x 74, ratio 0.332";
+  EXPECT_EQ(active, 3836) << "docs/mathematics.md, Grids quotes 3836 for 74 x 74, ratio 0.332";
   int mask_count = 0;
   for (unsigned char m : sys.subap_active) mask_count += m;
   EXPECT_EQ(mask_count, active);
@@ -224,7 +225,7 @@ TEST(System, FootprintLeavingTheLayerGridThrows) {
 
 TEST(System, SlopeNoiseSigmaForMaoryFluxes) {
   System sys = build_system(Config{});
-  // sigma = (2 pi d / 500 nm) f / (2.355 sqrt(n)), d = 0.5 m (DESIGN.md 2.4).
+  // sigma = (2 pi d / 500 nm) f / (2.355 sqrt(n)), d = 0.5 m (docs/mathematics.md, Noise C_eta).
   const double phase_per_angle = 2 * kPi * 0.5 / 500e-9;
   const double f_lgs = 1.1 * kPi / (180.0 * 3600.0);
   const double f_ngs = 1650e-9 / (37.0 / 2);

@@ -1,7 +1,8 @@
 // Every available variant's 2-D periodic db3 DWT (forward W and inverse W^T, kernels/dwt.hpp,
-// DESIGN.md 2.5) against the float64 reference kernels::dwt2_forward<double> / dwt2_inverse<double>
-// on fresh random inputs, for n = 1, 2, 4, ..., 256 (full decomposition, levels = log2 n; the
-// small sizes are below the AVX2 vector width and exercise the scalar tails).
+// docs/mathematics.md, Wavelets W and the prior D) against the float64 reference
+// kernels::dwt2_forward<double> / dwt2_inverse<double> on fresh random inputs, for n = 1, 2, 4,
+// ..., 256 (full decomposition, levels = log2 n; the small sizes are below the AVX2 vector width
+// and exercise the scalar tails).
 //
 // Checks and thresholds:
 //   forward, inverse   relative 2-norm error <= 1e-5 against the double reference
@@ -136,7 +137,8 @@ TEST_P(VariantDwt, InverseUndoesForward) {
   for (int n : kSizes) expect_round_trip(n, 3000 + n);
 }
 
-// The MAORY layer grids: 128 x 128 with 7 levels and 64 x 64 with 6 (DESIGN.md 3).
+// The MAORY layer grids: 128 x 128 with 7 levels and 64 x 64 with 6 (docs/mathematics.md, The MAORY
+// default configuration).
 TEST_P(VariantDwt, MaorySizes) {
   for (int n : {128, 64}) {
     SCOPED_TRACE("MAORY n = " + std::to_string(n) + ", levels = " + std::to_string(log2_of(n)));

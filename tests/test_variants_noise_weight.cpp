@@ -1,5 +1,6 @@
-// Every available variant's noise weighting C_g^-1 (kernels/noise_weight.hpp, DESIGN.md 2.4)
-// against the float64 reference, on the MAORY wavefront sensors of build_system(Config{}):
+// Every available variant's noise weighting C_g^-1 (kernels/noise_weight.hpp, docs/mathematics.md,
+// Noise C_eta) against the float64 reference, on the MAORY wavefront sensors of
+// build_system(Config{}):
 // the LGSs as built (elongated 2 x 2 weights, tip-tilt removed), the LGSs without tip-tilt
 // removal, the NGSs (identity weights), LGS weights cut to odd subaperture counts (vector tails),
 // and LGS weights tiled to 9001 subapertures, above the 16384 slopes from which the openmp variant

@@ -1,4 +1,5 @@
-// Every available variant's bilinear P and P^T (DESIGN.md 2.2) against the float64 reference:
+// Every available variant's bilinear P and P^T (docs/mathematics.md, Geometric propagation P)
+// against the float64 reference:
 // layer-to-pupil plans of several sizes (not multiples of 8, and fewer than 8), cone scales 1 and
 // 0.86, DM-like plans with zero weights (must_fit = false), sample steps longer than the node
 // spacing, pure unit shifts (the ground layer), plans without the derived data of

@@ -1,9 +1,9 @@
-// Every available variant's Shack-Hartmann Gamma, Gamma^T and NGS binning B, B^T (DESIGN.md 2.3)
-// against the float64 reference: full, annular and random-mask sensors of 8, 16, 37 and 74
-// subapertures across (9, 17, 38, 75 corners: not multiples of 8), the MAORY sensor and its
-// 2 x 2 NGS binning, and plans without the runs of finalize_plan. All four kernels overwrite,
-// so outputs start as NaN. Results must not depend on the thread count, and a non-scalar
-// variant must really have installed its own kernels.
+// Every available variant's Shack-Hartmann Gamma, Gamma^T and NGS binning B, B^T
+// (docs/mathematics.md, Shack-Hartmann Gamma) against the float64 reference: full, annular and
+// random-mask sensors of 8, 16, 37 and 74 subapertures across (9, 17, 38, 75 corners: not multiples
+// of 8), the MAORY sensor and its 2 x 2 NGS binning, and plans without the runs of finalize_plan.
+// All four kernels overwrite, so outputs start as NaN. Results must not depend on the thread count,
+// and a non-scalar variant must really have installed its own kernels.
 #include <gtest/gtest.h>
 
 #include <algorithm>

@@ -25,7 +25,8 @@ int parse_wfs(const System& sys, const std::string& text);
 int check_layer(const System& sys, int layer);
 
 // Where slope k of the concatenated slope vector comes from, e.g.
-// "LGS2, x, subaperture 17 at row 2, column 5" (DESIGN.md 2.3 ordering).
+// "LGS2, x, subaperture 17 at row 2, column 5" (docs/mathematics.md, Shack-Hartmann Gamma
+// ordering).
 std::string describe_slope(const System& sys, std::size_t k);
 
 // "NaN", "+Inf" or "-Inf" for a non-finite value.

@@ -231,7 +231,8 @@ OpResult<T> apply_operator(OpKind kind, const System& sys, Selection sel, const 
   switch (kind) {
     case OpKind::dwt:
     case OpKind::idwt: transform_layers(kind, sys, sel, k, x, out); break;
-    case OpKind::propagate:  // sum over layers of P_{g,l} f_l (DESIGN.md 2.2)
+    case OpKind::propagate:  // sum over layers of P_{g,l} f_l (docs/mathematics.md, Geometric
+                             // propagation P)
       for (int l = 0; l < static_cast<int>(sys.layers.size()); ++l) {
         if (sel.layer >= 0 && l != sel.layer) continue;
         const std::size_t off = sel.layer >= 0 ? 0 : sys.layers[l].offset;
@@ -245,7 +246,8 @@ OpResult<T> apply_operator(OpKind kind, const System& sys, Selection sel, const 
         k.bilinear_adjoint_add(sys.layer_to_pupil[g][l], x, out + off);
       }
       break;
-    case OpKind::sh:  // Gamma_g: fine slopes, binned for the NGS (DESIGN.md 2.3)
+    case OpKind::sh:  // Gamma_g: fine slopes, binned for the NGS (docs/mathematics.md,
+                      // Shack-Hartmann Gamma)
       if (sys.wfs[g].is_lgs()) {
         k.shack_hartmann(sys.sh, x, out);
       } else {
@@ -263,7 +265,7 @@ OpResult<T> apply_operator(OpKind kind, const System& sys, Selection sel, const 
         k.shack_hartmann_adjoint(sys.sh, fine.data(), out);
       }
       break;
-    case OpKind::noise_weight:  // C^-1 (DESIGN.md 2.4)
+    case OpKind::noise_weight:  // C^-1 (docs/mathematics.md, Noise C_eta)
       if (g >= 0) {
         k.noise_weight(sys.wfs[g].noise, x, out);
       } else {

@@ -1,6 +1,6 @@
-// The kernel families on the MAORY plans (DESIGN.md 3): the DWT of the 128 and 64 layers, P and
-// P^T of an LGS and an NGS on every layer, Gamma and Gamma^T, the NGS binning, the noise weight
-// of an LGS, and the vector operations on n_coeffs.
+// The kernel families on the MAORY plans (docs/mathematics.md, The MAORY default configuration):
+// the DWT of the 128 and 64 layers, P and P^T of an LGS and an NGS on every layer, Gamma and
+// Gamma^T, the NGS binning, the noise weight of an LGS, and the vector operations on n_coeffs.
 #include "bench/kernels/maory_fixture.hpp"
 #include "bench/kernels/markers.hpp"
 #include "bench/kernels/registration.hpp"

@@ -1,7 +1,8 @@
 // The MAORY system and the inputs that the micro-benchmarks share, built once per process:
-// build_system(Config{}) (DESIGN.md 3), the prior, a recorded open-loop slope stream from the
-// model (sim/model_stream.hpp), and per-variant operators and reconstructors created on first
-// use (each Reconstructor sets up its Jacobi preconditioner, about half a second here).
+// build_system(Config{}) (docs/mathematics.md, The MAORY default configuration), the prior, a
+// recorded open-loop slope stream from the model (sim/model_stream.hpp), and per-variant operators
+// and reconstructors created on first use (each Reconstructor sets up its Jacobi preconditioner,
+// about half a second here).
 #pragma once
 
 #include <cstddef>

@@ -1,5 +1,6 @@
 #!/usr/bin/python3
-"""Reference vectors for the 2-D periodic db3 DWT (kernels/dwt.hpp, DESIGN.md 2.5).
+"""Reference vectors for the 2-D periodic db3 DWT (kernels/dwt.hpp; docs/mathematics.md,
+Wavelets W and the prior D).
 
 Run from anywhere with the Debian python (it has pywt):
     /usr/bin/python3 tests/data/make_dwt_reference.py
