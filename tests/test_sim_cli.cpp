@@ -162,8 +162,9 @@ TEST_F(SimCli, SeveralFluxesWriteASummary) {
   EXPECT_EQ(s["runs"][0]["r0_m"], 0.2);
   EXPECT_EQ(s["runs"][1]["dir"], "tiny-r0_0.2-ph_500");
   const std::vector<std::string> md = lines_of(read_text(out_ / "summary.md"));
-  ASSERT_EQ(md.size(), 2u + 2u + 4u)
-      << "caption, blank, header, rule, 2 runs x (FEWHA-2, uncorrected)";
+  ASSERT_EQ(md.size(), 2u + 2u + 4u + 2u)
+      << "caption, blank, header, rule, 2 runs x (FEWHA-2, uncorrected), blank, machine";
+  EXPECT_EQ(md.back().rfind("Machine: host `", 0), 0u) << md.back();
   EXPECT_EQ(md[4].rfind("| tiny | 0.2 | 10000 | FEWHA-2 |", 0), 0u) << md[4];
   EXPECT_EQ(md[6].rfind("| tiny | 0.2 | 500 | FEWHA-2 |", 0), 0u) << md[6];
   EXPECT_EQ(lines_of(read_text(out_ / "summary.csv")).size(), 1u + 4u);

@@ -484,7 +484,7 @@ int run_simulations(const SimArgs& a) {
     outputs.add_text(out + "/summary.json", sim::summary_json(results, dirs, ctx).dump(2) + "\n");
     outputs.add_text(out + "/summary.csv", sim::summary_csv(results));
     const std::string md = sim::summary_markdown(results);
-    outputs.add_text(out + "/summary.md", md);
+    outputs.add_text(out + "/summary.md", md + "\nMachine: " + machine_markdown() + ".\n");
     outputs.commit();
     std::printf("\n%s\nwrote %s/{summary.json,summary.csv,summary.md}\n", md.c_str(), out.c_str());
     std::fflush(stdout);
@@ -534,7 +534,7 @@ int run_sweep(const SimArgs& a) {
   const std::string md = sim::sweep_markdown(r, cfg);
   outputs.add_text(out + "/sweep.json", sim::sweep_json(r, cfg, swept, ctx).dump(2) + "\n");
   outputs.add_text(out + "/sweep.csv", sim::sweep_csv(r, cfg));
-  outputs.add_text(out + "/sweep.md", md);
+  outputs.add_text(out + "/sweep.md", md + "\nMachine: " + machine_markdown() + ".\n");
   outputs.add_text(out + "/result.json", sim::to_json(r, ctx).dump(2) + "\n");
   outputs.add_text(out + "/strehl.csv", sim::strehl_csv(r));
   outputs.add_text(out + "/field.csv", sim::field_csv(r));
