@@ -51,6 +51,17 @@ def dodge(xs, index, count):
     return [x + 0.06 * (index - (count - 1) / 2) for x in xs]
 
 
+# One fixed colour per variant, the same as in roofline/plot_roofline.py, so that a variant looks
+# the same in every plot of the project; an unknown variant gets the next colour of the cycle.
+VARIANT_COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red",
+                  "hybrid": "tab:purple"}
+
+
+def variant_color(variant, index):
+    cycle = ["tab:green", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
+    return VARIANT_COLORS.get(variant, cycle[index % len(cycle)])
+
+
 def draw_series(ax, xs, runs, color, label, oversubscribed=None):
     """Median line, bars up to p99, a cross at the maximum; hollow markers where oversubscribed."""
     med = [r["time_per_frame_ms"]["median"] for r in runs]
@@ -67,8 +78,10 @@ def draw_series(ax, xs, runs, color, label, oversubscribed=None):
 
 def subtitle(data):
     m = data["machine"]
+    # The commit is in the run record; files written before it had it under "build".
+    commit = m.get("commit") or data.get("build", {}).get("commit", "?")
     return (f"{data['config']} on {m['host']} ({m['cpu_model']}, {m['physical_cores']} cores), "
-            f"{data['sweep']['frames']} frames, commit {data['machine']['commit']}")
+            f"{data['sweep']['frames']} frames, commit {commit}")
 
 
 def legend_notes(ax):
@@ -81,13 +94,12 @@ def plot_iterations(data, path):
     sweep, runs = data["sweep"], data["runs"]
     threads = sweep["iterations_table_threads"]
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for i, v in enumerate(sweep["variants"]):
         pts = [(k, find(runs, v, threads, k)) for k in sweep["iterations"]]
         pts = [(k, r) for k, r in pts if r is not None]
         if pts:
             draw_series(ax, dodge([k for k, _ in pts], i, len(sweep["variants"])),
-                        [r for _, r in pts], colors[i % len(colors)], v)
+                        [r for _, r in pts], variant_color(v, i), v)
     legend_notes(ax)
     ax.set_xlabel("PCG iterations per frame")
     ax.set_ylabel("time per frame [ms]")
@@ -106,14 +118,13 @@ def plot_threads(data, path):
     iters = sweep["threads_table_iterations"]
     fig, axes = plt.subplots(1, len(iters), figsize=(5.2 * len(iters), 4.4), squeeze=False,
                              sharey=True)
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, k in zip(axes[0], iters):
         for i, v in enumerate(sweep["variants"]):
             pts = [(t, find(runs, v, t, k)) for t in sweep["threads"]]
             pts = [(t, r) for t, r in pts if r is not None]
             if pts:
                 draw_series(ax, dodge([t for t, _ in pts], i, len(sweep["variants"])),
-                            [r for _, r in pts], colors[i % len(colors)], v,
+                            [r for _, r in pts], variant_color(v, i), v,
                             [r["oversubscribed"] for _, r in pts])
         if max(sweep["threads"]) > cores:
             ax.axvspan(cores + 0.5, max(sweep["threads"]) + 0.5, color="grey", alpha=0.15,

@@ -3,9 +3,11 @@
 
     /usr/bin/python3 sim/plot_sim.py [--only run|summary|sweep] DIR
 
-run      DIR/result.json  -> DIR/strehl_time.png   centre SE (left) and LE (right) Strehl against
+run      DIR/result.json  -> DIR/strehl_time.png   centre SE (left) and LE (middle) Strehl against
                                                    time, one colour per controller (the paper's
-                                                   highfluxVsTime figure);
+                                                   highfluxVsTime figure), and with exact MAP in
+                                                   the run each controller's LE Strehl minus MAP's
+                                                   (right);
                              DIR/strehl_field.png  LE Strehl against the off-axis position.
 summary  DIR/summary.json -> DIR/strehl_field_r0.png  LE Strehl against the off-axis position,
                                                    one panel per r0 (a row per photon flux), when
@@ -94,7 +96,7 @@ def machine_text(data):
 
 
 def wavelength_text(s):
-    return f"{s['science_wavelength_m'] * 1e6:g} um"
+    return f"{s['science_wavelength_m'] * 1e6:g} \u00b5m"
 
 
 def controllers_of(data):
@@ -110,7 +112,13 @@ def plot_time(data, path):
     s = data["settings"]
     rate, warmup = s["loop_rate_hz"], s["warmup_frames"]
     colours = Colours()
-    fig, (ax_se, ax_le) = plt.subplots(1, 2, figsize=(11, 4.2), sharey=False)
+    # With exact MAP in the run, a third panel shows every other controller's LE Strehl minus
+    # MAP's: FEWHA-2, FEWHA-4 and MAP lie within a few 0.001 of each other, too close to tell
+    # apart on the Strehl axis.
+    exact = next((c for label, c in controllers_of(data) if label == "MAP"), None)
+    fig, axes = plt.subplots(1, 3 if exact else 2, figsize=(16.5 if exact else 11, 4.2),
+                             sharey=False)
+    ax_se, ax_le = axes[0], axes[1]
     for label, c in controllers_of(data):
         series = c["per_frame_centre"]
         t = [i / rate for i in range(len(series["se_strehl"]))]
@@ -119,6 +127,20 @@ def plot_time(data, path):
         # The long exposure starts after the warm-up (its value is 0 before).
         le = [math.nan if i < warmup else value(v) for i, v in enumerate(series["le_strehl"])]
         ax_le.plot(t, le, label=label, **style)
+        if exact and label not in ("MAP", "uncorrected"):
+            ref = exact["per_frame_centre"]["le_strehl"]
+            diff = [math.nan if i < warmup or a is None or b is None else a - b
+                    for i, (a, b) in enumerate(zip(series["le_strehl"], ref))]
+            axes[2].plot(t[:len(diff)], diff, label=label, **style)
+    if exact:
+        ax_d = axes[2]
+        ax_d.axhline(0, color=colours("MAP"), lw=0.8, label="MAP")
+        ax_d.axvline(warmup / rate, color="k", lw=0.6, ls=":")
+        ax_d.set_xlabel("time [s]")
+        ax_d.xaxis.set_major_locator(MaxNLocator(6))
+        ax_d.set_ylabel(f"centre LE Strehl minus MAP's at {wavelength_text(s)}")
+        ax_d.grid(True, alpha=0.3)
+        ax_d.set_title("difference to exact MAP (long exposure)", fontsize=9)
     for ax, name in ((ax_se, "SE"), (ax_le, "LE")):
         ax.axvline(warmup / rate, color="k", lw=0.6, ls=":")
         ax.set_xlabel("time [s]")
@@ -128,6 +150,8 @@ def plot_time(data, path):
     ax_se.set_title("short exposure (dotted: end of the warm-up)", fontsize=9)
     ax_le.set_title("long exposure since the warm-up", fontsize=9)
     ax_le.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    if exact:
+        ax_le.legend(fontsize=8, loc="lower right")
     fig.suptitle(f"Centre Strehl against time\n{settings_text(s)}; {machine_text(data)}",
                  fontsize=9, y=1.04)
     save(fig, path)
