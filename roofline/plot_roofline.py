@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """Roofline plot of a fewha_roofline_report JSON (log-log): the float32 peaks and the triad
-bandwidth of each memory level (solid: 1 thread, dashed: all threads), and one labelled point per
-kernel x variant (operators and the frame drawn larger, with a black edge).
+bandwidth of each memory level (solid: 1 thread, dashed: all threads), and one point per kernel x
+variant (operators and the frame drawn larger, with a black edge), numbered per kernel with the
+key beside the plot.
 
     /usr/bin/python3 roofline/plot_roofline.py fewha-results/<host>/roofline_report_maory.json out.png
 """
@@ -54,7 +55,8 @@ def main(report_path, png_path):
     roofs = r["roofs_summary"]
     threads = r["threads"]
     fig, ax = plt.subplots(figsize=(11, 7.5))
-    xs = [1e-3, 3e1]
+    intensities = [p["intensity"] for p in r["points"] if p["intensity"] > 0]
+    xs = [min(intensities + [1.0]) / 3, max(intensities + [1.0]) * 3]
     peaks = {k[5:]: v for k, v in roofs.items() if k.startswith("peak ")}
     top = max(max(v["1"], v["all"]) for v in peaks.values())
     for isa, v in peaks.items():
@@ -87,8 +89,6 @@ def main(report_path, png_path):
                    color=COLORS.get(variant, "k"), s=70 if composite else 22,
                    edgecolors="black" if composite else "none", zorder=3,
                    label="%s (%d thr)" % (variant, p["threads"]))
-        ax.annotate(label(p), (p["intensity"], p["GFLOPs"]), fontsize=6,
-                    xytext=(3, 2), textcoords="offset points")
     handles, labels = ax.get_legend_handles_labels()
     seen = {}
     for h, lab in zip(handles, labels):
@@ -96,7 +96,7 @@ def main(report_path, png_path):
     ax.legend(seen.values(), seen.keys(), fontsize=8, loc="lower right")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlim(xs[0], xs[1] * 40)
+    ax.set_xlim(xs[0], xs[1] * 40)  # room right of the roofs for the peak labels
     lows = [p["GFLOPs"] for p in r["points"] if p["GFLOPs"] > 0]
     ax.set_ylim(min(lows + [0.1]) / 3, top * 3)
     ax.set_xlabel("arithmetic intensity (FLOP / compulsory byte, float32)")
@@ -107,8 +107,36 @@ def main(report_path, png_path):
                  % (r["config"], m["host"], m["cpu_model"], m["physical_cores"], m["commit"],
                     threads), fontsize=9)
     ax.grid(True, which="both", alpha=0.2)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.9, 1))
+    number_kernels(fig, ax, r["points"])
     fig.savefig(png_path, dpi=130)
+
+
+def number_kernels(fig, ax, points):
+    """A numbered key instead of a text label per point (those overlapped): every variant of a
+    kernel has the same intensity, so each kernel gets one number, above its highest point; a
+    number that would cover another one moves up. Call after the layout is final."""
+    kernels, best = [], {}
+    for p in points:
+        lab = label(p)
+        if lab not in kernels:
+            kernels.append(lab)
+        if p["GFLOPs"] > 0 and (lab not in best or p["GFLOPs"] > best[lab]["GFLOPs"]):
+            best[lab] = p
+    number = {lab: i + 1 for i, lab in enumerate(kernels)}
+    to_points = 72.0 / fig.dpi
+    placed = []  # label centres, in points
+    for lab in sorted(best, key=lambda k: best[k]["GFLOPs"]):
+        x, y = best[lab]["intensity"], best[lab]["GFLOPs"]
+        px, py = (v * to_points for v in ax.transData.transform((x, y)))
+        ly = py + 8
+        while any(abs(px - qx) < 11 and abs(ly - qy) < 8 for qx, qy in placed):
+            ly += 8
+        placed.append((px, ly))
+        ax.annotate(str(number[lab]), (x, y), fontsize=7, fontweight="bold", ha="center",
+                    va="center", xytext=(0, ly - py), textcoords="offset points", zorder=4)
+    fig.text(0.905, 0.5, "\n".join("%2d  %s" % (number[lab], lab) for lab in kernels),
+             fontsize=7, family="monospace", va="center", ha="left")
 
 
 if __name__ == "__main__":
