@@ -9,7 +9,9 @@ set(dirty 0)
 if(NOT commit_status EQUAL 0 OR NOT commit)
   set(commit "unknown")
 else()
-  execute_process(COMMAND git -C ${SOURCE_DIR} status --porcelain --untracked-files=no
+  # --no-optional-locks: a build must not take the index lock from a git command run meanwhile.
+  execute_process(COMMAND git --no-optional-locks -C ${SOURCE_DIR} status --porcelain
+                          --untracked-files=no
                   OUTPUT_VARIABLE changes OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
   if(changes)
     set(dirty 1)
