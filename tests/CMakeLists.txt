@@ -26,7 +26,8 @@ if(TARGET bench_fewha AND TARGET fewha_roofline)
   set_tests_properties(default_output_outside_source PROPERTIES TIMEOUT 600)
 endif()
 
-# No tracked file refers to a path outside the repository (DESIGN.md, ../shared/, /work/...):
+# No tracked file refers to a path outside the repository (design notes, the shared paper folder,
+# absolute paths of a development machine):
 # scripts/check-self-contained.sh. It lists every offending line when it fails; label
 # `self_contained` (ctest -L self_contained).
 add_test(NAME self_contained_repository
