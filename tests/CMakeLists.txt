@@ -35,3 +35,20 @@ foreach(src ${FEWHA_TEST_SOURCES})
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
 endforeach()
+
+# Without --out, every program writes to fewha-results/<host>/ in the current directory, never
+# into the source tree (tests/check_default_output.sh).
+if(TARGET bench_fewha AND TARGET fewha_roofline)
+  add_test(NAME default_output_outside_source
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_default_output.sh ${CMAKE_SOURCE_DIR}
+                   ${CMAKE_BINARY_DIR})
+  set_tests_properties(default_output_outside_source PROPERTIES TIMEOUT 600)
+endif()
+
+# No tracked file refers to a path outside the repository (design notes, the shared paper folder,
+# absolute paths of a development machine):
+# scripts/check-self-contained.sh. It lists every offending line when it fails; label
+# `self_contained` (ctest -L self_contained).
+add_test(NAME self_contained_repository
+         COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-self-contained.sh ${CMAKE_SOURCE_DIR})
+set_tests_properties(self_contained_repository PROPERTIES LABELS self_contained TIMEOUT 60)

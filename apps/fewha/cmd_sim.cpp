@@ -1,4 +1,4 @@
-// `fewha sim` and `fewha sim sweep`: the closed-loop simulator of issue 6 (sim/closed_loop.hpp)
+// `fewha sim` and `fewha sim sweep`: the closed-loop simulator (sim/closed_loop.hpp)
 // from the command line, with its result files (sim/sim_report.hpp) and plots (sim/plot_sim.py).
 // docs/simulation.md describes the options and the files.
 //
@@ -493,7 +493,7 @@ int run_simulations(const SimArgs& a) {
     outputs.add_text(out + "/summary.json", sim::summary_json(results, dirs, ctx).dump(2) + "\n");
     outputs.add_text(out + "/summary.csv", sim::summary_csv(results));
     const std::string md = sim::summary_markdown(results);
-    outputs.add_text(out + "/summary.md", md);
+    outputs.add_text(out + "/summary.md", md + "\nMachine: " + machine_markdown() + ".\n");
     outputs.commit();
     std::printf("\n%s\nwrote %s/{summary.json,summary.csv,summary.md}\n", md.c_str(), out.c_str());
     std::fflush(stdout);
@@ -543,7 +543,7 @@ int run_sweep(const SimArgs& a) {
   const std::string md = sim::sweep_markdown(r, cfg);
   outputs.add_text(out + "/sweep.json", sim::sweep_json(r, cfg, swept, ctx).dump(2) + "\n");
   outputs.add_text(out + "/sweep.csv", sim::sweep_csv(r, cfg));
-  outputs.add_text(out + "/sweep.md", md);
+  outputs.add_text(out + "/sweep.md", md + "\nMachine: " + machine_markdown() + ".\n");
   outputs.add_text(out + "/result.json", sim::to_json(r, ctx).dump(2) + "\n");
   outputs.add_text(out + "/strehl.csv", sim::strehl_csv(r));
   outputs.add_text(out + "/field.csv", sim::field_csv(r));
@@ -586,8 +586,9 @@ Runner register_sim_command(CLI::App& app) {
       "Photons per subaperture per frame, the same for LGS and NGS, comma list (> 0): one "
       "simulation per value and r0 (default: lgs.photons and ngs.photons of the config)");
   a->o_out = app.add_option("--out", a->out,
-                            "Output directory, created if missing (default: results/<host>/sim "
-                            "in the source tree; required for sweep)");
+                            "Output directory, created if missing (default: "
+                            "fewha-results/<host>/sim in the current directory; required for "
+                            "sweep)");
   a->o_alpha = app.add_option("--alpha", a->alpha,
                               "FEWHA/MAP regularisation weight alpha > 0 (default: "
                               "reconstructor.alpha; sweep: comma list)");
@@ -647,7 +648,7 @@ Runner register_sim_command(CLI::App& app) {
       "result.json, strehl.csv and field.csv of the simulation, and sweep.png (LE Strehl at the "
       "centre and the field mean against each swept parameter). Example:\n"
       "  fewha sim sweep --config elt-half --alpha 0.5,1,2 --gain 0.4,0.6,0.8 --photons 500 "
-      "--frames 300 --out results/sweep-low");
+      "--frames 300 --out fewha-results/sweep-low");
   sweep->fallthrough();  // the options belong to `sim`: `fewha sim sweep --config C ...` works
   app.require_subcommand(0, 1);
 
