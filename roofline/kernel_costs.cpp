@@ -248,16 +248,17 @@ KernelCost pointwise_mult_cost(std::size_t n) { return {1.0 * n, 3 * kFloat * n}
 KernelCost copy_cost(std::size_t n) { return {0, 2 * kFloat * n}; }
 KernelCost fill_cost(std::size_t n) { return {0, kFloat * n}; }
 
-// apply_M (Tomography::apply_operator, serial path): W^-1 of every layer; per WFS the forward
-// model and its in-place noise weight; the adjoint of all WFSs; per layer W^-T and the prior
-// term out += alpha D c (a * prior * c and the add: 3 FLOPs; reads prior, c, out, writes out).
+// apply_M (Tomography::apply_operator): W^-1 of every layer; per WFS the forward model and its
+// in-place noise weight; the adjoint of all WFSs; per layer the W^-T DWT, then one pass
+// out = out / delta + alpha D c (a multiply, a * prior * c and the add: 4 FLOPs; reads out,
+// prior and c, writes out).
 KernelCost apply_M_cost(const System& sys) {
   KernelCost c = all_layers_dwt_cost(sys);
   for (std::size_t g = 0; g < sys.wfs.size(); ++g)
     c += wfs_forward_cost(sys, g, false) + noise_weight_cost(sys.wfs[g].noise);
   c += adjoint_all_cost(sys);
-  c += all_layers_dwt_cost(sys);
-  c += KernelCost{3.0 * sys.n_coeffs, 4 * kFloat * sys.n_coeffs};
+  for (const LayerGrid& l : sys.layers) c += dwt2_cost(l.n, l.levels);
+  c += KernelCost{4.0 * sys.n_coeffs, 4 * kFloat * sys.n_coeffs};
   return c;
 }
 

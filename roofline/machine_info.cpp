@@ -102,21 +102,7 @@ std::string default_results_dir() {
 }
 
 void prepare_results_dir(const std::string& dir, const std::string& option) {
-  namespace fs = std::filesystem;
-  if (dir.empty()) throw std::runtime_error(option + ": empty directory name");
-  std::error_code ec;
-  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec))
-    throw std::runtime_error(option + " " + dir + ": exists and is not a directory");
-  fs::create_directories(dir, ec);
-  if (ec)
-    throw std::runtime_error(option + " " + dir + ": cannot create the directory: " + ec.message());
-  const std::string probe = (fs::path(dir) / ".fewha_write_test").string();
-  try {
-    write_file_atomically(probe, "");
-  } catch (const std::exception& e) {
-    throw std::runtime_error(option + " " + dir + ": cannot write there: " + e.what());
-  }
-  fs::remove(probe, ec);
+  check_output_directory(dir, option, true);  // the one output check (core/atomic_file.hpp)
 }
 
 std::string compiler_id() {

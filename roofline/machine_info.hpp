@@ -12,7 +12,7 @@
 namespace fewha {
 
 // The version of the record's schema; raise it when a field changes meaning or disappears.
-constexpr int kRunRecordSchemaVersion = 1;
+constexpr int kRunRecordSchemaVersion = 2;  // 2: allowed_cores
 
 std::string short_hostname();   // gethostname up to the first dot ("unknown-host" on failure)
 std::string utc_timestamp();    // "2024-05-01T12:00:00Z"

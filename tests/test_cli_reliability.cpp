@@ -210,8 +210,8 @@ TEST_F(CliReliability, UnwritableOutputsAreRefusedBeforeAnyComputation) {
        "is a directory"},
   };
 #ifdef FEWHA_ROOFLINE
-  // Measuring takes about a minute: the directory must be refused at once.
-  cases.push_back({FEWHA_ROOFLINE, "--out '" + path("d") + "'", "is a directory"});
+  // Measuring takes about a minute: an --out that cannot be a directory must be refused at once.
+  cases.push_back({FEWHA_ROOFLINE, "--out '" + in + "'", "exists and is not a directory"});
 #endif
 #ifdef FEWHA_SOAK
   cases.push_back(

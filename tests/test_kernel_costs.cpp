@@ -98,6 +98,42 @@ const KernelTable<float>& tallying_kernels() {
       tally += noise_weight_cost(p);
       ref().noise_weight(p, in, out);
     };
+    // The row tiles the operators call: whole-kernel costs for full ranges (one thread), a DWT
+    // once at its full-size row pass (the first of the forward, the last of the inverse).
+    k.dwt_analyse_rows = [](int m, const float* src, int stride, float* dst, int r0, int r1,
+                            float* line) {
+      if (m == stride && r0 == 0) tally += dwt2_cost(m, __builtin_ctz(m));
+      ref().dwt_analyse_rows(m, src, stride, dst, r0, r1, line);
+    };
+    k.dwt_synthesise_rows = [](int m, const float* src, float* dst, int stride, int y0, int y1,
+                               float* line) {
+      if (m == stride && y0 == 0) tally += dwt2_cost(m, __builtin_ctz(m));
+      ref().dwt_synthesise_rows(m, src, dst, stride, y0, y1, line);
+    };
+    k.bilinear_apply_add_rows = [](const kernels::BilinearPlan& p, const float* in, float* out,
+                                   int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.out_n) << "one thread: whole rows";
+      tally += bilinear_cost(p);
+      ref().bilinear_apply_add_rows(p, in, out, b, e);
+    };
+    k.bilinear_adjoint_add_rows = [](const kernels::BilinearPlan& p, const float* out, float* in,
+                                     int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.in_n) << "one thread: whole rows";
+      tally += bilinear_adjoint_cost(p);
+      ref().bilinear_adjoint_add_rows(p, out, in, b, e);
+    };
+    k.shack_hartmann_rows = [](const kernels::ShackHartmannPlan& p, const float* ph, float* s,
+                               int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.n_sub) << "one thread: whole rows";
+      tally += shack_hartmann_cost(p);
+      ref().shack_hartmann_rows(p, ph, s, b, e);
+    };
+    k.shack_hartmann_adjoint_rows = [](const kernels::ShackHartmannPlan& p, const float* s,
+                                       float* ph, int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.n_sub + 1) << "one thread: whole rows";
+      tally += shack_hartmann_adjoint_cost(p);
+      ref().shack_hartmann_adjoint_rows(p, s, ph, b, e);
+    };
     k.dot = [](std::size_t n, const float* x, const float* y) {
       tally += dot_cost(n);
       return ref().dot(n, x, y);
@@ -257,10 +293,11 @@ TEST(KernelCosts, ApplyMAndRhsByHand) {
   // Adjoint: fill 320 (1280 B); per LGS Gamma^T 480 (708), P^T 1620 (1124 + 564): 2100 / 2396,
   // x 4 = 8400 / 9584; per NGS B^T 108 (416), Gamma^T 480 (708), P^T 1620 (1124 + 612):
   // 2208 / 2860, x 2 = 4416 / 5720.
-  // Prior: out += a D c, 3 FLOPs and 4 elements per coefficient: 960 / 5120.
-  // apply_M = 10496 + 11104 + 4256 + 8400 + 4416 + 10496 + 960 = 50128 FLOPs;
-  //           5120 + 16560 + 6600 + 1280 + 9584 + 5720 + 5120 + 5120 = 55104 bytes.
-  expect_cost(apply_M_cost(sys), 50128, 55104, "apply_M tiny");
+  // W^-T: the DWTs 10176 (2560 B), then out = out / delta + a D c in one pass, 4 FLOPs and 4
+  // elements per coefficient: 1280 / 5120.
+  // apply_M = 10496 + 11104 + 4256 + 8400 + 4416 + 10176 + 1280 = 50128 FLOPs;
+  //           5120 + 16560 + 6600 + 1280 + 9584 + 5720 + 2560 + 5120 = 52544 bytes.
+  expect_cost(apply_M_cost(sys), 50128, 52544, "apply_M tiny");
   // rhs: C^-1 of all WFSs 4 x 772 + 2 x 16 = 3120 (4 x 1344 + 2 x 64 = 5504), the adjoint
   // 12816 (16584), W^-T 10496 (5120): 26432 FLOPs, 27208 bytes.
   expect_cost(rhs_cost(sys), 26432, 27208, "rhs tiny");
@@ -302,12 +339,12 @@ TEST(KernelCosts, FrameByHand) {
   f += 1288 + 2560; b += 5120 + 15360;
   f += 643;     b += 2560;       // |r| after the projection (641), its growth ratio and bound
   // Iteration 0: z = J^-1 r 320 (3840), r^T z 640 (2560), p = z 0 (2560), p -= P G^-1 Q^T p
-  // 1288 (5120) + 2 axpys 1280 (7680), M p 50128 (55104), p^T q and alpha 641 (2560), 2 axpys
+  // 1288 (5120) + 2 axpys 1280 (7680), M p 50128 (52544), p^T q and alpha 641 (2560), 2 axpys
   // 1280 (7680), |r| 641 (2560), keep p and q 0 (5120): 56218 / 94784.
-  f += 56218;   b += 94784;
+  f += 56218;   b += 92224;
   // Iteration 1: p = z + beta p is xpay 640 (3840) plus the division for beta, instead of the
   // copy: 56859 / 96064.
-  f += 56859;   b += 96064;
+  f += 56859;   b += 93504;
   f += 1;                        // the residual growth bound
   // Gram matrix of the 2 new directions: 3 entries x (2 dots + add + multiply) = 3 x 1282 = 3846
   // (3 x 5120 = 15360 B); coupling of the one pair: multiply, sqrt, division = 3; Cholesky 2 x 2:
@@ -327,7 +364,7 @@ TEST(KernelCosts, FrameByHand) {
                         (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 1283 + 640 + 10496 +
                         1060 + 318;
   const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 +
-                        (3840 + 2560 + 2560 + 55104 + 2560 + 7680 + 2560 + 5120) + 5120 + 2560 +
+                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 2560 + 5120) + 5120 + 2560 +
                         5120 + 1816 + 1272 + 424 + 848;
   expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
 }
@@ -336,14 +373,16 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
   // A closed loop on the tiny model stream; the third frame (2 stored directions at entry) is
   // tallied through the table. frame_cost must equal that tally plus the work done outside the
   // table, counted by hand (n_c = 320: layers 256 + 64; 6 WFSs with 81-node pupils):
-  //   FLOPs: W^-1 / W^-T scaling 320 in rhs, in each of 2 M applies twice, in line 9: 6 x 320;
+  //   FLOPs: the 1 / delta scaling 320 in rhs, in each of 2 M applies twice, in line 9: 6 x 320
+  //     (in M, W^-T's scaling and the prior term are one pass of 4 FLOPs a coefficient);
   //     the prior term 2 x 960; control law 318; scalars 49 (sqrt of |b| and of 4 residual norms,
   //     growth ratio and bound 2, alpha 2, beta 1, triangular solves 3 x 8, residual bound 1,
   //     Gram 6 + 3 + 5 less the 2 dots per entry). 1920 + 1920 + 318 + 49 = 4207.
   //   bytes: slope check 1600; pupil fills 81 x 4 x 6 = 1944 in dm_slopes and in each M apply;
-  //     coefficient fills 1280 in rhs and each M apply; scaling 2560 each of 6 times; prior 2 x
-  //     5120; actuator fills 424; control law 1696; command check 424:
-  //     1600 + 3 x 1944 + 3 x 1280 + 6 x 2560 + 10240 + 424 + 1696 + 424 = 39416.
+  //     coefficient fills 1280 in rhs and each M apply; scaling alone 2560 in W^-1 (3 times)
+  //     and rhs's W^-T; scaling and prior in one pass 5120 in each M apply; actuator fills 424;
+  //     control law 1696; command check 424:
+  //     1600 + 3 x 1944 + 3 x 1280 + 4 x 2560 + 2 x 5120 + 424 + 1696 + 424 = 34296.
   const System& sys = tiny();
   ReconstructorOptions opt = ReconstructorOptions::from_config(sys.config);
   opt.iterations = 2;
@@ -364,8 +403,8 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
   const KernelCost model = frame_cost(sys, 2, 2, true);
   EXPECT_EQ(model.flops, tally.flops + 4207)
       << "model " << model.flops << " FLOPs, table calls " << tally.flops << " + 4207 by hand";
-  EXPECT_EQ(model.bytes, tally.bytes + 39416)
-      << "model " << model.bytes << " bytes, table calls " << tally.bytes << " + 39416 by hand";
+  EXPECT_EQ(model.bytes, tally.bytes + 34296)
+      << "model " << model.bytes << " bytes, table calls " << tally.bytes << " + 34296 by hand";
 }
 
 TEST(KernelCosts, MaorySanity) {

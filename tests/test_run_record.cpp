@@ -41,7 +41,7 @@ TEST(RunRecord, EveryFieldOfTheSchema) {
   begin_run_record("test_run_record", 4, argv);
   const nlohmann::json j = machine_json();
   const char* keys[] = {"schema", "schema_version", "program", "command_line", "host",
-                        "cpu_model", "physical_cores", "hardware_threads",
+                        "cpu_model", "physical_cores", "hardware_threads", "allowed_cores",
                         "caches_bytes_per_instance", "isa", "library_compiled_for", "variants",
                         "compiler", "flags", "commit", "commit_dirty", "date_utc",
                         "load_average_start", "load_average_end"};

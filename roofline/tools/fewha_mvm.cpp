@@ -364,7 +364,7 @@ std::string markdown(const json& j) {
 
 int run(const Options& o) {
   const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
-  check_output_directory(dir, "--out", true);  // before the build and the timing, not after
+  prepare_results_dir(dir);  // before the build and the timing, not after
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
   const int cores = machine_topology().allowed_cores;  // the build's thread count
@@ -419,8 +419,6 @@ int run(const Options& o) {
                     {"load_seconds", load_seconds},
                     {"cache_file", cache}};
   if (o.build_only) return 0;
-  const std::string dir = o.out_dir.empty() ? default_results_dir() : o.out_dir;
-  prepare_results_dir(dir);  // before the comparison, not after it
 
   // The input stream and FEWHA's set-up.
   const int total = o.warmup + o.frames;

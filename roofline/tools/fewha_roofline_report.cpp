@@ -309,7 +309,6 @@ int run(const Options& o) {
     throw std::runtime_error(ceilings_path + " has no entry for host \"" + host +
                              "\" (use --host)");
   const json& entry = ceilings.at(host);
-  prepare_results_dir(dir);  // before the measurements, not after them
 
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
