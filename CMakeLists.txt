@@ -64,7 +64,7 @@ add_custom_target(fewha_build_info
 file(GLOB FEWHA_KERNEL_SOURCES CONFIGURE_DEPENDS kernels/*.cpp)
 file(GLOB FEWHA_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
 file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar/*.cpp
-     variants/openmp/*.cpp variants/hybrid/*.cpp)
+     variants/openmp/*.cpp)
 # Only the intrinsic files get the vector ISA flags; the registry checks the CPU at run time before
 # any of their functions is called (variants/README.md lists the rules these files follow).
 file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)

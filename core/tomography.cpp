@@ -22,12 +22,6 @@ void scale_rows(int n, int r0, int r1, T factor, T* out) {
   for (std::size_t i = b; i < e; ++i) out[i] *= factor;
 }
 
-int log2_exact(int m) {
-  int l = 0;
-  while ((1 << l) < m) ++l;
-  return l;
-}
-
 }  // namespace
 
 template <class T>

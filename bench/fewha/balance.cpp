@@ -24,8 +24,11 @@ std::vector<BalanceRow> partition_balances(const System& sys, const std::vector<
     if (k.strategy == ParallelStrategy::serial) continue;
     Tomography<float> op(sys, prior, sys.config.reconstructor.alpha, k);
     for (int t : threads) {
-      BalanceRow row{name, t, iterations,
-                     frame_balance(op.schedule(t), sys.n_coeffs, iterations, iterations, true)};
+      BalanceRow row;
+      row.variant = name;
+      row.threads = t;
+      row.iterations = iterations;
+      row.balance = frame_balance(op.schedule(t), sys.n_coeffs, iterations, iterations, true);
       double total = 0;
       for (const PhaseLoad& p : row.balance.phases) total += p.calls * p.mean * t;
       for (const PhaseLoad& p : row.balance.phases)
