@@ -23,6 +23,7 @@
 #include "core/config.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
+#include "roofline/machine_info.hpp"
 #include "sim/model_stream.hpp"
 
 namespace fewha::bench {
@@ -318,7 +319,15 @@ TEST_F(BenchBinary, TinySweepWritesCsvJsonMarkdownAndPlots) {
   // The run record of roofline/machine_info.hpp, as in every other result file.
   const nlohmann::json& m = j["machine"];
   EXPECT_EQ(m["schema"], "fewha-run-record");
-  EXPECT_EQ(m["schema_version"], 1);
+  EXPECT_EQ(m["schema_version"], kRunRecordSchemaVersion);
+  EXPECT_GE(m["allowed_cores"].get<int>(), 1);
+  // The predicted balance of the parallel variants' partitions, per run and per phase.
+  EXPECT_NE(lines[0].find(",partition_balance"), std::string::npos) << lines[0];
+  ASSERT_TRUE(j.contains("partition_balance")) << "no partition_balance section";
+  for (const auto& row : j["partition_balance"]["rows"]) {
+    EXPECT_GE(row["frame_balance"].get<double>(), 1.0) << row["variant"] << " " << row["threads"];
+    EXPECT_FALSE(row["phases"].empty());
+  }
   EXPECT_EQ(m["program"], "bench_fewha");
   EXPECT_NE(m["command_line"].get<std::string>().find("--config tiny"), std::string::npos) << m;
   EXPECT_GE(m["physical_cores"].get<int>(), 1);
