@@ -374,23 +374,23 @@ void Tomography<T>::nodal_to_wavelet(const T* f, T* c) {
 }
 
 template <class T>
-void Tomography<T>::tomography(const T* f, T* s) {
+void Tomography<T>::slopes_from(const T* x, T* s, bool from_dms) {
   run([&](Team& t, const OperatorSchedule& sc) {
     t.barrier();
-    pupils_from(t, sc.pupils, f, false);
+    pupils_from(t, from_dms ? sc.dm_pupils : sc.pupils, x, from_dms);
     slopes_from_pupils(t, sc, s);
     bin_ngs(t, sc, s);
   });
 }
 
 template <class T>
+void Tomography<T>::tomography(const T* f, T* s) {
+  slopes_from(f, s, false);
+}
+
+template <class T>
 void Tomography<T>::dm_slopes(const T* a, T* s) {
-  run([&](Team& t, const OperatorSchedule& sc) {
-    t.barrier();
-    pupils_from(t, sc.dm_pupils, a, true);
-    slopes_from_pupils(t, sc, s);
-    bin_ngs(t, sc, s);
-  });
+  slopes_from(a, s, true);
 }
 
 template <class T>

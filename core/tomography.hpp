@@ -126,6 +126,8 @@ class Tomography {
   void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w);
   void layers_adjoint(const Team& t, const OperatorSchedule& s, T* f);
   void apply_operator(const T* c, T* out, bool with_prior);
+  // s = Gamma P x of all WFSs, x the layers' nodal values or (from_dms) the DM shapes.
+  void slopes_from(const T* x, T* s, bool from_dms);
 
   // One WFS in the calling thread (tomography_wfs, and the serial helpers above).
   void wfs_forward_serial(int g, const T* f, T* slopes_g);
