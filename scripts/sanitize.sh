@@ -62,6 +62,8 @@ built=$(date +%s)
 # first error, UBSan is -fno-sanitize-recover, LeakSanitizer runs at exit, TSan halts on error.
 export ASAN_OPTIONS="abort_on_error=1:detect_leaks=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1"
 export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
+# libomp's own retired-thread structures are not ours (scripts/lsan.supp says which).
+export LSAN_OPTIONS="suppressions=$root/scripts/lsan.supp"
 if [ "$mode" = thread ]; then
   # Archer tells TSan about libomp's barriers, reductions and tasks (docs/reliability.md).
   export OMP_TOOL_LIBRARIES=/usr/lib/llvm-14/lib/libarcher.so

@@ -52,7 +52,7 @@ run "$work/bench.log" "$build/bench/bench_fewha" --config tiny --variant scalar 
 run "$work/sim.log" "$build/fewha" sim --config tiny --reconstructor fewha --iters 2 --frames 51 \
   --no-plots
 ls "$out"/sim/*/result.json > /dev/null 2>&1 || fail "fewha sim wrote no $out/sim/*/result.json"
-run "$work/soak.log" "$build/bench/fewha_soak" --config tiny --frames 2000
+run "$work/soak.log" "$build/bench/fewha_soak" --config tiny --frames 2000 --max-rss-growth-kib 65536
 ls "$out"/soak-tiny-*.json > /dev/null 2>&1 || fail "fewha_soak wrote no $out/soak-tiny-*.json"
 run "$work/mvm.log" "$build/roofline/fewha_mvm" --config tiny --no-estimate --threads 1 \
   --iters 2 --frames 2 --warmup 1
