@@ -24,6 +24,7 @@
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "sim/model_stream.hpp"
+#include "tests/file_test_support.hpp"
 
 namespace fewha {
 namespace {
@@ -36,25 +37,10 @@ struct Result {
   double seconds = 0;
 };
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testing::slurp;
 
-class CliReliability : public ::testing::Test {
+class CliReliability : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    std::string templ = (fs::temp_directory_path() / "fewha_test_cli_rel_XXXXXX").string();
-    ASSERT_NE(mkdtemp(templ.data()), nullptr);
-    dir_ = templ;
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
 
   // Runs `PROGRAM ARGS` (a binary path) with stdout and stderr captured.
   Result run(const std::string& program, const std::string& args) const {
@@ -92,7 +78,6 @@ class CliReliability : public ::testing::Test {
     return n;
   }
 
-  fs::path dir_;
 };
 
 TEST_F(CliReliability, EveryFloatingPointOptionRefusesNonFiniteValuesByName) {

@@ -23,18 +23,14 @@
 #include <vector>
 
 #include "core/atomic_file.hpp"
+#include "tests/file_test_support.hpp"
 
 namespace fewha {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testing::slurp;
 
 std::string message_of(const std::function<void()>& f) {
   try {
@@ -49,25 +45,14 @@ bool contains(const std::string& s, const std::string& part) {
   return s.find(part) != std::string::npos;
 }
 
-class OutputFiles : public ::testing::Test {
+class OutputFiles : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    std::string templ = (fs::temp_directory_path() / "fewha_test_output_XXXXXX").string();
-    ASSERT_NE(mkdtemp(templ.data()), nullptr);
-    dir_ = templ;
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
   // Every name in the directory (hidden temporaries included).
   std::set<std::string> names() const {
     std::set<std::string> n;
     for (const auto& e : fs::directory_iterator(dir_)) n.insert(e.path().filename().string());
     return n;
   }
-  fs::path dir_;
 };
 
 TEST_F(OutputFiles, NewAndExistingRegularFilesLeaveNoTemporary) {

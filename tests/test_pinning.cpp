@@ -20,18 +20,14 @@
 #include "core/npy.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
+#include "tests/file_test_support.hpp"
 
 namespace fewha {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
+using testing::slurp;
 
 std::vector<std::string> lines_starting_with(const std::string& text, const std::string& prefix) {
   std::vector<std::string> out;
