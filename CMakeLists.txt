@@ -15,6 +15,13 @@ option(FEWHA_NATIVE "Tune the whole build for the build machine (-march=native)"
 option(FEWHA_LIKWID "Build likwid marker regions around the kernels" OFF)
 option(FEWHA_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FEWHA_BUILD_BENCH "Build the benchmarks" ON)
+option(FEWHA_CCACHE "Compile through ccache when it is installed" ON)
+if(FEWHA_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  find_program(FEWHA_CCACHE_PROGRAM ccache)
+  if(FEWHA_CCACHE_PROGRAM)
+    set(CMAKE_CXX_COMPILER_LAUNCHER ${FEWHA_CCACHE_PROGRAM})
+  endif()
+endif()
 include(cmake/sanitizers.cmake)  # FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
 
 # The default build runs on any x86-64 CPU: vector code gets -mavx2 -mfma per file
@@ -70,14 +77,18 @@ file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar
 file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)
 set_source_files_properties(${FEWHA_AVX2_SOURCES} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp roofline/*.cpp)
+# The source directory is compiled into one generated file (core/source_dir.hpp), not passed as a
+# definition to every file: identical sources then give identical objects in every checkout.
+set(FEWHA_SOURCE_DIR_CPP ${CMAKE_BINARY_DIR}/generated/source_dir.cpp)
+configure_file(${CMAKE_SOURCE_DIR}/cmake/source_dir.cpp.in ${FEWHA_SOURCE_DIR_CPP} @ONLY)
 add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
-                         ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP})
+                         ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP}
+                         ${FEWHA_SOURCE_DIR_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
 add_dependencies(fewha fewha_build_info)
 target_compile_definitions(fewha PUBLIC
-  FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}"
-  FEWHA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}")
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
                                    PkgConfig::LAPACKE
                                    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json

@@ -11,7 +11,8 @@ packages=(
   xtensor-dev xtl-dev
   clang-14 libomp-14-dev libclang-rt-14-dev
   python3-numpy python3-pywt python3-matplotlib
-  valgrind
+  valgrind ccache
+  libhwy-dev pybind11-dev python3-pybind11 libcfitsio-dev
 )
 missing=()
 for p in "${packages[@]}"; do

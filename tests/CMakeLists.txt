@@ -6,8 +6,15 @@ foreach(src ${FEWHA_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE fewha GTest::gtest GTest::gtest_main)
-  target_compile_definitions(${name} PRIVATE FEWHA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                                             FEWHA_CLI="$<TARGET_FILE:fewha_cli>")
+  # Paths only where a test uses them, so that the other tests compile to the same objects in
+  # every checkout (ccache).
+  file(READ ${src} test_text)
+  if(test_text MATCHES "FEWHA_TEST_DATA")
+    target_compile_definitions(${name} PRIVATE FEWHA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  endif()
+  if(test_text MATCHES "FEWHA_CLI")
+    target_compile_definitions(${name} PRIVATE FEWHA_CLI="$<TARGET_FILE:fewha_cli>")
+  endif()
   if(name STREQUAL "test_cli" OR name STREQUAL "test_sim_cli" OR name STREQUAL "test_config")
     add_dependencies(${name} fewha_cli)  # runs the real binary
   endif()

@@ -3,6 +3,7 @@
 // through the very checks of the fuzz targets (fuzz/fuzz_checks.hpp): each input must be
 // accepted or refused with the parser's documented error, never crash, trip a sanitizer, throw
 // another exception type or break a round trip. docs/reliability.md describes the fuzzing.
+#include "core/source_dir.hpp"
 #include "fuzz/fuzz_checks.hpp"
 
 #include <gtest/gtest.h>
@@ -25,7 +26,7 @@ namespace fs = std::filesystem;
 namespace {
 
 const fs::path kRegressions = fs::path(FEWHA_TEST_DATA) / "fuzz_regressions";
-const fs::path kCorpus = fs::path(FEWHA_SOURCE_DIR) / "fuzz" / "corpus";
+const fs::path kCorpus = fs::path(fewha::source_dir()) / "fuzz" / "corpus";
 
 std::vector<std::uint8_t> slurp(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);

@@ -12,6 +12,7 @@
 #include <regex>
 #include <string>
 
+#include "core/source_dir.hpp"
 #include "roofline/machine_info.hpp"
 
 namespace fewha {
@@ -78,7 +79,7 @@ TEST(RunRecord, EveryFieldOfTheSchema) {
 // configure step: after a commit and a rebuild the record names the new commit.
 TEST(RunRecord, CommitOfTheLastBuild) {
   const std::string cmd =
-      std::string("git -C '") + FEWHA_SOURCE_DIR + "' rev-parse --short=12 HEAD 2>/dev/null";
+      std::string("git -C '") + fewha::source_dir() + "' rev-parse --short=12 HEAD 2>/dev/null";
   FILE* p = popen(cmd.c_str(), "r");
   ASSERT_NE(p, nullptr);
   char buf[64] = {};
@@ -96,7 +97,7 @@ TEST_F(RunRecordOutput, DefaultResultsDirIsInTheCurrentDirectory) {
   const fs::path expected = dir_ / "fewha-results" / short_hostname();
   EXPECT_EQ(default_results_dir(), expected.string());
   EXPECT_FALSE(fs::exists(dir_ / "fewha-results")) << "created before a program asked for it";
-  const std::string source_results = std::string(FEWHA_SOURCE_DIR) + "/results";
+  const std::string source_results = std::string(fewha::source_dir()) + "/results";
   EXPECT_NE(default_results_dir().rfind(source_results, 0), 0u) << default_results_dir();
 }
 

@@ -31,6 +31,7 @@
 #include "core/threads.hpp"
 #include "roofline/machine_info.hpp"
 #include "sim/closed_loop.hpp"
+#include "core/source_dir.hpp"
 #include "sim/controllers.hpp"
 #include "sim/sim_report.hpp"
 #include "variants/registry.hpp"
@@ -365,7 +366,7 @@ std::vector<ControllerSpec> sweep_specs(const SimArgs& a, const Config& cfg, con
 // ---------------------------------------------------------------------------------------------
 // Plots: sim/plot_sim.py with the given Python. Never fails the command.
 
-std::string plot_script() { return std::string(FEWHA_SOURCE_DIR) + "/sim/plot_sim.py"; }
+std::string plot_script() { return std::string(source_dir()) + "/sim/plot_sim.py"; }
 
 // `mode` is run, summary or sweep (plot_sim.py --only).
 void draw_plots(const SimArgs& a, const std::string& mode, const std::string& dir) {

@@ -2,13 +2,11 @@
 
 #include "core/external_program.hpp"
 
-#ifndef FEWHA_SOURCE_DIR
-#define FEWHA_SOURCE_DIR "."
-#endif
+#include "core/source_dir.hpp"
 
 namespace fewha::bench {
 
-std::string plot_script_path() { return std::string(FEWHA_SOURCE_DIR) + "/bench/plot_scaling.py"; }
+std::string plot_script_path() { return std::string(source_dir()) + "/bench/plot_scaling.py"; }
 
 std::string plot_command(const std::string& python, const std::string& json_path) {
   return printable_command({python, plot_script_path(), json_path});

@@ -18,6 +18,7 @@
 #include "bench/gate/gate_checks.hpp"
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/source_dir.hpp"
 #include "core/finite_options.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
@@ -35,7 +36,7 @@ using Clock = std::chrono::steady_clock;
 
 struct Options {
   bool quick = false;
-  std::string baseline = std::string(FEWHA_SOURCE_DIR) + "/results/baseline.json";
+  std::string baseline = std::string(fewha::source_dir()) + "/results/baseline.json";
   std::string json_out, write_baseline;
   std::string only;
   int threads = 0;

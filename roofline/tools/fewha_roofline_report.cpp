@@ -22,6 +22,7 @@
 
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
+#include "core/source_dir.hpp"
 #include "core/finite_options.hpp"
 #include "core/prior.hpp"
 #include "core/reconstructor.hpp"
@@ -464,7 +465,7 @@ int run(const Options& o) {
   outputs.commit();
   std::cout << md;
   const std::string png = dir + "/roofline_" + cfg.name + ".png";
-  const std::string script = std::string(FEWHA_SOURCE_DIR) + "/roofline/plot_roofline.py";
+  const std::string script = std::string(fewha::source_dir()) + "/roofline/plot_roofline.py";
   const std::string cmd = o.python + " " + script + " " + base + ".json " + png;
   if (std::filesystem::exists(o.python) && std::system(cmd.c_str()) == 0)
     std::fprintf(stderr, "[report] wrote %s\n", png.c_str());
