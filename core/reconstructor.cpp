@@ -104,6 +104,7 @@ void Reconstructor::reset() {
   for (auto& a : history_) std::fill(a.begin(), a.end(), 0.f);
   pcg_.forget_directions();
   frames_ = 0;
+  stream_open_ = false;
 }
 
 void Reconstructor::check_frame(const float* slopes, const FrameValidity* validity,
@@ -199,6 +200,7 @@ void Reconstructor::recover_after_solve(FrameReport& report, bool c_finite) {
 }
 
 ResidualCheck Reconstructor::check_residual() {
+  refuse_open_frame("check_residual");
   const std::size_t n_c = sys_.n_coeffs;
   op_.apply_M(c_.data(), b_.data());  // b_ is scratch between frames
   ResidualCheck rc;
@@ -218,9 +220,14 @@ ResidualCheck Reconstructor::check_residual() {
   return rc;
 }
 
+std::uint64_t Reconstructor::every_wfs() const {
+  return sys_.wfs.size() >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << sys_.wfs.size()) - 1;
+}
+
 FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* commands,
                                              const FrameValidity* validity) {
-  const std::size_t n_s = sys_.n_slopes, n_c = sys_.n_coeffs;
+  refuse_open_frame("reconstruct_frame");
+  const std::size_t n_s = sys_.n_slopes;
   FrameReport report;
   check_frame(slopes, validity, report);  // throws in strict mode, before any state changes
   const KernelTable<float>& k = op_.kernels();
@@ -229,9 +236,7 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   // (c, r, b and the stored directions untouched) and run only the control law on a~ of the
   // last frame. Replacing every WFS by the prediction instead would solve M c' = (M - alpha D) c
   // and shrink c towards 0 in the prior-dominated components for nothing.
-  const std::uint64_t every_wfs =
-      sys_.wfs.size() >= 64 ? ~std::uint64_t{0} : (std::uint64_t{1} << sys_.wfs.size()) - 1;
-  if (report.replaced_wfs == every_wfs) {
+  if (report.replaced_wfs == every_wfs()) {
     report.frame_skipped = true;
     return finish_frame(commands, report);
   }
@@ -243,7 +248,7 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   const int threads = team_threads(k.strategy);
   op_.prepare(threads);
   pcg_.prepare(threads);
-  bool rhs_finite = true, line9_done = false, c_finite = true;
+  SolveOutcome out;
   run_team(threads, team_shared_, [&](Team& team) {
     // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
     const float* s = slopes;
@@ -271,45 +276,56 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     }
     // Line 6: b = W^-T A^T C^-1 s (into b_, which is free: b_prev_ holds the last frame's b).
     op_.rhs(s, b_.data());
-    const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
-    if (team.leader()) report.rhs_norm = rhs_norm;
-    if (!std::isfinite(rhs_norm)) {
-      // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
-      if (team.leader()) rhs_finite = false;
-      return;
-    }
-    // Line 7: r0 = (b - b_prev) + r_prev.
-    team.axpy(k, n_c, 1.f, b_.data(), r_.data());
-    team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
-    // Line 8: augmented PCG from the warm start c.
-    auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
-    // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
-    double rel_tol = 0.0;
-    if (opt_.tolerance > 0) {
-      const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
-      rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
-    }
-    const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
-                                   opt_.iterations, rel_tol, opt_.augment);
-    const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
-    if (team.leader()) {
-      report.pcg = st;
-      c_finite = finite;
-    }
-    if (solve_needs_recovery(st, finite)) return;
-    // Line 9: a~ = F W^-1 c.
-    op_.wavelet_to_nodal(c_.data(), nodal_.data());
-    op_.fit_dms(nodal_.data(), a_fit_.data());
-    if (team.leader()) line9_done = true;
+    solve_in_team(team, report, out);
   });
-  if (!rhs_finite) {
+  return after_solve(commands, report, out);
+}
+
+void Reconstructor::solve_in_team(Team& team, FrameReport& report, SolveOutcome& out) {
+  const std::size_t n_c = sys_.n_coeffs;
+  const KernelTable<float>& k = op_.kernels();
+  const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
+  if (team.leader()) report.rhs_norm = rhs_norm;
+  if (!std::isfinite(rhs_norm)) {
+    // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
+    if (team.leader()) out.rhs_finite = false;
+    return;
+  }
+  // Line 7: r0 = (b - b_prev) + r_prev.
+  team.axpy(k, n_c, 1.f, b_.data(), r_.data());
+  team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
+  // Line 8: augmented PCG from the warm start c.
+  auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
+  // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
+  double rel_tol = 0.0;
+  if (opt_.tolerance > 0) {
+    const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
+    rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
+  }
+  const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
+                                 opt_.iterations, rel_tol, opt_.augment);
+  const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
+  if (team.leader()) {
+    report.pcg = st;
+    out.c_finite = finite;
+  }
+  if (solve_needs_recovery(st, finite)) return;
+  // Line 9: a~ = F W^-1 c.
+  op_.wavelet_to_nodal(c_.data(), nodal_.data());
+  op_.fit_dms(nodal_.data(), a_fit_.data());
+  if (team.leader()) out.line9_done = true;
+}
+
+FrameReport Reconstructor::after_solve(float* commands, FrameReport& report,
+                                       const SolveOutcome& out) {
+  if (!out.rhs_finite) {
     report.rhs_not_finite = true;
     report.frame_skipped = true;
     return finish_frame(commands, report);
   }
   std::swap(b_, b_prev_);
-  if (!line9_done) {
-    recover_after_solve(report, c_finite);
+  if (!out.line9_done) {
+    recover_after_solve(report, out.c_finite);
     op_.wavelet_to_nodal(c_.data(), nodal_.data());
     op_.fit_dms(nodal_.data(), a_fit_.data());
   }

@@ -126,10 +126,29 @@ class Reconstructor {
   // BadFramePolicy::predict replaces bad WFSs and reports them. The commands are always finite.
   FrameReport reconstruct_frame(const float* slopes, float* commands,
                                 const FrameValidity* validity = nullptr);
+
+  // The same frame as the WFS data arrive (streaming; docs/latency.md): begin_frame(), then
+  // add_wfs(g, slopes_g) once per WFS in any order as its slopes come in (slopes_g: its
+  // sys.wfs[g].n_slopes values, as reconstruct_frame reads them), then end_frame(commands).
+  // add_wfs does WFS g's share at once: the bad-data check, the pseudo-open-loop slopes (line 4)
+  // and C_g^-1, Gamma_g^T of line 6. end_frame does what needs every WFS: P^T and W^-T of line
+  // 6, lines 7 to 14. A WFS not added by end_frame is missing (as FrameValidity says in
+  // reconstruct_frame). Commands, report and state equal reconstruct_frame's bit for bit at the
+  // same thread count, whatever the arrival order.
+  // Errors: std::logic_error for calls out of sequence (add_wfs or end_frame without an open
+  // frame; reconstruct_frame or check_residual with one open); std::invalid_argument for a bad
+  // WFS index or a WFS added twice, and in strict mode for a non-finite slope (that WFS is then
+  // not taken, the frame stays open) or a missing WFS at end_frame (the frame is dropped, the
+  // state unchanged). begin_frame drops a frame still open.
+  void begin_frame();
+  void add_wfs(int g, const float* slopes_g);
+  FrameReport end_frame(float* commands);
+  bool frame_open() const { return stream_open_; }
+
   // |r| against |b - M c| (one M application into a scratch buffer; the state is unchanged).
   ResidualCheck check_residual();
 
-  void reset();  // back to the state before the first frame
+  void reset();  // back to the state before the first frame (drops a streamed frame)
   const ReconstructorOptions& options() const { return opt_; }
   void set_gain(double gain) { opt_.gain = gain; }
   const System& system() const { return sys_; }
@@ -152,6 +171,19 @@ class Reconstructor {
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
   long long frames_ = 0;                        // frames since construction or reset()
   TeamShared team_shared_;                      // the frame's team (dot partials)
+  // The streamed frame: open, which WFSs arrived, and what add_wfs found about them.
+  bool stream_open_ = false;
+  std::uint64_t stream_arrived_ = 0;
+  FrameReport stream_report_;
+  // What the team's part of a frame (lines 6 to 9) leaves for the serial part after it.
+  struct SolveOutcome {
+    bool rhs_finite = true, line9_done = false, c_finite = true;
+  };
+  std::uint64_t every_wfs() const;  // the mask with a bit for every WFS
+  void refuse_open_frame(const char* what) const;  // std::logic_error while a frame streams
+  // Lines 6 (from b_ on: its norm) to 9 on the team; then the serial remainder and lines 10-14.
+  void solve_in_team(Team& team, FrameReport& report, SolveOutcome& out);
+  FrameReport after_solve(float* commands, FrameReport& report, const SolveOutcome& out);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
   // Whether line 9 may follow the solve directly: c finite and no residual check due.

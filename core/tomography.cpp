@@ -274,11 +274,13 @@ void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s
 }
 
 template <class T>
-void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms) {
+void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms,
+                                int only_wfs) {
   // The wavefront in each guide star's direction: the sum over layers of P_{g,l} f_l (paper
   // eqs. 3-4), or over the DMs of P_{g,m} a_m.
   const std::size_t stride = sys_.pupil_n;
   for (const Tile& tile : p.tiles[t.thread()]) {
+    if (only_wfs >= 0 && tile.item != only_wfs) continue;
     T* pupil = pupil_[tile.item].data();
     std::fill(pupil + tile.begin * stride, pupil + tile.end * stride, T(0));
     if (from_dms) {
@@ -295,8 +297,10 @@ void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T*
 }
 
 template <class T>
-void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes) {
+void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes,
+                                       int only_wfs) {
   for (const Tile& tile : s.slopes.tiles[t.thread()]) {
+    if (only_wfs >= 0 && tile.item != only_wfs) continue;
     const WavefrontSensor& g = sys_.wfs[tile.item];
     T* out = g.is_lgs() ? slopes + g.slope_offset : fine_slopes_[tile.item].data();
     k_.shack_hartmann_rows(sys_.sh, pupil_[tile.item].data(), out, tile.begin, tile.end);
@@ -305,18 +309,20 @@ void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s,
 }
 
 template <class T>
-void Tomography<T>::bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes) {
+void Tomography<T>::bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes, int only_wfs) {
   for (const Tile& tile : s.binning.tiles[t.thread()])
-    k_.ngs_bin(sys_.ngs_binning, fine_slopes_[tile.item].data(),
-               slopes + sys_.wfs[tile.item].slope_offset);
+    if (only_wfs < 0 || tile.item == only_wfs)
+      k_.ngs_bin(sys_.ngs_binning, fine_slopes_[tile.item].data(),
+                 slopes + sys_.wfs[tile.item].slope_offset);
   t.barrier();
 }
 
 template <class T>
 void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
-                                  bool with_binning) {
+                                  bool with_binning, int only_wfs) {
   for (const Tile& tile : s.weights.tiles[t.thread()]) {
     const int g = tile.item;
+    if (only_wfs >= 0 && g != only_wfs) continue;
     const WavefrontSensor& wfs = sys_.wfs[g];
     T* w_g = w + wfs.slope_offset;
     if (!wfs.is_lgs() && with_binning) {
@@ -331,8 +337,10 @@ void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, cons
 }
 
 template <class T>
-void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w) {
+void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w,
+                                   int only_wfs) {
   for (const Tile& tile : s.pupil_adjoints.tiles[t.thread()]) {
+    if (only_wfs >= 0 && tile.item != only_wfs) continue;
     const WavefrontSensor& g = sys_.wfs[tile.item];
     const T* in = g.is_lgs() ? w + g.slope_offset : fine_slopes_[tile.item].data();
     k_.shack_hartmann_adjoint_rows(sys_.sh, in, pupil_[tile.item].data(), tile.begin, tile.end);
@@ -460,6 +468,37 @@ void Tomography<T>::rhs(const T* s, T* b) {
     pupils_adjoint(t, sc, slopes_.data());           // A^T C^-1 s
     layers_adjoint(t, sc, nodal_.data());
     forward_dwt(t, sc, nodal_.data(), b);            // W^-T A^T C^-1 s
+    finish_coefficients(t, sc, nullptr, b);
+  });
+}
+
+// ---- the right-hand side one WFS at a time -----------------------------------------------------
+
+template <class T>
+void Tomography<T>::dm_slopes_wfs(int g, const T* a, T* s) {
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    pupils_from(t, sc.dm_pupils, a, true, g);
+    slopes_from_pupils(t, sc, s, g);
+    bin_ngs(t, sc, s, g);
+  });
+}
+
+template <class T>
+void Tomography<T>::rhs_wfs(int g, const T* s) {
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    weight_slopes(t, sc, s, slopes_.data(), false, g);  // C_g^-1 s_g
+    pupils_adjoint(t, sc, slopes_.data(), g);           // Gamma_g^T C_g^-1 s_g
+  });
+}
+
+template <class T>
+void Tomography<T>::rhs_from_pupils(T* b) {
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
+    layers_adjoint(t, sc, nodal_.data());  // P^T: every WFS, ascending, as in rhs
+    forward_dwt(t, sc, nodal_.data(), b);
     finish_coefficients(t, sc, nullptr, b);
   });
 }

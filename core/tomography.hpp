@@ -103,6 +103,18 @@ class Tomography {
   // b = W^-T A^T C^-1 s.
   void rhs(const T* s, T* b);
 
+  // The right-hand side one WFS at a time (the reconstructor's streaming frame). Each runs the
+  // same tiles of the same phases as the whole-vector operators above, restricted to WFS g, so
+  // every value is bitwise the one dm_slopes / rhs give:
+  //   dm_slopes_wfs: WFS g's range of s = Gamma sum_m P_{g,m} a_m;
+  //   rhs_wfs:       C_g^-1 s_g then Gamma_g^T into WFS g's pupil buffer (the input of P^T);
+  //   rhs_from_pupils: the P^T gather over every WFS in ascending order, then W^-T: b.
+  // rhs_from_pupils needs rhs_wfs of every WFS since the last use of the operator's buffers (any
+  // other operator overwrites them).
+  void dm_slopes_wfs(int g, const T* a, T* s);
+  void rhs_wfs(int g, const T* s);
+  void rhs_from_pupils(T* b);
+
   // Bytes of the operator's own buffers (for the memory report).
   std::size_t workspace_bytes() const;
 
@@ -116,14 +128,16 @@ class Tomography {
   void forward_dwt(const Team& t, const OperatorSchedule& s, const T* f, T* out);
   // out = out / delta_l (+ alpha D c when c is given), on this thread's coefficient blocks.
   void finish_coefficients(const Team& t, const OperatorSchedule& s, const T* c, T* out);
-  void pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms);
-  void slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes);
-  void bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes);
+  // The WFS phases take `only_wfs` >= 0 to run just that WFS's tiles (the streaming rhs).
+  void pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms,
+                   int only_wfs = -1);
+  void slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes, int only_wfs = -1);
+  void bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes, int only_wfs = -1);
   // w_g = C_g^-1 s_g (in place when s == w); an NGS also bins first (with_binning) and spreads
   // w_g back onto its fine slopes (B^T) for Gamma^T.
   void weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
-                     bool with_binning);
-  void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w);
+                     bool with_binning, int only_wfs = -1);
+  void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w, int only_wfs = -1);
   void layers_adjoint(const Team& t, const OperatorSchedule& s, T* f);
   void apply_operator(const T* c, T* out, bool with_prior);
   // s = Gamma P x of all WFSs, x the layers' nodal values or (from_dms) the DM shapes.
