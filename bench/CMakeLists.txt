@@ -28,3 +28,12 @@ if(FEWHA_SOAK_SOURCES)
   add_executable(fewha_soak ${FEWHA_SOAK_SOURCES})
   target_link_libraries(fewha_soak PRIVATE fewha)
 endif()
+
+# bench_latency: latency and jitter from the last WFS packet to the commands, one-shot against
+# the streaming frame (docs/latency.md). Sources in bench/latency/ (and the soak's replay stream).
+file(GLOB FEWHA_LATENCY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/latency/*.cpp)
+if(FEWHA_LATENCY_SOURCES)
+  add_executable(bench_latency ${FEWHA_LATENCY_SOURCES}
+                               ${CMAKE_CURRENT_SOURCE_DIR}/soak/replay_stream.cpp)
+  target_link_libraries(bench_latency PRIVATE fewha)
+endif()

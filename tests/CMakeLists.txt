@@ -59,3 +59,11 @@ endif()
 add_test(NAME self_contained_repository
          COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-self-contained.sh ${CMAKE_SOURCE_DIR})
 set_tests_properties(self_contained_repository PROPERTIES LABELS self_contained TIMEOUT 60)
+
+# bench_latency runs briefly and writes what it should (tests/check_bench_latency.sh).
+if(TARGET bench_latency)
+  add_test(NAME bench_latency_outputs
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_bench_latency.sh
+                   $<TARGET_FILE:bench_latency>)
+  set_tests_properties(bench_latency_outputs PROPERTIES TIMEOUT 600)
+endif()

@@ -55,6 +55,9 @@ int main(int argc, char** argv) {
   app.add_option("--fault-every", o.fault_every,
                  "inject a bad WFS (missing, NaN, dead, saturated in turn) every N frames")
       ->capture_default_str();
+  app.add_flag("--streaming", o.streaming,
+               "run each frame through the streaming API (begin_frame, add_wfs per WFS in an "
+               "order changing every frame, end_frame) instead of reconstruct_frame");
   app.add_option("--saturation-limit", o.saturation_limit, "|slope| bound of a saturated WFS, rad")
       ->capture_default_str();
   app.add_option("--seed", o.seed, "model stream seed")->capture_default_str();
@@ -81,7 +84,8 @@ int main(int argc, char** argv) {
     const std::string stem = "soak-" + o.config + "-" + r.options.variant + "-" +
                              std::to_string(o.threads) + "t-" + std::to_string(o.frames) +
                              (o.refresh_interval ? "-refresh" + std::to_string(o.refresh_interval) : "") +
-                             (o.fault_every ? "-faults" + std::to_string(o.fault_every) : "");
+                             (o.fault_every ? "-faults" + std::to_string(o.fault_every) : "") +
+                             (o.streaming ? "-streaming" : "");
     for (const std::string& p : write_soak_report(r, dir, stem)) std::printf("wrote %s\n", p.c_str());
     std::printf("%s", soak_summary(r).c_str());
     return r.failures.empty() ? 0 : 1;

@@ -39,6 +39,7 @@ json summary_json(const SoakResult& r) {
         {"true_residual_every", o.true_residual_every},
         {"refresh_interval", o.refresh_interval},
         {"fault_every", o.fault_every},
+        {"streaming", o.streaming},
         {"seed", o.seed},
         {"n_coeffs", r.n_coeffs},
         {"n_slopes", r.n_slopes},

@@ -177,6 +177,23 @@ std::string resolve_variant(const std::string& name) {
   return "scalar";
 }
 
+namespace {
+// The streaming frame API (core/reconstructor.hpp): the delivered WFSs in an order that changes
+// every frame (rotated by the frame index, odd frames reversed), a missing one never added.
+FrameReport streamed_frame(Reconstructor& rec, long long frame, const std::vector<float>& slopes,
+                           const FrameValidity& validity, std::vector<float>& commands) {
+  const System& sys = rec.system();
+  const int n = static_cast<int>(sys.wfs.size());
+  rec.begin_frame();
+  for (int k = 0; k < n; ++k) {
+    const int step = frame % 2 ? n - 1 - k : k;
+    const int g = static_cast<int>((step + frame) % n);
+    if (validity.is_delivered(g)) rec.add_wfs(g, slopes.data() + sys.wfs[g].slope_offset);
+  }
+  return rec.end_frame(commands.data());
+}
+}  // namespace
+
 SoakResult run_soak(const SoakOptions& options) {
   validate(options);
   SoakOptions o = options;
@@ -230,7 +247,9 @@ SoakResult run_soak(const SoakOptions& options) {
     }
     const double cpu0 = process_cpu_ms();
     const auto t0 = Clock::now();
-    const FrameReport rep = rec.reconstruct_frame(slopes.data(), commands.data(), &validity);
+    const FrameReport rep = o.streaming ? streamed_frame(rec, i, slopes, validity, commands)
+                                        : rec.reconstruct_frame(slopes.data(), commands.data(),
+                                                                &validity);
     const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     r.frame_cpu_ms[static_cast<std::size_t>(i)] = static_cast<float>(process_cpu_ms() - cpu0);
     r.frame_ms[static_cast<std::size_t>(i)] = static_cast<float>(ms);

@@ -20,6 +20,7 @@ struct SoakOptions {
   int refresh_interval = 0;         // ReconstructorOptions::residual_refresh_interval
   double slow_factor = 5.0;         // a frame slower than this x the median is reported
   int fault_every = 0;              // a bad WFS every this many frames (tolerant path); 0 = none
+  bool streaming = false;           // frames through begin_frame / add_wfs / end_frame
   double saturation_limit = 1000.0; // rad; far above MAORY's slopes (1 arcsec = 30.5 rad)
   std::uint64_t seed = 1;
   // Pass/fail thresholds.
