@@ -131,8 +131,9 @@ class Reconstructor {
   // add_wfs(g, slopes_g) once per WFS in any order as its slopes come in (slopes_g: its
   // sys.wfs[g].n_slopes values, as reconstruct_frame reads them), then end_frame(commands).
   // add_wfs does WFS g's share at once: the bad-data check, the pseudo-open-loop slopes (line 4)
-  // and C_g^-1, Gamma_g^T of line 6. end_frame does what needs every WFS: P^T and W^-T of line
-  // 6, lines 7 to 14. A WFS not added by end_frame is missing (as FrameValidity says in
+  // and C_g^-1, Gamma_g^T of line 6, and P^T of line 6 for every WFS whose predecessors (lower
+  // indices) have all arrived (the one-shot sums the WFSs in ascending order). end_frame does
+  // the rest: P^T of the WFSs still waiting, W^-T, lines 7 to 14. A WFS not added by end_frame is missing (as FrameValidity says in
   // reconstruct_frame). Commands, report and state equal reconstruct_frame's bit for bit at the
   // same thread count, whatever the arrival order.
   // Errors: std::logic_error for calls out of sequence (add_wfs or end_frame without an open
@@ -174,6 +175,7 @@ class Reconstructor {
   // The streamed frame: open, which WFSs arrived, and what add_wfs found about them.
   bool stream_open_ = false;
   std::uint64_t stream_arrived_ = 0;
+  int stream_gathered_ = 0;  // WFSs 0 .. stream_gathered_ - 1 are on the layers (P^T)
   FrameReport stream_report_;
   // What the team's part of a frame (lines 6 to 9) leaves for the serial part after it.
   struct SolveOutcome {

@@ -1,12 +1,15 @@
 // The reconstructor's streaming frame (core/reconstructor.hpp, docs/latency.md): each WFS's share
 // of lines 4 and 6 of Algorithm 1 as its slopes arrive, the rest at end_frame.
 //
-// Bitwise equality with reconstruct_frame: line 6's A^T = P^T Gamma^T gathers every layer row
-// from all WFSs in ascending WFS order with no reduction (core/tomography.hpp), so adding each
-// WFS's P_g^T onto the layers in arrival order would round differently. The arrival therefore
-// stops at the input of P^T (Gamma_g^T C_g^-1 s_g, WFS g's pupil buffer) and end_frame runs the
-// gather as reconstruct_frame does. Every arrival runs on the frame's team with the same tiles as
-// the whole-vector operators, restricted to its WFS, so each value is computed exactly as there.
+// Bitwise equality with reconstruct_frame: line 6's A^T = P^T Gamma^T adds every WFS onto each
+// layer row in ascending WFS order with no reduction (core/tomography.hpp), so adding P_g^T in
+// arrival order would round differently. An arrival therefore runs up to the input of P^T
+// (Gamma_g^T C_g^-1 s_g, WFS g's pupil buffer), and P^T follows for the longest prefix
+// 0, 1, ..., k of WFSs that have all arrived: the same additions in the same order, only
+// earlier. In ascending arrival order the whole gather is off the critical path; in reversed
+// order all of it waits for end_frame. Every arrival runs on the frame's team with the same
+// tiles as the whole-vector operators, restricted to its WFS, so each value is computed exactly
+// as there.
 #include <algorithm>
 #include <stdexcept>
 #include <string>
@@ -24,6 +27,7 @@ void Reconstructor::refuse_open_frame(const char* what) const {
 void Reconstructor::begin_frame() {
   stream_open_ = true;
   stream_arrived_ = 0;
+  stream_gathered_ = 0;
   stream_report_ = FrameReport{};
 }
 
@@ -70,6 +74,12 @@ void Reconstructor::add_wfs(int g, const float* slopes_g) {
     }
   }
 
+  // The WFSs whose P^T may follow now (decided here: every thread runs the same gathers).
+  const int gather_from = stream_gathered_;
+  while (stream_gathered_ < n_wfs && (stream_arrived_ & wfs_bit(stream_gathered_)))
+    ++stream_gathered_;
+  const int gather_to = stream_gathered_;
+
   const KernelTable<float>& k = op_.kernels();
   const int threads = team_threads(k.strategy);
   op_.prepare(threads);
@@ -84,6 +94,7 @@ void Reconstructor::add_wfs(int g, const float* slopes_g) {
       team.axpy(k, n_g, 1.f, dm_slopes_.data() + off, s_g);
     }
     op_.rhs_wfs(g, s_pol_.data());  // line 6 up to the input of P^T
+    for (int h = gather_from; h < gather_to; ++h) op_.rhs_gather_wfs(h);
   });
 }
 
@@ -110,6 +121,7 @@ FrameReport Reconstructor::end_frame(float* commands) {
   op_.prepare(threads);
   pcg_.prepare(threads);
   SolveOutcome out;
+  const int gather_from = stream_gathered_;
   run_team(threads, team_shared_, [&](Team& team) {
     if (missing != 0) {  // the missing WFSs' predictions and their share of line 6
       team.barrier();
@@ -120,7 +132,8 @@ FrameReport Reconstructor::end_frame(float* commands) {
       for (int g = 0; g < n_wfs; ++g)
         if (missing & wfs_bit(g)) op_.rhs_wfs(g, s_pol_.data());
     }
-    op_.rhs_from_pupils(b_.data());  // line 6: P^T over every WFS, W^-T
+    for (int g = gather_from; g < n_wfs; ++g) op_.rhs_gather_wfs(g);  // P^T still waiting
+    op_.rhs_from_layers(b_.data());                                   // W^-T
     solve_in_team(team, report, out);
   });
   return after_solve(commands, report, out);

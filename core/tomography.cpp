@@ -494,10 +494,25 @@ void Tomography<T>::rhs_wfs(int g, const T* s) {
 }
 
 template <class T>
-void Tomography<T>::rhs_from_pupils(T* b) {
+void Tomography<T>::rhs_gather_wfs(int g) {
+  // layers_adjoint's tiles and additions, one WFS of its loop at a time.
   run([&](Team& t, const OperatorSchedule& sc) {
     t.barrier();
-    layers_adjoint(t, sc, nodal_.data());  // P^T: every WFS, ascending, as in rhs
+    for (const Tile& tile : sc.layer_adjoints.tiles[t.thread()]) {
+      const LayerGrid& layer = sys_.layers[tile.item];
+      T* f_l = nodal_.data() + layer.offset;
+      if (g == 0) std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
+      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
+                                   tile.begin, tile.end);
+    }
+    t.barrier();
+  });
+}
+
+template <class T>
+void Tomography<T>::rhs_from_layers(T* b) {
+  run([&](Team& t, const OperatorSchedule& sc) {
+    t.barrier();
     forward_dwt(t, sc, nodal_.data(), b);
     finish_coefficients(t, sc, nullptr, b);
   });

@@ -27,10 +27,14 @@ for m in d["modes"]:
     assert 0 < lat["median"] <= lat["p99"] <= lat["p99.9"] <= lat["max"], lat
     assert lat["rms_jitter"] >= 0 and "clean" in m["latency_us"]
     assert len(m["arrival_to_command_us"]) == 9
+    assert m["finish_us"]["all"]["median"] > 0
+    # Streaming: the last packet's share is timed; one-shot has none.
+    assert (m["last_packet_add_wfs_us"]["all"]["median"] > 0) == (m["mode"] == "streaming")
     # The first packet waited the whole readout at least (released 200 us * 8/9 before the last).
     assert m["arrival_to_command_us"][0]["all"]["median"] > lat["median"]
 PY
 rows=$(wc -l < "$stem.csv")
+head -1 "$stem.csv" | grep -q "last_share_us,finish_us" || fail "CSV header lacks the critical-path columns"
 [ "$rows" -eq 81 ] || fail "CSV has $rows lines, expected 81 (header + 2 x 40)"
 grep -q "streaming, clean" "$stem.md" || fail "Markdown lacks the streaming row"
 grep -q "streaming latency / one-shot" "$out/log.txt" || fail "no latency ratio printed"

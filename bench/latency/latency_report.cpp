@@ -56,6 +56,8 @@ nlohmann::json stats_json(const Stats& s) {
 
 const Field kLatency = [](const FrameSample& s) { return s.latency_us; };
 const Field kCompute = [](const FrameSample& s) { return s.compute_us; };
+const Field kLastShare = [](const FrameSample& s) { return s.last_share_us; };
+const Field kFinish = [](const FrameSample& s) { return s.finish_us; };
 
 std::size_t clean_count(const ModeResult& m) {
   return static_cast<std::size_t>(
@@ -83,6 +85,11 @@ std::string json_text(const LatencyResult& r) {
                                      {"clean", stats_json(stats_of(values(m, kLatency, true)))}}},
                      {"compute_us", {{"all", stats_json(stats_of(values(m, kCompute, false)))},
                                      {"clean", stats_json(stats_of(values(m, kCompute, true)))}}},
+                     {"last_packet_add_wfs_us",
+                      {{"all", stats_json(stats_of(values(m, kLastShare, false)))},
+                       {"clean", stats_json(stats_of(values(m, kLastShare, true)))}}},
+                     {"finish_us", {{"all", stats_json(stats_of(values(m, kFinish, false)))},
+                                    {"clean", stats_json(stats_of(values(m, kFinish, true)))}}},
                      {"arrival_to_command_us", packets},
                      {"frame_latency_us", values(m, kLatency, false)},
                      {"frame_clean", clean_flags}});
@@ -117,15 +124,15 @@ std::string json_text(const LatencyResult& r) {
 
 std::string csv_text(const LatencyResult& r) {
   std::ostringstream out;
-  out << "mode,frame,latency_us,compute_us,span_us,clean";
+  out << "mode,frame,latency_us,compute_us,last_share_us,finish_us,span_us,clean";
   for (std::size_t k = 0; k < r.order.size(); ++k) out << ",arrival_to_command_us_" << k;
   out << "\n";
   char buf[64];
   for (const ModeResult& m : r.modes)
     for (std::size_t i = 0; i < m.frames.size(); ++i) {
       const FrameSample& s = m.frames[i];
-      std::snprintf(buf, sizeof buf, ",%.3f,%.3f,%.3f,%d", s.latency_us, s.compute_us, s.span_us,
-                    s.clean ? 1 : 0);
+      std::snprintf(buf, sizeof buf, ",%.3f,%.3f,%.3f,%.3f,%.3f,%d", s.latency_us, s.compute_us,
+                    s.last_share_us, s.finish_us, s.span_us, s.clean ? 1 : 0);
       out << to_string(m.mode) << "," << i << buf;
       for (float a : s.arrival_to_command_us) {
         std::snprintf(buf, sizeof buf, ",%.3f", a);
@@ -168,6 +175,17 @@ std::string markdown_text(const LatencyResult& r) {
               stats_of(values(m, kCompute, false)));
     md << row((std::string(to_string(m.mode)) + ", clean").c_str(),
               stats_of(values(m, kCompute, true)));
+  }
+  md << "\nThe critical path after the last packet (clean samples, us): its add_wfs (streaming) "
+        "and end_frame (one-shot: the whole reconstruct_frame).\n\n"
+        "| | n | median | p99 | p99.9 | max | RMS jitter |\n|---|---|---|---|---|---|---|\n";
+  for (const ModeResult& m : r.modes) {
+    if (m.mode == Mode::streaming)
+      md << row("streaming, last packet's add_wfs", stats_of(values(m, kLastShare, true)));
+    md << row((std::string(to_string(m.mode)) +
+               (m.mode == Mode::streaming ? ", end_frame" : ", reconstruct_frame"))
+                  .c_str(),
+              stats_of(values(m, kFinish, true)));
   }
   md << "\nMedian arrival-to-command time of each packet (all samples), us:\n\n| packet | WFS |";
   for (const ModeResult& m : r.modes) md << " " << to_string(m.mode) << " |";

@@ -245,7 +245,7 @@ FrameSample run_frame(Mode mode, Reconstructor& rec, Producer& producer, const C
     last = producer.wait_for(n - 1);
     const Clock::time_point t0 = Clock::now();
     rec.reconstruct_frame(slopes.data(), commands.data());
-    compute = us_between(t0, Clock::now());
+    compute = f.finish_us = us_between(t0, Clock::now());
   } else {
     rec.begin_frame();
     for (int k = 0; k < n; ++k) {
@@ -255,11 +255,14 @@ FrameSample run_frame(Mode mode, Reconstructor& rec, Producer& producer, const C
       const int g = order[static_cast<std::size_t>(k)];
       const Clock::time_point t0 = Clock::now();
       rec.add_wfs(g, slopes.data() + sys.wfs[static_cast<std::size_t>(g)].slope_offset);
-      compute += us_between(t0, Clock::now());
+      const double share = us_between(t0, Clock::now());
+      compute += share;
+      if (k == n - 1) f.last_share_us = share;
     }
     const Clock::time_point t0 = Clock::now();
     rec.end_frame(commands.data());
-    compute += us_between(t0, Clock::now());
+    f.finish_us = us_between(t0, Clock::now());
+    compute += f.finish_us;
   }
   const Clock::time_point done = Clock::now();
   f.latency_us = us_between(last, done);

@@ -29,6 +29,9 @@ struct LatencyOptions {
 struct FrameSample {
   double latency_us = 0;  // last packet released -> commands written
   double compute_us = 0;  // time inside reconstructor calls
+  // The critical path after the last packet: its add_wfs (streaming only) and end_frame (the
+  // whole reconstruct_frame for one-shot).
+  double last_share_us = 0, finish_us = 0;
   double span_us = 0;     // first packet released -> commands
   bool clean = true;      // no thread of the process waited for a CPU (beyond 2 % of the span)
   std::vector<float> arrival_to_command_us;  // per packet, in release order
