@@ -67,3 +67,11 @@ if(TARGET bench_latency)
                    $<TARGET_FILE:bench_latency>)
   set_tests_properties(bench_latency_outputs PROPERTIES TIMEOUT 600)
 endif()
+
+# fewha_soak --streaming passes and matches the one-shot soak (tests/check_soak_streaming.sh).
+if(TARGET fewha_soak)
+  add_test(NAME soak_streaming_matches_one_shot
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_soak_streaming.sh
+                   $<TARGET_FILE:fewha_soak>)
+  set_tests_properties(soak_streaming_matches_one_shot PROPERTIES TIMEOUT 600)
+endif()

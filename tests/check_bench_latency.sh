@@ -1,9 +1,10 @@
 #!/bin/bash
 # bench_latency briefly on MAORY: its JSON, CSV and Markdown are written where --out says, hold
-# both modes with the frames asked for, and bad options are refused with exit status 2.
+# both modes with the frames asked for; without --out they go to fewha-results/<host>/; bad
+# options are refused with exit status 2.
 # Usage: check_bench_latency.sh BENCH_LATENCY
 set -u
-bench=$1
+bench=$(readlink -f "$1")
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
@@ -38,6 +39,15 @@ head -1 "$stem.csv" | grep -q "last_share_us,finish_us" || fail "CSV header lack
 [ "$rows" -eq 81 ] || fail "CSV has $rows lines, expected 81 (header + 2 x 40)"
 grep -q "streaming, clean" "$stem.md" || fail "Markdown lacks the streaming row"
 grep -q "streaming latency / one-shot" "$out/log.txt" || fail "no latency ratio printed"
+
+# Without --out: fewha-results/<short host>/ in the current directory.
+host=$(hostname)
+host=${host%%.*}
+mkdir "$out/cwd"
+(cd "$out/cwd" && "$bench" --frames 3 --warmup 1 --recorded 2 --mode streaming --no-plot \
+  > "$out/cwd.log" 2>&1) || { cat "$out/cwd.log"; fail "the run without --out failed"; }
+ls "$out/cwd/fewha-results/$host"/latency-maory-*.json > /dev/null 2>&1 ||
+  fail "without --out nothing was written to fewha-results/$host/"
 
 "$bench" --order 0,0,1 --frames 2 --out "$out" > /dev/null 2>&1
 [ $? -eq 2 ] || fail "a bad --order was not refused with status 2"
