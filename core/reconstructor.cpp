@@ -227,9 +227,44 @@ std::uint64_t Reconstructor::every_wfs() const {
 FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* commands,
                                              const FrameValidity* validity) {
   refuse_open_frame("reconstruct_frame");
-  const std::size_t n_s = sys_.n_slopes;
   FrameReport report;
   check_frame(slopes, validity, report);  // throws in strict mode, before any state changes
+  return run_frame(slopes, commands, report);
+}
+
+void Reconstructor::one_shot_rhs(Team& team, const float* slopes, const FrameReport& report) {
+  const std::size_t n_s = sys_.n_slopes;
+  const KernelTable<float>& k = op_.kernels();
+  // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
+  const float* s = slopes;
+  if (opt_.loop == LoopMode::closed) {
+    op_.dm_slopes(oldest().data(), dm_slopes_.data());
+    team.copy(k, n_s, slopes, s_pol_.data());
+    team.axpy(k, n_s, 1.f, dm_slopes_.data(), s_pol_.data());
+    s = s_pol_.data();
+  }
+  // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_
+  // holds W^-1 c^(i) from line 9 of the last frame). In closed loop this is the measurement
+  // "prediction minus the DM contribution" with the DM added back by line 4. Rare: the leader
+  // does it alone.
+  if (report.replaced_wfs != 0) {
+    if (opt_.loop == LoopMode::open) {
+      team.copy(k, n_s, slopes, s_pol_.data());
+      s = s_pol_.data();
+    }
+    team.barrier();
+    if (team.leader())
+      for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
+        if (report.replaced(static_cast<int>(g)))
+          op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
+                             s_pol_.data() + sys_.wfs[g].slope_offset);
+  }
+  // Line 6: b = W^-T A^T C^-1 s.
+  op_.rhs(s, b_.data());
+}
+
+FrameReport Reconstructor::run_frame(const float* slopes, float* commands, FrameReport& report) {
+  const std::size_t n_c = sys_.n_coeffs;
   const KernelTable<float>& k = op_.kernels();
 
   // A frame in which no WFS delivered anything usable carries no information at all: skip it
@@ -248,84 +283,52 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   const int threads = team_threads(k.strategy);
   op_.prepare(threads);
   pcg_.prepare(threads);
-  SolveOutcome out;
+  bool rhs_finite = true, line9_done = false, c_finite = true;
   run_team(threads, team_shared_, [&](Team& team) {
-    // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
-    const float* s = slopes;
-    if (opt_.loop == LoopMode::closed) {
-      op_.dm_slopes(oldest().data(), dm_slopes_.data());
-      team.copy(k, n_s, slopes, s_pol_.data());
-      team.axpy(k, n_s, 1.f, dm_slopes_.data(), s_pol_.data());
-      s = s_pol_.data();
+    // Lines 4 and 6: b into b_ (free: b_prev_ holds the last frame's b).
+    if (slopes)
+      one_shot_rhs(team, slopes, report);
+    else
+      finish_streamed_rhs(team);  // the streamed frame: add_wfs did most of it
+    const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
+    if (team.leader()) report.rhs_norm = rhs_norm;
+    if (!std::isfinite(rhs_norm)) {
+      // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
+      if (team.leader()) rhs_finite = false;
+      return;
     }
-    // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_
-    // holds W^-1 c^(i) from line 9 of the last frame). In closed loop this is the measurement
-    // "prediction minus the DM contribution" with the DM added back by line 4. Rare: the leader
-    // does it alone.
-    if (report.replaced_wfs != 0) {
-      if (opt_.loop == LoopMode::open) {
-        team.copy(k, n_s, slopes, s_pol_.data());
-        s = s_pol_.data();
-      }
-      team.barrier();
-      if (team.leader())
-        for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
-          if (report.replaced(static_cast<int>(g)))
-            op_.tomography_wfs(static_cast<int>(g), nodal_.data(),
-                               s_pol_.data() + sys_.wfs[g].slope_offset);
+    // Line 7: r0 = (b - b_prev) + r_prev.
+    team.axpy(k, n_c, 1.f, b_.data(), r_.data());
+    team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
+    // Line 8: augmented PCG from the warm start c.
+    auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
+    // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
+    double rel_tol = 0.0;
+    if (opt_.tolerance > 0) {
+      const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
+      rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
     }
-    // Line 6: b = W^-T A^T C^-1 s (into b_, which is free: b_prev_ holds the last frame's b).
-    op_.rhs(s, b_.data());
-    solve_in_team(team, report, out);
+    const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
+                                   opt_.iterations, rel_tol, opt_.augment);
+    const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
+    if (team.leader()) {
+      report.pcg = st;
+      c_finite = finite;
+    }
+    if (solve_needs_recovery(st, finite)) return;
+    // Line 9: a~ = F W^-1 c.
+    op_.wavelet_to_nodal(c_.data(), nodal_.data());
+    op_.fit_dms(nodal_.data(), a_fit_.data());
+    if (team.leader()) line9_done = true;
   });
-  return after_solve(commands, report, out);
-}
-
-void Reconstructor::solve_in_team(Team& team, FrameReport& report, SolveOutcome& out) {
-  const std::size_t n_c = sys_.n_coeffs;
-  const KernelTable<float>& k = op_.kernels();
-  const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
-  if (team.leader()) report.rhs_norm = rhs_norm;
-  if (!std::isfinite(rhs_norm)) {
-    // Finite slopes too large for float32 overflowed b: nothing of this frame is usable.
-    if (team.leader()) out.rhs_finite = false;
-    return;
-  }
-  // Line 7: r0 = (b - b_prev) + r_prev.
-  team.axpy(k, n_c, 1.f, b_.data(), r_.data());
-  team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
-  // Line 8: augmented PCG from the warm start c.
-  auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
-  // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
-  double rel_tol = 0.0;
-  if (opt_.tolerance > 0) {
-    const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
-    rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
-  }
-  const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
-                                 opt_.iterations, rel_tol, opt_.augment);
-  const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
-  if (team.leader()) {
-    report.pcg = st;
-    out.c_finite = finite;
-  }
-  if (solve_needs_recovery(st, finite)) return;
-  // Line 9: a~ = F W^-1 c.
-  op_.wavelet_to_nodal(c_.data(), nodal_.data());
-  op_.fit_dms(nodal_.data(), a_fit_.data());
-  if (team.leader()) out.line9_done = true;
-}
-
-FrameReport Reconstructor::after_solve(float* commands, FrameReport& report,
-                                       const SolveOutcome& out) {
-  if (!out.rhs_finite) {
+  if (!rhs_finite) {
     report.rhs_not_finite = true;
     report.frame_skipped = true;
     return finish_frame(commands, report);
   }
   std::swap(b_, b_prev_);
-  if (!out.line9_done) {
-    recover_after_solve(report, out.c_finite);
+  if (!line9_done) {
+    recover_after_solve(report, c_finite);
     op_.wavelet_to_nodal(c_.data(), nodal_.data());
     op_.fit_dms(nodal_.data(), a_fit_.data());
   }

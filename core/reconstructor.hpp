@@ -177,15 +177,16 @@ class Reconstructor {
   std::uint64_t stream_arrived_ = 0;
   int stream_gathered_ = 0;  // WFSs 0 .. stream_gathered_ - 1 are on the layers (P^T)
   FrameReport stream_report_;
-  // What the team's part of a frame (lines 6 to 9) leaves for the serial part after it.
-  struct SolveOutcome {
-    bool rhs_finite = true, line9_done = false, c_finite = true;
-  };
-  std::uint64_t every_wfs() const;  // the mask with a bit for every WFS
+  std::uint64_t stream_missing_ = 0;  // WFSs end_frame found missing
+  std::uint64_t every_wfs() const;    // the mask with a bit for every WFS
   void refuse_open_frame(const char* what) const;  // std::logic_error while a frame streams
-  // Lines 6 (from b_ on: its norm) to 9 on the team; then the serial remainder and lines 10-14.
-  void solve_in_team(Team& team, FrameReport& report, SolveOutcome& out);
-  FrameReport after_solve(float* commands, FrameReport& report, const SolveOutcome& out);
+  // Lines 4 to 14 of a checked frame; slopes == nullptr: the streamed frame, whose lines 4 and 6
+  // add_wfs did up to what finish_streamed_rhs does on the team.
+  FrameReport run_frame(const float* slopes, float* commands, FrameReport& report);
+  // b_ = b on the team: from the slopes (lines 4 and 6), or from what add_wfs left (the missing
+  // WFSs' predictions, P^T of the WFSs still waiting, W^-T).
+  void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
+  void finish_streamed_rhs(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
   // Whether line 9 may follow the solve directly: c finite and no residual check due.

@@ -111,32 +111,23 @@ FrameReport Reconstructor::end_frame(float* commands) {
                                     " delivered no slopes (bad-frame policy strict)");
   report.missing_wfs |= missing;
   report.replaced_wfs |= missing;
-  if (report.replaced_wfs == every_wfs()) {  // nothing usable: as reconstruct_frame
-    report.frame_skipped = true;
-    return finish_frame(commands, report);
-  }
+  stream_missing_ = missing;
+  return run_frame(nullptr, commands, report);
+}
 
-  const KernelTable<float>& k = op_.kernels();
-  const int threads = team_threads(k.strategy);
-  op_.prepare(threads);
-  pcg_.prepare(threads);
-  SolveOutcome out;
-  const int gather_from = stream_gathered_;
-  run_team(threads, team_shared_, [&](Team& team) {
-    if (missing != 0) {  // the missing WFSs' predictions and their share of line 6
-      team.barrier();
-      if (team.leader())
-        for (int g = 0; g < n_wfs; ++g)
-          if (missing & wfs_bit(g))
-            op_.tomography_wfs(g, nodal_.data(), s_pol_.data() + sys_.wfs[g].slope_offset);
+void Reconstructor::finish_streamed_rhs(Team& team) {
+  const int n_wfs = static_cast<int>(sys_.wfs.size());
+  if (stream_missing_ != 0) {  // the missing WFSs' predictions and their share of line 6
+    team.barrier();
+    if (team.leader())
       for (int g = 0; g < n_wfs; ++g)
-        if (missing & wfs_bit(g)) op_.rhs_wfs(g, s_pol_.data());
-    }
-    for (int g = gather_from; g < n_wfs; ++g) op_.rhs_gather_wfs(g);  // P^T still waiting
-    op_.rhs_from_layers(b_.data());                                   // W^-T
-    solve_in_team(team, report, out);
-  });
-  return after_solve(commands, report, out);
+        if (stream_missing_ & wfs_bit(g))
+          op_.tomography_wfs(g, nodal_.data(), s_pol_.data() + sys_.wfs[g].slope_offset);
+    for (int g = 0; g < n_wfs; ++g)
+      if (stream_missing_ & wfs_bit(g)) op_.rhs_wfs(g, s_pol_.data());
+  }
+  for (int g = stream_gathered_; g < n_wfs; ++g) op_.rhs_gather_wfs(g);  // P^T still waiting
+  op_.rhs_from_layers(b_.data());                                        // W^-T
 }
 
 }  // namespace fewha
