@@ -35,31 +35,40 @@ def main():
     data = load(args.json)
     out = args.out or os.path.splitext(args.json)[0] + ".png"
     run = data["run"]
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    every = [x for m in data["modes"] for x in m["frame_latency_us"]]
-    if not every:
+    modes = data["modes"]
+    if not any(m["frame_latency_us"] for m in modes):
         sys.exit("plot_latency.py: no frames in the file")
-    lo, hi = min(every), max(every)
-    bins = 80 if hi > lo else 1
+    # Left all samples over their whole range, right the clean ones over theirs (on a loaded
+    # machine the disturbed frames would squeeze the clean distribution into one bin).
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
     colours = {"one-shot": "tab:blue", "streaming": "tab:orange"}
-    for m in data["modes"]:
-        lat = m["frame_latency_us"]
-        clean = [x for x, c in zip(lat, m["frame_clean"]) if c]
-        colour = colours.get(m["mode"], None)
-        s = m["latency_us"]["clean"]
-        label = (f"{m['mode']} (clean {len(clean)} of {len(lat)}: median {s['median']:.0f} us, "
-                 f"p99.9 {s['p99.9']:.0f} us)")
-        ax.hist(lat, bins=bins, range=(lo, hi), histtype="step", color=colour, alpha=0.45,
-                label=f"{m['mode']}, all samples")
-        ax.hist(clean, bins=bins, range=(lo, hi), histtype="stepfilled", color=colour,
-                alpha=0.35, label=label)
-    ax.set_yscale("log")
-    ax.set_xlabel("latency from the last WFS packet to the commands (us)")
-    ax.set_ylabel("frames")
-    ax.set_title(f"{run['config']}, {run['variant']}, {run['threads']} thread(s), "
+    for ax, clean_only in zip(axes, (False, True)):
+        series = []
+        for m in modes:
+            lat = m["frame_latency_us"]
+            if clean_only:
+                lat = [x for x, c in zip(lat, m["frame_clean"]) if c]
+            series.append((m, lat))
+        every = [x for _, lat in series for x in lat]
+        if not every:
+            ax.text(0.5, 0.5, "no clean samples", ha="center", transform=ax.transAxes)
+            continue
+        lo, hi = min(every), max(every)
+        for m, lat in series:
+            s = m["latency_us"]["clean" if clean_only else "all"]
+            label = (f"{m['mode']}: {len(lat)} frames, median {s['median']:.0f} us, "
+                     f"p99.9 {s['p99.9']:.0f} us, RMS jitter {s['rms_jitter']:.1f} us")
+            ax.hist(lat, bins=80 if hi > lo else 1, range=(lo, hi), histtype="step",
+                    color=colours.get(m["mode"]), label=label)
+        ax.set_yscale("log")
+        ax.set_xlabel("latency from the last WFS packet to the commands (us)")
+        ax.set_ylabel("frames")
+        ax.set_title("clean samples (no thread waited for a CPU)" if clean_only
+                     else "all samples", fontsize=9)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{run['config']}, {run['variant']}, {run['threads']} thread(s), "
                  f"{run['iterations']} PCG iterations, readout {run['readout_us']:.0f} us, "
-                 f"order {run['order']}", fontsize=9)
-    ax.legend(fontsize=8)
+                 f"order {run['order']}", fontsize=10)
     fig.tight_layout()
     tmp = out + ".tmp.png"
     fig.savefig(tmp, dpi=120)

@@ -34,6 +34,11 @@ for m in d["modes"]:
     # The first packet waited the whole readout at least (released 200 us * 8/9 before the last).
     assert m["arrival_to_command_us"][0]["all"]["median"] > lat["median"]
 PY
+if /usr/bin/python3 -c "import matplotlib" 2> /dev/null; then
+  /usr/bin/python3 "$(dirname "$0")/../bench/plot_latency.py" "$stem.json" > /dev/null ||
+    fail "bench/plot_latency.py failed"
+  [ -s "$stem.png" ] || fail "no histogram $stem.png"
+fi
 rows=$(wc -l < "$stem.csv")
 head -1 "$stem.csv" | grep -q "last_share_us,finish_us" || fail "CSV header lacks the critical-path columns"
 [ "$rows" -eq 81 ] || fail "CSV has $rows lines, expected 81 (header + 2 x 40)"
