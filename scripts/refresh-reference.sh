@@ -15,7 +15,8 @@
 #   roofline  fewha_roofline, then fewha_roofline_report (MAORY)
 #   mvm       fewha_mvm --config maory, and the two convergence runs of docs/mvm.md
 #   soak      fewha_soak: 100,000 MAORY frames clean, with --refresh-interval 1000, and with
-#             --fault-every 50
+#             --fault-every 50, and 100,000 through the streaming frame API (--streaming)
+#   latency   bench_latency --config maory (100,000 frames per mode; docs/latency.md)
 #   sim       scripts/sim-paper.sh (the closed-loop results; the longest step, hours on 2 cores)
 # Then review the diff (git diff --stat results/reference/) and commit it; docs/benchmarks.md
 # ("Reference results") says what to update in README and docs.
@@ -24,9 +25,9 @@ cd "$(dirname "$0")/.."
 build=${1:-build-reference}
 shift $(( $# > 0 ? 1 : 0 ))
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak sim)
+[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak latency sim)
 for s in "${steps[@]}"; do
-  case $s in bench|roofline|mvm|soak|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
+  case $s in bench|roofline|mvm|soak|latency|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
 done
 
 host=$(hostname -s)
@@ -49,7 +50,7 @@ fi
 
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF
 cmake --build "$build" -j"$cores" --target bench_fewha fewha_cli fewha_roofline \
-  fewha_roofline_report fewha_mvm fewha_soak
+  fewha_roofline_report fewha_mvm fewha_soak bench_latency
 note "refresh in $ref, commit $(git rev-parse --short=12 HEAD)$(git diff --quiet HEAD -- || echo ' (dirty)'), steps ${steps[*]}"
 
 run_step() {
@@ -77,7 +78,10 @@ for s in "${steps[@]}"; do
     soak)
       run_step soak "$build/bench/fewha_soak" --out "$ref" || true  # a failed bound is a result too
       run_step soak_refresh "$build/bench/fewha_soak" --refresh-interval 1000 --out "$ref" || true
-      run_step soak_faults "$build/bench/fewha_soak" --fault-every 50 --out "$ref" || true ;;
+      run_step soak_faults "$build/bench/fewha_soak" --fault-every 50 --out "$ref" || true
+      run_step soak_streaming "$build/bench/fewha_soak" --streaming --out "$ref" || true ;;
+    latency)
+      run_step latency "$build/bench/bench_latency" --config maory --out "$ref" ;;
     sim)
       run_step sim bash scripts/sim-paper.sh "$build" "$ref/sim" ;;
   esac
