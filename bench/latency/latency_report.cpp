@@ -223,10 +223,10 @@ std::vector<std::string> write_latency_report(const LatencyResult& r, const std:
 std::string latency_summary(const LatencyResult& r) {
   std::ostringstream out;
   char buf[256];
-  double one_shot_compute = 0;
-  for (const ModeResult& m : r.modes)
-    if (m.mode == Mode::one_shot) one_shot_compute = stats_of(values(m, kCompute, true)).median;
+  const ModeResult* one_shot = nullptr;
+  const ModeResult* streaming = nullptr;
   for (const ModeResult& m : r.modes) {
+    (m.mode == Mode::one_shot ? one_shot : streaming) = &m;
     const Stats all = stats_of(values(m, kLatency, false));
     const Stats clean = stats_of(values(m, kLatency, true));
     std::snprintf(buf, sizeof buf,
@@ -235,12 +235,17 @@ std::string latency_summary(const LatencyResult& r) {
                   to_string(m.mode), all.median, all.p999, all.max, clean.n, all.n, clean.median,
                   clean.p999, clean.rms_jitter);
     out << buf;
-    if (m.mode == Mode::streaming && one_shot_compute > 0 && clean.n > 0) {
-      std::snprintf(buf, sizeof buf,
-                    "streaming latency / one-shot frame time (clean medians): %.2f\n",
-                    clean.median / one_shot_compute);
-      out << buf;
-    }
+  }
+  if (one_shot && streaming) {
+    // Clean medians when both modes have clean samples (a loaded machine may leave none).
+    const bool clean = clean_count(*one_shot) > 0 && clean_count(*streaming) > 0;
+    const double frame = stats_of(values(*one_shot, kCompute, clean)).median;
+    const double latency = stats_of(values(*streaming, kLatency, clean)).median;
+    std::snprintf(buf, sizeof buf,
+                  "streaming latency / one-shot frame time (%s): %.2f\n",
+                  clean ? "clean medians" : "all-sample medians: a mode had no clean sample",
+                  frame > 0 ? latency / frame : 0.0);
+    out << buf;
   }
   return out.str();
 }
