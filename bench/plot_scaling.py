@@ -23,6 +23,9 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "plotting"))
+import plot_style  # noqa: E402  (the colours shared by every plot)
+
 
 def load(path):
     with open(path, encoding="utf-8") as f:
@@ -51,29 +54,20 @@ def dodge(xs, index, count):
     return [x + 0.06 * (index - (count - 1) / 2) for x in xs]
 
 
-# One fixed colour per variant, the same as in roofline/plot_roofline.py, so that a variant looks
-# the same in every plot of the project; an unknown variant gets the next colour of the cycle.
-VARIANT_COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red",
-                  "hybrid": "tab:purple"}
-
-
-def variant_color(variant, index):
-    cycle = ["tab:green", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan"]
-    return VARIANT_COLORS.get(variant, cycle[index % len(cycle)])
-
-
-def draw_series(ax, xs, runs, color, label, oversubscribed=None):
-    """Median line, bars up to p99, a cross at the maximum; hollow markers where oversubscribed."""
+def draw_series(ax, xs, runs, variant, oversubscribed=None):
+    """Median line, bars up to p99, a cross at the maximum; hollow markers where oversubscribed.
+    Colour and marker: the variant's own (plotting/plot_style.py)."""
+    color, marker, label = plot_style.variant_colour(variant), plot_style.variant_marker(variant), variant
     med = [r["time_per_frame_ms"]["median"] for r in runs]
     p99 = [r["time_per_frame_ms"]["p99"] for r in runs]
     mx = [r["time_per_frame_ms"]["max"] for r in runs]
-    ax.plot(xs, med, "-", color=color, label=label)
+    ax.plot(xs, med, "-", marker=marker, color=color, label=label)  # the marker in the legend
     ax.errorbar(xs, med, yerr=[[0] * len(med), [p - m for p, m in zip(p99, med)]], fmt="none",
                 ecolor=color, capsize=3, alpha=0.7)
     ax.plot(xs, mx, "x", color=color, alpha=0.7)
     over = oversubscribed or [False] * len(xs)
     for x, y, o in zip(xs, med, over):
-        ax.plot([x], [y], "o", color=color, markerfacecolor="white" if o else color)
+        ax.plot([x], [y], marker, color=color, markerfacecolor="white" if o else color)
 
 
 def subtitle(data):
@@ -99,7 +93,7 @@ def plot_iterations(data, path):
         pts = [(k, r) for k, r in pts if r is not None]
         if pts:
             draw_series(ax, dodge([k for k, _ in pts], i, len(sweep["variants"])),
-                        [r for _, r in pts], variant_color(v, i), v)
+                        [r for _, r in pts], v)
     legend_notes(ax)
     ax.set_xlabel("PCG iterations per frame")
     ax.set_ylabel("time per frame [ms]")
@@ -124,7 +118,7 @@ def plot_threads(data, path):
             pts = [(t, r) for t, r in pts if r is not None]
             if pts:
                 draw_series(ax, dodge([t for t, _ in pts], i, len(sweep["variants"])),
-                            [r for _, r in pts], variant_color(v, i), v,
+                            [r for _, r in pts], v,
                             [r["oversubscribed"] for _, r in pts])
         if max(sweep["threads"]) > cores:
             ax.axvspan(cores + 0.5, max(sweep["threads"]) + 0.5, color="grey", alpha=0.15,

@@ -7,12 +7,16 @@ key beside the plot.
     /usr/bin/python3 roofline/plot_roofline.py fewha-results/<host>/roofline_report_maory.json out.png
 """
 import json
+import os
 import sys
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "plotting"))
+import plot_style  # noqa: E402  (the colours shared by every plot)
 
 SHORT = {
     "dwt2_forward": "W",
@@ -33,10 +37,6 @@ SHORT = {
     "rhs": "b",
     "frame": "frame",
 }
-MARKERS = {"scalar": "o", "openmp": "s", "avx2": "^", "hybrid": "D"}
-COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red", "hybrid": "tab:purple"}
-LEVEL_COLORS = {"L1": "tab:green", "L1d": "tab:green", "L2": "tab:olive", "L3": "tab:orange",
-                "DRAM": "tab:brown"}
 
 
 def label(p):
@@ -67,38 +67,38 @@ def main(report_path, png_path):
     levels = [(name[6:], v) for name, v in roofs.items() if name.startswith("triad ")]
     order = {"L1": 0, "L1d": 0, "L2": 1, "L3": 2, "DRAM": 3}
     levels.sort(key=lambda lv: order.get(lv[0], 9))
-    for i, (level, v) in enumerate(levels):
-        color = LEVEL_COLORS.get(level, "tab:cyan")
+    roof_handles = []  # memory roofs in their own legend: text along the lines covered points
+    for level, v in levels:
+        color = plot_style.level_colour(level)
         for key, style in (("1", "-"), ("all", "--")):
             bw = v[key]
             if bw <= 0:
                 continue
-            ax.plot([xs[0], top / bw], [bw * xs[0], top], style, color=color, lw=1.0)
-        if v["1"] <= 0:
-            continue
-        # labels stacked upwards along their own line, clear of each other
-        y_label = top / 60 * 2.5 ** (i - len(levels) + 1)
-        x_label = max(xs[0] * 1.1, y_label / v["1"])
-        ax.text(x_label * 1.15, v["1"] * x_label, "%s %.0f GB/s (%d thr: %.0f)"
-                % (level, v["1"], threads, v["all"]), fontsize=7, color=color, ha="left",
-                va="top")
+            line, = ax.plot([xs[0], top / bw], [bw * xs[0], top], style, color=color, lw=1.0)
+            if key == "1":
+                line.set_label("%s %.0f GB/s (%d thr: %.0f)" % (level, v["1"], threads, v["all"]))
+                roof_handles.append(line)
     for p in r["points"]:
         variant = p["variant"]
         composite = p.get("composite", False)
-        ax.scatter(p["intensity"], p["GFLOPs"], marker=MARKERS.get(variant, "x"),
-                   color=COLORS.get(variant, "k"), s=70 if composite else 22,
+        ax.scatter(p["intensity"], p["GFLOPs"], marker=plot_style.variant_marker(variant),
+                   color=plot_style.variant_colour(variant), s=70 if composite else 22,
                    edgecolors="black" if composite else "none", zorder=3,
                    label="%s (%d thr)" % (variant, p["threads"]))
     handles, labels = ax.get_legend_handles_labels()
     seen = {}
     for h, lab in zip(handles, labels):
-        seen.setdefault(lab, h)
+        if h not in roof_handles:
+            seen.setdefault(lab, h)
+    roof_legend = ax.legend(roof_handles, [h.get_label() for h in roof_handles], fontsize=7,
+                            loc="upper left", title="triad bandwidth", title_fontsize=7)
+    ax.add_artist(roof_legend)
     ax.legend(seen.values(), seen.keys(), fontsize=8, loc="lower right")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlim(xs[0], xs[1] * 40)  # room right of the roofs for the peak labels
+    ax.set_xlim(xs[0], xs[1] * 12)  # room right of the roofs for the peak labels
     lows = [p["GFLOPs"] for p in r["points"] if p["GFLOPs"] > 0]
-    ax.set_ylim(min(lows + [0.1]) / 3, top * 3)
+    ax.set_ylim((min(lows) if lows else 0.1) / 2, top * 2.5)  # the points and the roofs
     ax.set_xlabel("arithmetic intensity (FLOP / compulsory byte, float32)")
     ax.set_ylabel("GFLOP/s")
     m = r["machine"]
@@ -125,13 +125,20 @@ def number_kernels(fig, ax, points):
             best[lab] = p
     number = {lab: i + 1 for i, lab in enumerate(kernels)}
     to_points = 72.0 / fig.dpi
+    def in_points(p):
+        return tuple(v * to_points for v in ax.transData.transform((p["intensity"], p["GFLOPs"])))
+
+    # Markers are obstacles too, so that a number never hides another kernel's point.
+    markers = [in_points(p) for p in points if p["GFLOPs"] > 0 and p["intensity"] > 0]
     placed = []  # label centres, in points
     for lab in sorted(best, key=lambda k: best[k]["GFLOPs"]):
         x, y = best[lab]["intensity"], best[lab]["GFLOPs"]
-        px, py = (v * to_points for v in ax.transData.transform((x, y)))
-        ly = py + 8
-        while any(abs(px - qx) < 11 and abs(ly - qy) < 8 for qx, qy in placed):
-            ly += 8
+        px, py = in_points(best[lab])
+        ly = py + 9
+        # two-digit numbers at fontsize 7 are about 8 points wide and 7 high
+        while (any(abs(px - qx) < 14 and abs(ly - qy) < 9 for qx, qy in placed) or
+               any(abs(px - qx) < 10 and abs(ly - qy) < 9 for qx, qy in markers)):
+            ly += 3
         placed.append((px, ly))
         ax.annotate(str(number[lab]), (x, y), fontsize=7, fontweight="bold", ha="center",
                     va="center", xytext=(0, ly - py), textcoords="offset points", zorder=4)

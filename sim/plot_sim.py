@@ -8,7 +8,9 @@ run      DIR/result.json  -> DIR/strehl_time.png   centre SE (left) and LE (midd
                                                    highfluxVsTime figure), and with exact MAP in
                                                    the run each controller's LE Strehl minus MAP's
                                                    (right);
-                             DIR/strehl_field.png  LE Strehl against the off-axis position.
+                             DIR/strehl_field.png  LE Strehl against the off-axis position, and
+                                                   with exact MAP in the run the difference to
+                                                   MAP's (right).
 summary  DIR/summary.json -> DIR/strehl_field_r0.png  LE Strehl against the off-axis position,
                                                    one panel per r0 (a row per photon flux), when
                                                    the runs have several r0;
@@ -38,25 +40,11 @@ matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-PAPER_COLOURS = {"LS": "tab:green", "FEWHA-2": "tab:orange", "FEWHA-4": "tab:red",
-                 "MAP": "tab:blue", "uncorrected": "0.55"}
-OTHER_COLOURS = ["tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "navy",
-                 "darkgoldenrod", "teal"]
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "plotting"))
+import plot_style  # noqa: E402  (the colours shared by every plot)
+
 FLUX_STYLES = ["-", "--", ":", "-."]
-
-
-class Colours:
-    """One colour per controller label, the paper's where it has one."""
-
-    def __init__(self):
-        self.given = {}
-
-    def __call__(self, label):
-        if label in PAPER_COLOURS:
-            return PAPER_COLOURS[label]
-        if label not in self.given:
-            self.given[label] = OTHER_COLOURS[len(self.given) % len(OTHER_COLOURS)]
-        return self.given[label]
+Colours = plot_style.ControllerColours  # one instance per figure
 
 
 def load(path, expected_file):
@@ -170,13 +158,37 @@ def draw_field(ax, controllers, colours, style="-", suffix="", with_uncorrected=
 
 def plot_field(data, path):
     s = data["settings"]
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    draw_field(ax, controllers_of(data), Colours())
+    colours = Colours()
+    # With exact MAP in the run, a second panel: every other controller's LE Strehl minus MAP's
+    # per position (FEWHA and MAP are too close to tell apart on the Strehl axis).
+    exact = next((c for label, c in controllers_of(data) if label == "MAP"), None)
+    fig, axes = plt.subplots(1, 2 if exact else 1, figsize=(12.4 if exact else 6.4, 4.4),
+                             squeeze=False)
+    ax = axes[0][0]
+    draw_field(ax, controllers_of(data), colours)
     ax.set_ylabel(f"LE Strehl at {wavelength_text(s)}")
     ax.set_xticks(s["offsets_arcsec"])
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    ax.set_title(f"LE Strehl against the off-axis position\n{settings_text(s)}; "
-                 f"{machine_text(data)}", fontsize=9)
+    if exact:
+        ax_d = axes[0][1]
+        ref = {p["offset_arcsec"]: value(p["le_strehl"]) for p in exact["field"]}
+        for label, c in controllers_of(data):
+            if label in ("MAP", "uncorrected"):
+                continue
+            xs = [p["offset_arcsec"] for p in c["field"]]
+            ys = [value(p["le_strehl"]) - ref.get(p["offset_arcsec"], math.nan)
+                  for p in c["field"]]
+            ax_d.plot(xs, ys, "-", marker="o", ms=4, color=colours(label), label=label)
+        ax_d.axhline(0, color=colours("MAP"), lw=0.8, label="MAP")
+        ax_d.set_xlabel("off-axis position [arcsec]")
+        ax_d.set_xticks(s["offsets_arcsec"])
+        ax_d.set_ylabel(f"LE Strehl minus MAP's at {wavelength_text(s)}")
+        ax_d.grid(True, alpha=0.3)
+        ax_d.set_title("difference to exact MAP", fontsize=9)
+    # One legend of every controller (the uncorrected reference is only in the left panel).
+    handles, labels = ax.get_legend_handles_labels()
+    axes[0][-1].legend(handles, labels, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.suptitle(f"LE Strehl against the off-axis position\n{settings_text(s)}; "
+                 f"{machine_text(data)}", fontsize=9, y=1.04)
     save(fig, path)
 
 

@@ -59,3 +59,11 @@ endif()
 add_test(NAME self_contained_repository
          COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-self-contained.sh ${CMAKE_SOURCE_DIR})
 set_tests_properties(self_contained_repository PROPERTIES LABELS self_contained TIMEOUT 60)
+
+# The plots' shared colours and markers (plotting/plot_style.py): distinct per variant, stable for
+# unknown ones, and used by all three plot scripts.
+find_program(FEWHA_PYTHON3 python3)
+if(FEWHA_PYTHON3)
+  add_test(NAME plot_style COMMAND ${FEWHA_PYTHON3} ${CMAKE_SOURCE_DIR}/plotting/test_plot_style.py)
+  set_tests_properties(plot_style PROPERTIES TIMEOUT 60)
+endif()
