@@ -9,6 +9,7 @@
 // length, a Python dict literal, raw values), so the reader below parses just that much, checks
 // the data size against the file size, and reads the values itself.
 #include "core/npy.hpp"
+#include "core/npy_stream.hpp"
 
 #include "core/atomic_file.hpp"
 
@@ -270,6 +271,19 @@ std::string npy_bytes_typed(const std::string& path, const std::vector<std::size
 }
 
 }  // namespace
+
+std::string npy_header(const std::vector<std::size_t>& shape, bool float64) {
+  const std::size_t value = float64 ? sizeof(double) : sizeof(float);
+  if (checked_count(shape, std::numeric_limits<std::size_t>::max() / value) == NpyArray::npos)
+    throw NpyError("cannot write: shape " + format_shape(shape) + " is too large");
+  // The same formatter as dump_npy (npy_bytes), so that header + values are its bytes exactly.
+  std::ostringstream out;
+  xt::detail::write_header(out,
+                           float64 ? xt::detail::build_typestring<double>()
+                                   : xt::detail::build_typestring<float>(),
+                           false, shape);
+  return out.str();
+}
 
 std::size_t NpyArray::size() const {
   std::size_t count = 1;

@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "core/atomic_file.hpp"
+#include "core/progress.hpp"
 #include "core/prior.hpp"
 #include "core/tomography.hpp"
 #include "kernels/bilinear.hpp"
@@ -96,27 +97,21 @@ std::pair<std::size_t, std::size_t> row_range(std::size_t rows, int t, int threa
 double cholesky_flops(double n) { return n * n * n / 3.0; }
 double triangular_solves_flops(double n, double rhs) { return 2.0 * n * n * rhs; }
 
-MvmProgressFn mvm_progress_printer(double interval_s) {
+MvmProgressFn mvm_progress_printer() {
+  // One line of the common printer (core/progress.hpp) per phase; work in the phase's units.
   struct State {
     std::string phase;
-    clock_type::time_point start, last;
+    std::unique_ptr<Progress> line;
   };
   auto state = std::make_shared<State>();
-  return [state, interval_s](const std::string& phase, double done, double total) {
-    const auto now = clock_type::now();
-    if (phase != state->phase) {
+  return [state](const std::string& phase, double done, double total) {
+    if (phase != state->phase || !state->line) {
+      state->line.reset();  // finishes the previous phase's line
       state->phase = phase;
-      state->start = now;
-      state->last = now - std::chrono::hours(1);
+      state->line = std::make_unique<Progress>("[mvm] " + phase, std::llround(total));
     }
-    const bool finished = done >= total;
-    if (!finished && std::chrono::duration<double>(now - state->last).count() < interval_s) return;
-    state->last = now;
-    const double elapsed = std::chrono::duration<double>(now - state->start).count();
-    const double fraction = total > 0 ? done / total : 1.0;
-    const double eta = fraction > 0 ? elapsed * (1.0 - fraction) / fraction : 0.0;
-    std::fprintf(stderr, "[mvm] %-28s %5.1f %%  elapsed %7.1f s  %s %7.1f s\n", phase.c_str(),
-                 100.0 * fraction, elapsed, finished ? "done  " : "ETA   ", finished ? 0.0 : eta);
+    state->line->update(std::llround(done));
+    if (done >= total) state->line->finish();
   };
 }
 

@@ -37,9 +37,9 @@ struct MvmBuildTimings {
 // Progress of a long phase: called with the phase name, work done and total (any unit).
 using MvmProgressFn = std::function<void(const std::string& phase, double done, double total)>;
 
-// A progress printer for the terminal/log: one line per phase at most every `interval_s`
-// seconds, with the elapsed time and the estimated time left (linear in the work done).
-MvmProgressFn mvm_progress_printer(double interval_s = 5.0);
+// A progress printer for the terminal/log: per phase, the common printer of core/progress.hpp
+// (a rewritten line on a terminal, a line per 10 % in a log, rate and time left).
+MvmProgressFn mvm_progress_printer();
 
 // Identity of a configuration for the cache: FNV-1a 64 of its effective TOML (dump_toml).
 std::uint64_t config_fingerprint(const Config& cfg);

@@ -10,10 +10,10 @@
 #include <string>
 #include <vector>
 
+#include "core/progress.hpp"
 #include "sim/atmosphere.hpp"
 #include "sim/least_squares.hpp"
 #include "sim/model_stream.hpp"
-#include "sim/progress.hpp"
 #include "sim/science.hpp"
 #include "sim/wfs_model.hpp"
 
@@ -176,6 +176,7 @@ SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>
   const int warmup = cfg.sim.warmup_frames;
 
   Progress progress("closed loop", opt.frames, opt.progress);
+  progress.unit("frames");
   for (int frame = 0; frame < opt.frames; ++frame) {
     const double t = frame / cfg.loop.rate_hz;
     const bool long_exposure = frame >= warmup;

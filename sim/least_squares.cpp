@@ -25,7 +25,8 @@
 
 #include "core/atomic_file.hpp"
 #include "core/npy.hpp"
-#include "sim/progress.hpp"
+#include "core/npy_stream.hpp"
+#include "core/progress.hpp"
 #include "sim/wfs_model.hpp"
 
 namespace fewha::sim {
@@ -534,14 +535,20 @@ bool read_cache(const CacheFiles& files, const std::string& key, std::size_t n_s
 void write_cache(const CacheFiles& files, const std::string& key, const System& sys, int samples,
                  const std::vector<int>& valid, std::size_t nnz, double interaction_seconds,
                  const Decomposition& dec) {
-  std::error_code ec;
-  std::filesystem::remove(files.json, ec);  // the old description goes first, the new one last
   const std::size_t n = valid.size();
   const std::vector<double> valid_d(valid.begin(), valid.end());
-  write_npy(files.valid, {n}, valid_d.data());
-  write_npy(files.eigenvalues, {n}, dec.lambda.data());
-  // Row k = eigenvector k (of eigenvalue k): V's column-major data as a C-order array, no copy.
-  write_npy(files.eigenvectors, {n, n}, dec.V.data());
+  // One group (core/atomic_file.hpp): unique temporaries, removed on an error or a signal, all
+  // renamed at commit, the description last.
+  OutputGroup group;
+  group.add(files.valid, npy_bytes(files.valid, {n}, valid_d.data()));
+  group.add(files.eigenvalues, npy_bytes(files.eigenvalues, {n}, dec.lambda.data()));
+  // Row k = eigenvector k (of eigenvalue k): V's column-major data as a C-order array, streamed
+  // from V without a copy (0.7 GB on MAORY).
+  const std::string header = npy_header({n, n}, true);
+  const double* v = dec.V.data();
+  group.add_written(files.eigenvectors, [&header, v, n](int fd) {
+    return write_all(fd, header.data(), header.size()) && write_all(fd, v, n * n * sizeof(double));
+  });
   nlohmann::json j;
   j["format"] = kCacheFormat;
   j["key"] = key;
@@ -558,7 +565,11 @@ void write_cache(const CacheFiles& files, const std::string& key, const System& 
   j["files"] = {{"eigenvectors", file_name(files.eigenvectors)},
                 {"eigenvalues", file_name(files.eigenvalues)},
                 {"valid", file_name(files.valid)}};
-  write_file_atomically(files.json, j.dump(2) + "\n");
+  group.add(files.json, j.dump(2) + "\n");
+  // A reader between the renames finds no description and rebuilds instead of mixing files.
+  std::error_code ec;
+  std::filesystem::remove(files.json, ec);
+  group.commit();
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 // Tests of core/npy: round trips, numpy-made fixtures (tests/data/npy_*, see README_npy.md),
 // refusals with their messages, shape checks and atomic writing.
 #include "core/npy.hpp"
+#include "core/npy_stream.hpp"
 
 #include <gtest/gtest.h>
 
@@ -294,4 +295,27 @@ TEST(NpyFinite, FirstNonFinite) {
   a.data[0] = -std::numeric_limits<double>::infinity();
   EXPECT_EQ(fewha::first_non_finite(a), 0u);
   EXPECT_EQ(NpyArray::npos, std::string::npos);
+}
+
+// npy_header + the raw values are npy_bytes exactly (the streamed least-squares cache relies on
+// it), for both dtypes, 1-3 dimensions, and shapes whose header text needs different padding.
+TEST(NpyStream, HeaderPlusValuesEqualsNpyBytes) {
+  const std::vector<std::vector<std::size_t>> shapes = {
+      {5}, {3, 4}, {2, 3, 7}, {123456, 0}, {9203, 0}, {1, 1, 1}};
+  for (const auto& shape : shapes) {
+    std::size_t count = 1;
+    for (std::size_t e : shape) count *= e;
+    std::vector<double> d(count);
+    std::vector<float> f(count);
+    for (std::size_t i = 0; i < count; ++i) d[i] = f[i] = 0.25f * static_cast<float>(i) - 3;
+    const std::string dh = fewha::npy_header(shape, true), fh = fewha::npy_header(shape, false);
+    EXPECT_EQ(dh + std::string(reinterpret_cast<const char*>(d.data()), count * sizeof(double)),
+              fewha::npy_bytes("x.npy", shape, d.data()))
+        << fewha::format_shape(shape);
+    EXPECT_EQ(fh + std::string(reinterpret_cast<const char*>(f.data()), count * sizeof(float)),
+              fewha::npy_bytes("x.npy", shape, f.data()))
+        << fewha::format_shape(shape);
+    EXPECT_EQ(dh.size() % 64, 0u) << fewha::format_shape(shape);
+  }
+  EXPECT_THROW(fewha::npy_header({std::size_t(1) << 40, std::size_t(1) << 40}, true), NpyError);
 }

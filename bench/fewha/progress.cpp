@@ -1,17 +1,25 @@
 #include "bench/fewha/progress.hpp"
 
-#include <unistd.h>  // isatty
-
 #include <cstdio>
 
 namespace fewha::bench {
 
-SweepProgress::SweepProgress(std::vector<PlannedRun> runs)
-    : runs_(std::move(runs)), tty_(isatty(fileno(stderr)) != 0) {}
+namespace {
 
-double SweepProgress::elapsed_seconds() const {
-  return std::chrono::duration<double>(clock::now() - start_).count();
+long total_frames(const std::vector<PlannedRun>& runs) {
+  long n = 0;
+  for (const PlannedRun& r : runs) n += r.frames;
+  return n;
 }
+
+}  // namespace
+
+SweepProgress::SweepProgress(std::vector<PlannedRun> runs)
+    : runs_(std::move(runs)), line_("bench_fewha sweep", total_frames(runs_)) {
+  line_.unit("frames");
+}
+
+double SweepProgress::elapsed_seconds() const { return line_.elapsed_seconds(); }
 
 double SweepProgress::run_seconds() const {
   return std::chrono::duration<double>(clock::now() - run_start_).count();
@@ -23,15 +31,18 @@ void SweepProgress::start_run(int index) {
     seconds_[done.speed_class] += run_seconds();
     work_[done.speed_class] += frame_ * done.work_per_frame;
   }
+  frames_before_run_ = 0;
+  for (int i = 0; i < index && i < static_cast<int>(runs_.size()); ++i)
+    frames_before_run_ += runs_[i].frames;
   run_ = index;
   frame_ = 0;
   run_start_ = clock::now();
-  print(!tty_ && elapsed_seconds() - last_print_ > 10.0);
+  print();
 }
 
 void SweepProgress::frame_done(int frame) {
   frame_ = frame + 1;
-  print(false);
+  print();
 }
 
 double SweepProgress::estimated_seconds_left() const {
@@ -59,25 +70,20 @@ double SweepProgress::estimated_seconds_left() const {
   return left;
 }
 
-void SweepProgress::print(bool force) {
+void SweepProgress::print() {
   if (run_ < 0 || run_ >= static_cast<int>(runs_.size())) return;
-  const double elapsed = elapsed_seconds();
-  if (!force && elapsed - last_print_ < (tty_ ? 0.5 : 10.0)) return;
-  last_print_ = elapsed;
-  char left[64] = "estimating the time left";
-  const double estimate = estimated_seconds_left();
-  if (estimate >= 0) std::snprintf(left, sizeof left, "about %.0f s left", estimate);
+  const long done = frames_before_run_ + frame_;
+  if (!line_.due(done)) return;  // the detail and the estimate only when a line is printed
   const PlannedRun& r = runs_[run_];
-  std::fprintf(stderr, "%srun %d of %zu (%s): frame %d / %d, %.0f s elapsed, %s%s",
-               tty_ ? "\r" : "", run_ + 1, runs_.size(), r.label.c_str(), frame_, r.frames,
-               elapsed, left, tty_ ? "\033[K" : "\n");
-  std::fflush(stderr);
-  line_open_ = tty_;
+  char detail[256];
+  std::snprintf(detail, sizeof detail, "run %d of %zu (%s): frame %d / %d", run_ + 1, runs_.size(),
+                r.label.c_str(), frame_, r.frames);
+  // Until a frame is measured the estimate is < 0 and the printer falls back to its own rate.
+  line_.update(done, detail, estimated_seconds_left());
 }
 
-void SweepProgress::finish() {
-  if (line_open_) std::fputc('\n', stderr);
-  line_open_ = false;
-}
+void SweepProgress::finish() { line_.break_line(); }
+
+void SweepProgress::complete() { line_.finish(); }
 
 }  // namespace fewha::bench

@@ -403,7 +403,7 @@ int run(const Options& o) {
     std::fprintf(stderr, "[mvm] loaded %s in %.1f s (built at commit %s)\n", cache.c_str(),
                  load_seconds, mvm.built_commit().c_str());
   } else {
-    mvm = MvmReconstructor::build(sys, mvm_progress_printer(10.0));
+    mvm = MvmReconstructor::build(sys, mvm_progress_printer());
     mvm.save(cache);
     std::fprintf(stderr, "[mvm] built R in %.1f s, saved %s\n", mvm.build_timings().total(),
                  cache.c_str());

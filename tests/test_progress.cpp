@@ -1,6 +1,7 @@
-// Progress reporting (sim/progress.hpp) into a file, i.e. the non-terminal mode: a line per 10 %
-// and a final line; silent when disabled; finish() once.
-#include "sim/progress.hpp"
+// The one progress printer (core/progress.hpp) of bench_fewha, fewha reconstruct and fewha sim:
+// into a file (a line per 10 % and a final line), into a pseudo-terminal (one rewritten line),
+// silent when disabled or for a short run with silent_for, the caller's detail and time left.
+#include "core/progress.hpp"
 
 #include <gtest/gtest.h>
 
@@ -15,7 +16,7 @@
 #include <string>
 #include <vector>
 
-namespace fewha::sim {
+namespace fewha {
 namespace {
 
 std::vector<std::string> lines_of(std::FILE* f) {
@@ -35,7 +36,7 @@ std::vector<std::string> lines_of(std::FILE* f) {
   return lines;
 }
 
-TEST(SimProgress, LogModePrintsDecilesAndAFinalLine) {
+TEST(Progress, LogModePrintsDecilesAndAFinalLine) {
   std::FILE* f = std::tmpfile();
   ASSERT_NE(f, nullptr);
   {
@@ -60,7 +61,7 @@ TEST(SimProgress, LogModePrintsDecilesAndAFinalLine) {
   EXPECT_NE(lines[9].find("s total"), std::string::npos) << lines[9];
 }
 
-TEST(SimProgress, DestructorFinishesAndDisabledIsSilent) {
+TEST(Progress, DestructorFinishesAndDisabledIsSilent) {
   std::FILE* f = std::tmpfile();
   ASSERT_NE(f, nullptr);
   {
@@ -82,7 +83,7 @@ TEST(SimProgress, DestructorFinishesAndDisabledIsSilent) {
   std::fclose(f);
 }
 
-TEST(SimProgress, AnExceptionSaysStopped) {
+TEST(Progress, AnExceptionSaysStopped) {
   std::FILE* f = std::tmpfile();
   ASSERT_NE(f, nullptr);
   try {
@@ -95,9 +96,10 @@ TEST(SimProgress, AnExceptionSaysStopped) {
   std::fclose(f);
   ASSERT_EQ(lines.size(), 1u);
   EXPECT_EQ(lines[0].rfind("solve: stopped after ", 0), 0u) << lines[0];
+  EXPECT_NE(lines[0].find(" at 5/100"), std::string::npos) << lines[0];
 }
 
-TEST(SimProgress, ZeroTotalAndOutOfRangeValues) {
+TEST(Progress, ZeroTotalAndOutOfRangeValues) {
   std::FILE* f = std::tmpfile();
   ASSERT_NE(f, nullptr);
   {
@@ -110,7 +112,58 @@ TEST(SimProgress, ZeroTotalAndOutOfRangeValues) {
   EXPECT_NE(lines[0].find("nothing: 0/0 (100.0 %)"), std::string::npos) << lines[0];
 }
 
-TEST(SimProgress, TerminalModeRewritesOneLine) {
+TEST(Progress, DetailUnitAndTheCallersTimeLeft) {
+  std::FILE* f = std::tmpfile();
+  ASSERT_NE(f, nullptr);
+  {
+    Progress p("sweep", 20, true, f);
+    p.unit("frames");
+    EXPECT_FALSE(p.due(1)) << "below the first 10 %";
+    EXPECT_TRUE(p.due(2));
+    p.update(2, "run 1 of 2 (avx2, 1 thread): frame 2 / 10", 123.0);
+    EXPECT_FALSE(p.due(3)) << "the 10 % line is printed";
+    p.update(10, "run 2 of 2 (scalar, 1 thread): frame 0 / 10");  // estimated from the rate
+  }
+  const auto lines = lines_of(f);
+  std::fclose(f);
+  ASSERT_EQ(lines.size(), 3u);
+  EXPECT_NE(lines[0].find("sweep: 2/20 (10.0 %), "), std::string::npos) << lines[0];
+  EXPECT_NE(lines[0].find(" frames/s, "), std::string::npos) << lines[0];
+  EXPECT_NE(lines[0].find("~123.0 s left; run 1 of 2 (avx2, 1 thread): frame 2 / 10"),
+            std::string::npos)
+      << lines[0];
+  EXPECT_NE(lines[1].find("10/20 (50.0 %)"), std::string::npos) << lines[1];
+  EXPECT_NE(lines[1].find("s left; run 2 of 2"), std::string::npos) << lines[1];
+  EXPECT_NE(lines[2].find("20/20 (100.0 %)"), std::string::npos) << lines[2];
+}
+
+TEST(Progress, SilentForAShortRun) {
+  std::FILE* f = std::tmpfile();
+  ASSERT_NE(f, nullptr);
+  {
+    Progress p("frames", 10, true, f);
+    p.silent_for(60);
+    for (long k = 0; k <= 10; ++k) p.update(k);
+  }
+  EXPECT_TRUE(lines_of(f).empty()) << "a run shorter than silent_for prints nothing";
+  std::fclose(f);
+
+  f = std::tmpfile();
+  {
+    Progress p("frames", 10, true, f);
+    p.silent_for(0.2);
+    p.update(5);  // within the silent time
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    p.update(6);
+  }
+  const auto lines = lines_of(f);
+  std::fclose(f);
+  ASSERT_EQ(lines.size(), 2u) << "the 60 % line once the silent time is over, and the final one";
+  EXPECT_NE(lines[0].find("frames: 6/10 (60.0 %)"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[1].find("frames: 10/10 (100.0 %)"), std::string::npos) << lines[1];
+}
+
+TEST(Progress, TerminalModeRewritesOneLine) {
   // A pseudo-terminal makes isatty() true for the progress output.
   const int master = posix_openpt(O_RDWR | O_NOCTTY);
   ASSERT_GE(master, 0);
@@ -147,4 +200,4 @@ TEST(SimProgress, TerminalModeRewritesOneLine) {
 }
 
 }  // namespace
-}  // namespace fewha::sim
+}  // namespace fewha
