@@ -377,6 +377,13 @@ TEST_F(BenchBinary, TinySweepWritesCsvJsonMarkdownAndPlots) {
   EXPECT_NE(r.out.find("preconditioner set-up"), std::string::npos);
   for (const auto& e : fs::directory_iterator(out))
     EXPECT_NE(e.path().extension(), ".tmp") << "temporary left: " << e.path();
+  // Progress (core/progress.hpp, log mode: stderr is a file) and the health of every frame.
+  EXPECT_NE(r.err.find("bench_fewha sweep: "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("; run 1 of 6 ("), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("bench_fewha sweep: 48/48 (100.0 %)"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("bench_fewha: health: 48 frames, 0 skipped, 0 with WFSs replaced"),
+            std::string::npos)
+      << r.err;
 
   // Plots: drawn when /usr/bin/python3 has matplotlib, else the command is printed.
   const bool matplotlib =

@@ -313,6 +313,37 @@ TEST_F(CliReliability, OpRefusesAnInputWhoseResultOverflows) {
   }
 }
 
+// op solve's health: a solve that does not reach --tol is reported on stderr and, with
+// --strict-health, exits 3 after writing its output; the flag is refused by other operators.
+TEST_F(CliReliability, OpSolveHealthAndStrictHealth) {
+  const System sys = build_system(load_config("tiny"));
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  std::vector<float> s(sys.n_slopes);
+  stream.open_loop_slopes(0, s.data());
+  write_npy(path("s.npy"), {sys.n_slopes}, s.data());
+  const std::string base =
+      "op solve --config tiny --in '" + path("s.npy") + "' --out '" + path("c.npy") + "'";
+  const Result ok = fewha(base + " --tol 1e-3 --strict-health");  // float32 reaches 1e-3
+  EXPECT_EQ(ok.code, 0) << ok.err;
+  EXPECT_NE(ok.err.find("fewha op: health: 1 solve, converged after "), std::string::npos)
+      << ok.err;
+  const Result short_solve = fewha(base + " --max-iters 1 --tol 1e-12 --strict-health");
+  EXPECT_EQ(short_solve.code, 3) << short_solve.err;
+  EXPECT_NE(short_solve.err.find("health: 1 solve, not converged after 1 iterations"),
+            std::string::npos)
+      << short_solve.err;
+  EXPECT_NE(short_solve.err.find("--strict-health"), std::string::npos) << short_solve.err;
+  EXPECT_TRUE(fs::exists(path("c.npy"))) << "the last iterate is still written";
+  const Result lenient = fewha(base + " --max-iters 1 --tol 1e-12");
+  EXPECT_EQ(lenient.code, 0) << lenient.err;
+  const Result wrong_op = fewha("op rhs --config tiny --in '" + path("s.npy") + "' --out '" +
+                                path("b.npy") + "' --strict-health");
+  EXPECT_NE(wrong_op.code, 0);
+  EXPECT_NE(wrong_op.err.find("--strict-health is only used by operator solve"),
+            std::string::npos)
+      << wrong_op.err;
+}
+
 TEST_F(CliReliability, ConfigCheckRunsTheSetUpChecks) {
   struct Case {
     std::string toml, expected;
@@ -346,6 +377,25 @@ TEST_F(CliReliability, SoakChecksWithoutSamplesFail) {
   EXPECT_EQ(r.code, 1) << r.out << r.err;
   EXPECT_NE(r.out.find("has no samples"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("soak FAILED"), std::string::npos) << r.out;
+}
+
+// The soak's health line on stderr; --strict-health exits 3 when the thresholds pass but frames
+// needed recovery (here: the injected faults, each replacing a WFS by the prediction).
+TEST_F(CliReliability, SoakHealthLineAndStrictHealth) {
+  const std::string base = "--config tiny --variant scalar --frames 2000 "
+                           "--max-rss-growth-kib 65536 --out '" + path("soak") + "'";
+  const Result clean = run(FEWHA_SOAK, base + " --strict-health");
+  EXPECT_EQ(clean.code, 0) << clean.out << clean.err;
+  EXPECT_NE(clean.err.find("fewha_soak: health: 2000 frames, 0 skipped, 0 with WFSs replaced"),
+            std::string::npos)
+      << clean.err;
+  const Result faults = run(FEWHA_SOAK, base + " --fault-every 500 --strict-health");
+  EXPECT_EQ(faults.code, 3) << faults.out << faults.err;
+  EXPECT_NE(faults.err.find("fewha_soak: health: 2000 frames, "), std::string::npos) << faults.err;
+  EXPECT_EQ(faults.err.find(" 0 with WFSs replaced"), std::string::npos) << faults.err;
+  EXPECT_NE(faults.err.find("fewha_soak: --strict-health: "), std::string::npos) << faults.err;
+  const Result lenient = run(FEWHA_SOAK, base + " --fault-every 500");
+  EXPECT_EQ(lenient.code, 0) << lenient.out << lenient.err;
 }
 #endif
 

@@ -8,9 +8,12 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "core/config.hpp"
+#include "core/frame_health.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "sim/model_stream.hpp"
@@ -26,6 +29,12 @@ struct LoopOutcome {
 };
 
 constexpr int kFrames = 30;
+
+FrameHealth clean_health() {
+  FrameHealth h;
+  h.add(FrameReport{});
+  return h;
+}
 
 // Closed-loop slopes of tiny recorded with the reconstructor in the loop, as `fewha reconstruct`
 // replays them.
@@ -87,18 +96,67 @@ TEST(LoopHealth, AFrameOfHugeSlopesResetsTheLoopInsteadOfPoisoningIt) {
   EXPECT_EQ(healthy.recoveries, 0) << "a healthy loop must pass fewha reconstruct --strict-health";
   ASSERT_LT(healthy.last_max_abs, opt.stroke_limit);
 
+  // Strict mode (the default) refuses the spike: it is far beyond the saturation limit.
+  EXPECT_THROW(replay(sys, opt, slopes, 1e6f), std::invalid_argument);
+  // The stroke bound alone, for slopes that got past the saturation check (no limit here).
+  ReconstructorOptions spike_passes = opt;
+  spike_passes.saturation_limit = std::numeric_limits<double>::infinity();
+
   // Without the bound the spike stays in the loop (the scenario is a real one).
-  ReconstructorOptions unbounded = opt;
+  ReconstructorOptions unbounded = spike_passes;
   unbounded.stroke_limit = std::numeric_limits<double>::infinity();
   const LoopOutcome poisoned = replay(sys, unbounded, slopes, 1e6f);
   EXPECT_GT(poisoned.last_max_abs, opt.stroke_limit);
 
-  const LoopOutcome bounded = replay(sys, opt, slopes, 1e6f);
+  const LoopOutcome bounded = replay(sys, spike_passes, slopes, 1e6f);
   EXPECT_GE(bounded.resets, 1);
   EXPECT_GE(bounded.first_reset, 5);
   EXPECT_LE(bounded.first_reset, 5 + sys.config.loop.delay_frames + 1);
   EXPECT_LT(bounded.last_max_abs, 10 * healthy.last_max_abs + 1e-3)
       << "the loop came back to the healthy level after the reset";
+}
+
+// The health line's counts (core/frame_health.hpp): every kind of event counted, a frame with
+// several events counted once, a scheduled residual refresh counted but no event.
+TEST(LoopHealth, HealthCountsEventsAndNotScheduledRefreshes) {
+  FrameHealth h;
+  FrameReport clean;
+  h.add(clean);
+  FrameReport scheduled;
+  scheduled.residual_refreshed = true;  // periodic: the residual neither grew nor was NaN
+  h.add(scheduled);
+  EXPECT_EQ(h.events(), 0);
+  EXPECT_EQ(h.refreshed, 1);
+  EXPECT_FALSE(is_health_event(scheduled));
+
+  FrameReport forced = scheduled;
+  forced.pcg.residual_grew = true;
+  FrameReport skipped;
+  skipped.frame_skipped = true;
+  FrameReport replaced;
+  replaced.replaced_wfs = 0b101;
+  FrameReport reset_and_held;
+  reset_and_held.state_reset = reset_and_held.commands_held = true;
+  FrameReport stroke;
+  stroke.commands_reset = true;
+  for (const FrameReport& r : {forced, skipped, replaced, reset_and_held, stroke}) {
+    EXPECT_TRUE(is_health_event(r));
+    h.add(r);
+  }
+  EXPECT_EQ(h.frames(), 7u);
+  EXPECT_EQ(h.events(), 5);
+  EXPECT_EQ(h.forced_refreshes, 1);
+  FrameHealth sweep;
+  sweep.add(h);
+  sweep.add(h);
+  EXPECT_EQ(sweep.events(), 10);
+  EXPECT_EQ(sweep.summary(),
+            "health: 14 frames, 2 skipped, 2 with WFSs replaced, 2 solver resets, 4 residual "
+            "refreshes (2 forced by the residual), 2 commands held, 2 commands reset (beyond the "
+            "DM stroke)");
+  EXPECT_TRUE(report_health("test", clean_health(), true));
+  EXPECT_FALSE(report_health("test", h, true)) << "--strict-health fails on any event";
+  EXPECT_TRUE(report_health("test", h, false));
 }
 
 }  // namespace

@@ -139,26 +139,6 @@ void StagedOutputs::add_text(const std::string& path, const std::string& text) {
 
 void StagedOutputs::commit() { group_.commit(); }
 
-void HealthCounts::add(const FrameReport& r) {
-  skipped += r.frame_skipped;
-  replaced += r.replaced_wfs != 0;
-  state_reset += r.state_reset;
-  refreshed += r.residual_refreshed;
-  held += r.commands_held;
-  commands_reset += r.commands_reset;
-  frames_with_events_ += r.frame_skipped || r.replaced_wfs != 0 || r.recovered();
-}
-
-int HealthCounts::events() const { return frames_with_events_; }
-
-std::string HealthCounts::summary(std::size_t frames) const {
-  return "health: " + std::to_string(frames) + " frames, " + std::to_string(skipped) +
-         " skipped, " + std::to_string(replaced) + " with WFSs replaced, " +
-         std::to_string(state_reset) + " solver resets, " + std::to_string(refreshed) +
-         " residual refreshes, " + std::to_string(held) + " commands held, " +
-         std::to_string(commands_reset) + " commands reset (beyond the DM stroke)";
-}
-
 double median(std::vector<double> v) {
   if (v.empty()) return 0;
   const std::size_t mid = v.size() / 2;

@@ -63,20 +63,6 @@ class StagedOutputs {
   OutputGroup group_;
 };
 
-// The health of a run of frames, for the summary on stderr and --strict-health: how many frames
-// were skipped (no usable data), had WFSs replaced by the prediction, had the solver state reset
-// (cold restart), the residual refreshed, the commands held (not finite) or reset (beyond the
-// DM stroke).
-struct HealthCounts {
-  int skipped = 0, replaced = 0, state_reset = 0, refreshed = 0, held = 0, commands_reset = 0;
-  void add(const FrameReport& r);
-  int events() const;  // frames with any of these
-  std::string summary(std::size_t frames) const;
-
- private:
-  int frames_with_events_ = 0;
-};
-
 // --threads N (default: the allowed cores), --no-pin and --show-binding, shared by every
 // sub-command that runs kernels. apply() sets the OpenMP thread count, pins the threads with hwloc
 // (unless --no-pin; core/threads.hpp has the rules) and prints the binding on request (stderr).

@@ -141,6 +141,8 @@ struct OpResult {
   std::vector<T> nodal;  // solve only: W^-1 c
   std::string report;    // printed on stdout
   std::string warning;   // printed on stderr
+  std::string health;    // solve only: the health line on stderr (see --strict-health)
+  bool unhealthy = false;  // solve only: PCG breakdown or not converged
 };
 
 template <class T>
@@ -222,6 +224,11 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                   rel, settings.tol, stats.iterations);
     res.warning = line;
   }
+  res.unhealthy = stats.breakdown || rel > settings.tol;
+  res.health = std::string("fewha op: health: 1 solve, ") +
+               (stats.breakdown ? "PCG breakdown" : rel > settings.tol ? "not converged"
+                                                                        : "converged") +
+               " after " + std::to_string(stats.iterations) + " iterations\n";
   res.nodal.resize(n);
   op.wavelet_to_nodal(res.out.data(), res.nodal.data());
   return res;
@@ -412,6 +419,7 @@ Runner register_op_command(CLI::App& app) {
     std::string name, config, in, out, variant = "scalar", wfs, nodal_out;
     int layer = -1;
     SolveSettings solve;
+    bool strict_health = false;
   };
   auto a = std::make_shared<Args>();
   app.add_option("NAME", a->name, "Operator: " + operator_names())->required();
@@ -437,9 +445,13 @@ Runner register_op_command(CLI::App& app) {
   CLI::Option* nodal = app.add_option("--nodal-out", a->nodal_out,
                                       "solve: also write the nodal layers W^-1 c (n_coeffs,)");
   app.footer([a] { return shapes_footer(a->config); });
+  CLI::Option* strict = app.add_flag(
+      "--strict-health", a->strict_health,
+      "solve: exit with status 3 (after writing the outputs) when the PCG broke down or did not "
+      "reach --tol (the health line on stderr says which)");
   a->threads.add_to(app);
 
-  return [a, wfs, layer, tol, max_iters, nodal]() -> int {
+  return [a, wfs, layer, tol, max_iters, nodal, strict]() -> int {
     const OperatorSpec& spec = find_operator(a->name);
     // Options that the operator would ignore are refused: ignoring them would hide a mistake.
     if (wfs->count() && !spec.uses_wfs)
@@ -447,7 +459,7 @@ Runner register_op_command(CLI::App& app) {
     if (layer->count() && !spec.uses_layer)
       throw std::invalid_argument("--layer is not used by operator " + std::string(spec.name));
     if (spec.kind != OpKind::solve)
-      for (CLI::Option* o : {tol, max_iters, nodal})
+      for (CLI::Option* o : {tol, max_iters, nodal, strict})
         if (o->count())
           throw std::invalid_argument(o->get_name() + " is only used by operator solve");
     const KernelTable<float>& variant_kernels = select_variant(a->variant);
@@ -486,7 +498,8 @@ Runner register_op_command(CLI::App& app) {
     require_finite(in, "--in " + a->in, slope_describer(spec.kind, sys, sel));
 
     StagedOutputs outputs;
-    std::string report, warning;
+    std::string report, warning, health;
+    bool unhealthy = false;
     const Shape nodal_shape = {sys.n_coeffs};
     if (in.dtype == "float32") {
       const std::vector<float> x(in.data.begin(), in.data.end());  // exact: values were float32
@@ -502,6 +515,8 @@ Runner register_op_command(CLI::App& app) {
       if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
       report = r.report;
       warning = r.warning;
+      health = r.health;
+      unhealthy = r.unhealthy;
     } else {
       if (a->variant != "scalar")
         std::fprintf(stderr,
@@ -521,6 +536,8 @@ Runner register_op_command(CLI::App& app) {
       if (nodal->count()) outputs.add_npy(a->nodal_out, nodal_shape, r.nodal.data());
       report = r.report;
       warning = r.warning;
+      health = r.health;
+      unhealthy = r.unhealthy;
     }
     outputs.commit();
     std::fputs(report.c_str(), stdout);
@@ -529,6 +546,11 @@ Runner register_op_command(CLI::App& app) {
                 in.dtype.c_str());
     std::fflush(stdout);  // the report before the warning when both go to one terminal
     std::fputs(warning.c_str(), stderr);
+    std::fputs(health.c_str(), stderr);
+    if (a->strict_health && unhealthy) {
+      std::fputs("fewha op: --strict-health: the solve did not converge\n", stderr);
+      return 3;
+    }
     return 0;
   };
 }

@@ -1,6 +1,5 @@
 // `fewha reconstruct`: runs the per-frame driver (paper Algorithm 1, core/reconstructor.hpp) over
 // a recorded time series of slopes and writes the DM commands of every frame (docs/cli.md).
-#include <unistd.h>  // isatty
 
 #include <chrono>
 #include <cmath>
@@ -13,7 +12,9 @@
 #include "apps/fewha/cli_common.hpp"
 #include "apps/fewha/commands.hpp"
 #include "core/config.hpp"
+#include "core/frame_health.hpp"
 #include "core/npy.hpp"
+#include "core/progress.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "variants/registry.hpp"
@@ -87,33 +88,6 @@ std::vector<float> read_slopes(const std::string& path, const System& sys, std::
   }
   return slopes;
 }
-
-// Progress on stderr once a run has taken more than a second: frames done and time left.
-class Progress {
- public:
-  explicit Progress(std::size_t total) : total_(total), tty_(isatty(fileno(stderr)) != 0) {}
-
-  void update(std::size_t done) {
-    const double elapsed = seconds_since(start_);
-    if (elapsed < 1.0 || (done < total_ && elapsed - last_ < (tty_ ? 0.5 : 5.0))) return;
-    last_ = elapsed;
-    shown_ = true;
-    const double left = elapsed / static_cast<double>(done) * static_cast<double>(total_ - done);
-    std::fprintf(stderr, "%sframe %zu / %zu, %.1f s elapsed, about %.1f s left%s", tty_ ? "\r" : "",
-                 done, total_, elapsed, left, tty_ ? "   " : "\n");
-    std::fflush(stderr);
-  }
-  void finish() {
-    if (shown_ && tty_) std::fputc('\n', stderr);
-  }
-
- private:
-  std::size_t total_;
-  bool tty_;
-  bool shown_ = false;
-  double last_ = 0;
-  clock_type::time_point start_ = clock_type::now();
-};
 
 }  // namespace
 
@@ -197,8 +171,10 @@ Runner register_reconstruct_command(CLI::App& app) {
         "relative_final_residual,breakdown,replaced_wfs,frame_skipped,recovered,time_ms\n";
     double residual_sum = 0, relative_sum = 0;
     int breakdowns = 0, frames_with_replacements = 0, replaced_wfs_frames = 0, skipped = 0;
-    HealthCounts health;
-    Progress progress(frames);
+    FrameHealth health;
+    // Quiet for runs shorter than a second (core/progress.hpp has the rules).
+    Progress progress("fewha reconstruct", static_cast<long>(frames));
+    progress.silent_for(1.0).unit("frames");
     for (std::size_t f = 0; f < frames; ++f) {
       const auto t = clock_type::now();
       const FrameReport r = rec.reconstruct_frame(&slopes[f * n_s], &commands[f * n_a]);
@@ -218,7 +194,7 @@ Runner register_reconstruct_command(CLI::App& app) {
                     r.pcg.final_residual, rel, r.pcg.breakdown ? 1 : 0, replaced,
                     r.frame_skipped ? 1 : 0, r.recovered() ? 1 : 0, frame_ms[f]);
       csv += line;
-      progress.update(f + 1);
+      progress.update(static_cast<long>(f + 1));
     }
     progress.finish();
 
@@ -252,12 +228,7 @@ Runner register_reconstruct_command(CLI::App& app) {
     if (breakdowns > 0)
       std::fprintf(stderr, "fewha reconstruct: warning: PCG breakdown in %d of %zu frames\n",
                    breakdowns, frames);
-    std::fprintf(stderr, "fewha reconstruct: %s\n", health.summary(frames).c_str());
-    if (a->strict_health && health.events() > 0) {
-      std::fprintf(stderr, "fewha reconstruct: --strict-health: %d frames needed recovery\n",
-                   health.events());
-      return 3;
-    }
+    if (!report_health("fewha reconstruct", health, a->strict_health)) return 3;
     return 0;
   };
 }

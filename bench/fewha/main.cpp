@@ -24,6 +24,7 @@
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
 #include "core/finite_options.hpp"
+#include "core/frame_health.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
@@ -161,6 +162,7 @@ int run(const ResolvedOptions& opt) {
     std::fflush(stdout);
     report.runs.push_back(std::move(r));
   }
+  progress.complete();
   const double sweep_seconds = progress.elapsed_seconds();
   report.balance = partition_balances(sys, plan.variants, balance_thread_counts(plan.threads),
                                       plan.threads_table_iterations.front());
@@ -203,7 +205,10 @@ int run(const ResolvedOptions& opt) {
     }
   }
   std::printf("total %.1f s\n", seconds_since(program_start));
-  return 0;
+  std::fflush(stdout);
+  FrameHealth health;  // over every run of the sweep
+  for (const RunResult& r : report.runs) health.add(r.health);
+  return report_health("bench_fewha", health, opt.given.strict_health) ? 0 : 3;
 }
 
 }  // namespace

@@ -106,6 +106,10 @@ void add_bench_options(CLI::App& app, BenchOptions& o) {
                "Do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
                "OMP_PROC_BIND is set)");
   app.add_flag("--no-plots", o.no_plots, "Do not run bench/plot_scaling.py");
+  app.add_flag("--strict-health", o.strict_health,
+               "Exit with status 3 (after writing the results) when any frame of any run was "
+               "skipped, had a WFS replaced, or had the solver or commands reset or held (the "
+               "health line on stderr counts them)");
   app.add_option("--python", o.python, "Python with matplotlib for the plots")
       ->capture_default_str();
   app.footer(kFooter);

@@ -24,6 +24,7 @@ struct BenchOptions {
   bool show_binding = false;
   bool no_pin = false;
   bool no_plots = false;
+  bool strict_health = false;  // exit 3 when any frame needed recovery
   std::string python = "/usr/bin/python3";
 };
 

@@ -43,6 +43,7 @@ RunResult run_frames(const RunInputs& in, const RunSpec& spec, const KernelTable
     const FrameReport report = rec.reconstruct_frame(slopes.data(), commands.data());
     const double seconds = std::chrono::duration<double>(clock::now() - start).count();
     mirror.push(commands.data());
+    r.health.add(report);
     if (i >= in.warmup) {
       times.push_back(seconds);
       const double relative =

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "bench/fewha/statistics.hpp"
+#include "core/frame_health.hpp"
 
 namespace fewha::bench {
 
@@ -27,6 +28,7 @@ struct RunResult {
   std::size_t memory_bytes = 0;    // Reconstructor::memory_report() total of this run
   // Frame balance its static partition predicts (bench/fewha/balance.hpp; 1 for one thread).
   double partition_balance = 1;
+  FrameHealth health;  // every frame of the run, warm-up included
 };
 
 }  // namespace fewha::bench

@@ -6,8 +6,9 @@
 // Reports resident-memory growth (first vs last quarter), the solver residual's level and the
 // drift of the recursive residual from b - M c, and every frame slower than --slow-factor x the
 // median; writes CSV, JSON and Markdown to fewha-results/<host>/ in the current
-// directory (or --out). Exit status: 0 passed,
-// 1 a threshold failed (memory growth, drift, residual growth, non-finite output), 2 bad usage.
+// directory (or --out); a health line (frames skipped, replaced, reset, held) on stderr. Exit
+// status: 0 passed, 1 a threshold failed (memory growth, drift, residual growth, non-finite
+// output), 2 bad usage, 3 (--strict-health) passed but a frame needed recovery.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
@@ -16,6 +17,7 @@
 #include "bench/soak/soak_run.hpp"
 #include "core/atomic_file.hpp"
 #include "core/finite_options.hpp"
+#include "core/frame_health.hpp"
 #include "core/threads.hpp"
 #include "roofline/machine_info.hpp"
 #include "variants/registry.hpp"
@@ -25,7 +27,7 @@ int main(int argc, char** argv) {
   fewha::begin_run_record("fewha_soak", argc, argv);
   SoakOptions o;
   std::string out_dir;
-  bool no_pin = false;
+  bool no_pin = false, strict_health = false;
   CLI::App app{"fewha_soak: long closed-loop run; memory, residual drift and slow frames"};
   app.add_option("--config", o.config, "shipped configuration name or TOML file")
       ->capture_default_str();
@@ -69,6 +71,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--out", out_dir,
                  "output folder (default fewha-results/<short hostname> in the current directory)");
+  app.add_flag("--strict-health", strict_health,
+               "exit with status 3 when the thresholds pass but a frame was skipped, had a WFS "
+               "replaced, or had the solver or commands reset or held (--fault-every makes such "
+               "frames on purpose)");
   fewha::refuse_non_finite_options(app);
   CLI11_PARSE(app, argc, argv);
 
@@ -84,7 +90,10 @@ int main(int argc, char** argv) {
                              (o.fault_every ? "-faults" + std::to_string(o.fault_every) : "");
     for (const std::string& p : write_soak_report(r, dir, stem)) std::printf("wrote %s\n", p.c_str());
     std::printf("%s", soak_summary(r).c_str());
-    return r.failures.empty() ? 0 : 1;
+    std::fflush(stdout);
+    const bool healthy = fewha::report_health("fewha_soak", r.health, strict_health);
+    if (!r.failures.empty()) return 1;
+    return healthy ? 0 : 3;
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "fewha_soak: %s\n", e.what());
     return 2;

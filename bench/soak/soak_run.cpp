@@ -248,6 +248,7 @@ SoakResult run_soak(const SoakOptions& options) {
           std::max(r.max_refresh_correction, rep.residual_correction / rep.rhs_norm);
     r.frames_with_replaced_wfs += rep.replaced_wfs != 0;
     r.skipped_frames += rep.frame_skipped;
+    r.health.add(rep);
     r.max_gram_coupling = std::max(r.max_gram_coupling, rep.pcg.gram_coupling);
     r.max_projection_growth = std::max(r.max_projection_growth, rep.pcg.projection_growth);
     if (i % o.sample_every == 0 || i == o.frames - 1)

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "core/frame_health.hpp"
+
 namespace fewha::soak {
 
 struct SoakOptions {
@@ -75,6 +77,7 @@ struct SoakResult {
   int breakdowns = 0, directions_dropped = 0, recoveries = 0, refreshes = 0;
   int faults_injected = 0, frames_with_replaced_wfs = 0, skipped_frames = 0;
   double max_gram_coupling = 0, max_projection_growth = 0;
+  FrameHealth health;  // every frame: the health line and --strict-health
 
   std::vector<std::string> failures;  // empty: passed
 };
