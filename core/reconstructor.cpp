@@ -118,20 +118,10 @@ void Reconstructor::check_frame(const float* slopes, const FrameValidity* validi
       if (validity && !validity->is_delivered(g))
         throw std::invalid_argument("WFS " + sys_.wfs[g].label +
                                     " delivered no slopes (bad-frame policy strict)");
-    // One pass for both. Strict refuses a saturated slope as the
-    // tolerant policy would replace its WFS (core/frame_check.hpp), with the same bound.
-    const float bound = static_cast<float>(opt_.saturation_limit);
-    std::size_t bad = 0;
-    while (bad < sys_.n_slopes && std::isfinite(slopes[bad]) && std::fabs(slopes[bad]) <= bound)
-      ++bad;
-    if (bad < sys_.n_slopes && !std::isfinite(slopes[bad]))
+    const std::size_t bad = first_non_finite(slopes, sys_.n_slopes);
+    if (bad < sys_.n_slopes)
       throw std::invalid_argument("slope " + std::to_string(bad) + " is not finite (" +
                                   std::to_string(slopes[bad]) + ")");
-    if (bad < sys_.n_slopes)
-      throw std::invalid_argument(
-          "slope " + std::to_string(bad) + " = " + std::to_string(slopes[bad]) +
-          " rad is beyond the saturation limit " + std::to_string(opt_.saturation_limit) +
-          " rad (half the Shack-Hartmann field of view; bad-frame policy strict)");
     return;
   }
   const SlopeLimits limits{opt_.saturation_limit, opt_.detect_dead_wfs};

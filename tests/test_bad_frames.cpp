@@ -52,9 +52,6 @@ struct Fixture {
                              reference_kernels<float>()};
   Reconstructor predict{sys, reference_kernels<float>(), options(BadFramePolicy::predict)};
   Reconstructor strict{sys, reference_kernels<float>(), options(BadFramePolicy::strict)};
-  // Strict without a saturation limit: every slope used as delivered, however large.
-  Reconstructor unbounded{sys, reference_kernels<float>(), unbounded_options(),
-                          strict.preconditioner()};
 
   Fixture() {
     ModelSlopeStream stream(sys, ModelStreamOptions{});
@@ -66,11 +63,6 @@ struct Fixture {
     o.loop = LoopMode::closed;
     o.bad_frames = policy;
     o.saturation_limit = kSaturationLimit;
-    return o;
-  }
-  ReconstructorOptions unbounded_options() const {
-    ReconstructorOptions o = options(BadFramePolicy::strict);
-    o.saturation_limit = std::numeric_limits<double>::infinity();
     return o;
   }
 };
@@ -246,15 +238,14 @@ TEST(BadFramesPolicy, PredictEqualsStrictOnGoodData) {
     ASSERT_EQ(strict.commands[i], predict.commands[i]) << "frame " << i;
 }
 
-// What the policy buys: a dead or saturated WFS used as delivered (strict mode without a
-// saturation limit does so) pulls
+// What the policy buys: a dead or saturated WFS used as delivered (strict mode does so) pulls
 // the commands much further from the fault-free run than the prediction does.
 TEST(BadFramesPolicy, PredictionBeatsUsingTheBadData) {
   Fixture& fx = fixture();
   const LoopRun& ref = reference_run();
   for (const Scenario sc : {Scenario{Fault::dead, 4, "dead_lgs"},
                             Scenario{Fault::saturated, 3, "saturated_lgs"}}) {
-    const LoopRun used = run_loop(fx, fx.unbounded, sc), replaced = run_loop(fx, fx.predict, sc);
+    const LoopRun used = run_loop(fx, fx.strict, sc), replaced = run_loop(fx, fx.predict, sc);
     double worst_used = 0, worst_replaced = 0;
     for (int i = kFaultStart; i < kFrames; ++i) {
       worst_used = std::max(worst_used, relative_difference(used.commands[i], ref.commands[i]));
@@ -292,29 +283,6 @@ TEST(BadFramesPolicy, StrictRefusesMissingWfsAndKeepsState) {
   wrong.delivered.assign(3, 1);
   EXPECT_THROW(rec.reconstruct_frame(fx.open_loop[1].data(), a.data(), &wrong),
                std::invalid_argument);
-}
-
-// Strict mode refuses a finite slope beyond the saturation limit (the WFS the tolerant policy
-// would replace), naming the slope and the limit, without touching the state.
-TEST(BadFramesPolicy, StrictRefusesSaturatedSlopes) {
-  Fixture& fx = fixture();
-  Reconstructor rec = fx.strict;
-  std::vector<float> s = fx.open_loop[0], a(fx.sys.n_actuators);
-  rec.reconstruct_frame(s.data(), a.data());
-  const std::vector<float> c = rec.coefficients(), r = rec.residual();
-  s[7] = static_cast<float>(2 * kSaturationLimit);
-  try {
-    rec.reconstruct_frame(s.data(), a.data());
-    FAIL() << "a saturated slope was accepted in strict mode";
-  } catch (const std::invalid_argument& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("slope 7 = 120"), std::string::npos) << what;
-    EXPECT_NE(what.find("saturation limit 60"), std::string::npos) << what;
-  }
-  EXPECT_EQ(rec.coefficients(), c);
-  EXPECT_EQ(rec.residual(), r);
-  s[7] = static_cast<float>(-kSaturationLimit);  // at the limit: accepted
-  EXPECT_NO_THROW(rec.reconstruct_frame(s.data(), a.data()));
 }
 
 // Every WFS missing for a frame: the frame is skipped (no new information, the estimate held),

@@ -8,7 +8,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -96,19 +95,13 @@ TEST(LoopHealth, AFrameOfHugeSlopesResetsTheLoopInsteadOfPoisoningIt) {
   EXPECT_EQ(healthy.recoveries, 0) << "a healthy loop must pass fewha reconstruct --strict-health";
   ASSERT_LT(healthy.last_max_abs, opt.stroke_limit);
 
-  // Strict mode (the default) refuses the spike: it is far beyond the saturation limit.
-  EXPECT_THROW(replay(sys, opt, slopes, 1e6f), std::invalid_argument);
-  // The stroke bound alone, for slopes that got past the saturation check (no limit here).
-  ReconstructorOptions spike_passes = opt;
-  spike_passes.saturation_limit = std::numeric_limits<double>::infinity();
-
   // Without the bound the spike stays in the loop (the scenario is a real one).
-  ReconstructorOptions unbounded = spike_passes;
+  ReconstructorOptions unbounded = opt;
   unbounded.stroke_limit = std::numeric_limits<double>::infinity();
   const LoopOutcome poisoned = replay(sys, unbounded, slopes, 1e6f);
   EXPECT_GT(poisoned.last_max_abs, opt.stroke_limit);
 
-  const LoopOutcome bounded = replay(sys, spike_passes, slopes, 1e6f);
+  const LoopOutcome bounded = replay(sys, opt, slopes, 1e6f);
   EXPECT_GE(bounded.resets, 1);
   EXPECT_GE(bounded.first_reset, 5);
   EXPECT_LE(bounded.first_reset, 5 + sys.config.loop.delay_frames + 1);
