@@ -75,3 +75,11 @@ if(TARGET fewha_soak)
                    $<TARGET_FILE:fewha_soak>)
   set_tests_properties(soak_streaming_matches_one_shot PROPERTIES TIMEOUT 600)
 endif()
+
+# The plots' shared colours and markers (plotting/plot_style.py): distinct per variant, stable for
+# unknown ones, and used by all three plot scripts.
+find_program(FEWHA_PYTHON3 python3)
+if(FEWHA_PYTHON3)
+  add_test(NAME plot_style COMMAND ${FEWHA_PYTHON3} ${CMAKE_SOURCE_DIR}/plotting/test_plot_style.py)
+  set_tests_properties(plot_style PROPERTIES TIMEOUT 60)
+endif()
