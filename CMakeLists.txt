@@ -1,11 +1,19 @@
 cmake_minimum_required(VERSION 3.20)
-project(fewha_bench LANGUAGES CXX)
+project(fewha_bench VERSION 1.0.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
-if(NOT CMAKE_BUILD_TYPE)
+# Built on its own or as a consumer's add_subdirectory(): the tests, benchmarks and Python module
+# are for this project's own builds and default to off inside another project.
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(FEWHA_TOP_LEVEL ON)
+else()
+  set(FEWHA_TOP_LEVEL OFF)
+endif()
+include(GNUInstallDirs)
+if(NOT CMAKE_BUILD_TYPE AND FEWHA_TOP_LEVEL)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 # Release is -O3 on purpose (CMake's default is -O3 -DNDEBUG for GCC); keep asserts out of timing.
@@ -13,8 +21,9 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 option(FEWHA_NATIVE "Tune the whole build for the build machine (-march=native)" OFF)
 option(FEWHA_LIKWID "Build likwid marker regions around the kernels" OFF)
-option(FEWHA_BUILD_TESTS "Build the GoogleTest suite" ON)
-option(FEWHA_BUILD_BENCH "Build the benchmarks" ON)
+option(FEWHA_BUILD_TESTS "Build the GoogleTest suite" ${FEWHA_TOP_LEVEL})
+option(FEWHA_BUILD_BENCH "Build the benchmarks" ${FEWHA_TOP_LEVEL})
+option(FEWHA_BUILD_PYTHON "Build the Python module (pybind11) into build/python" ${FEWHA_TOP_LEVEL})
 option(FEWHA_CCACHE "Compile through ccache when it is installed" ON)
 if(FEWHA_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
   find_program(FEWHA_CCACHE_PROGRAM ccache)
@@ -22,7 +31,7 @@ if(FEWHA_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
     set(CMAKE_CXX_COMPILER_LAUNCHER ${FEWHA_CCACHE_PROGRAM})
   endif()
 endif()
-include(cmake/sanitizers.cmake)  # FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
+include(${PROJECT_SOURCE_DIR}/cmake/sanitizers.cmake)  # FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
 
 # The default build runs on any x86-64 CPU: vector code gets -mavx2 -mfma per file
 # (see variants/) and is chosen at run time.
@@ -38,6 +47,7 @@ pkg_check_modules(HWLOC REQUIRED IMPORTED_TARGET hwloc)
 pkg_check_modules(FFTW REQUIRED IMPORTED_TARGET fftw3 fftw3f)
 # LAPACK (dsyevd through LAPACKE, on OpenBLAS) for the simulator's least-squares reconstructor.
 pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke openblas)
+pkg_check_modules(CFITSIO REQUIRED IMPORTED_TARGET cfitsio)  # FITS array files (core/fits.cpp)
 find_package(tomlplusplus REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 CONFIG QUIET)
@@ -49,25 +59,31 @@ endif()
 find_package(xtensor REQUIRED)
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
-file(GLOB FEWHA_SHIPPED_CONFIGS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/configs/*.toml)
-set(FEWHA_PRESETS_CPP ${CMAKE_BINARY_DIR}/generated/shipped_configs.cpp)
+# Paths are this project's own (PROJECT_/CMAKE_CURRENT_ dirs), so that a consumer can
+# add_subdirectory() this repository.
+file(GLOB FEWHA_SHIPPED_CONFIGS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/configs/*.toml)
+set(FEWHA_PRESETS_CPP ${PROJECT_BINARY_DIR}/generated/shipped_configs.cpp)
 add_custom_command(
   OUTPUT ${FEWHA_PRESETS_CPP}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_PRESETS_CPP} -DCONFIG_DIR=${CMAKE_SOURCE_DIR}/configs
-          -P ${CMAKE_SOURCE_DIR}/cmake/embed_configs.cmake
-  DEPENDS ${FEWHA_SHIPPED_CONFIGS} ${CMAKE_SOURCE_DIR}/cmake/embed_configs.cmake
+  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_PRESETS_CPP} -DCONFIG_DIR=${PROJECT_SOURCE_DIR}/configs
+          -P ${PROJECT_SOURCE_DIR}/cmake/embed_configs.cmake
+  DEPENDS ${FEWHA_SHIPPED_CONFIGS} ${PROJECT_SOURCE_DIR}/cmake/embed_configs.cmake
   COMMENT "Embedding shipped configurations")
 
 # Commit of the source tree for the result metadata, taken at every build (not at configure
 # time) with a dirty flag: generated/fewha_build_info.hpp, rewritten only when it changes.
-set(FEWHA_BUILD_INFO_HPP ${CMAKE_BINARY_DIR}/generated/fewha_build_info.hpp)
+set(FEWHA_BUILD_INFO_HPP ${PROJECT_BINARY_DIR}/generated/fewha_build_info.hpp)
 add_custom_target(fewha_build_info
-  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_BUILD_INFO_HPP} -DSOURCE_DIR=${CMAKE_SOURCE_DIR}
-          -P ${CMAKE_SOURCE_DIR}/cmake/build_info.cmake
+  COMMAND ${CMAKE_COMMAND} -DOUT=${FEWHA_BUILD_INFO_HPP} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+          -P ${PROJECT_SOURCE_DIR}/cmake/build_info.cmake
   BYPRODUCTS ${FEWHA_BUILD_INFO_HPP}
   COMMENT "Recording the source commit"
   VERBATIM)
 
+# ---------------------------------------------------------------------------------------------
+# fewha (fewha::fewha): the core library a real-time controller links -- configuration, system,
+# kernels, variants, reconstructor. Installed and exported (cmake/fewhaConfig.cmake.in).
+# roofline/kernel_costs.cpp belongs here: the schedulers balance work with its FLOP model.
 file(GLOB FEWHA_KERNEL_SOURCES CONFIGURE_DEPENDS kernels/*.cpp)
 file(GLOB FEWHA_CORE_SOURCES CONFIGURE_DEPENDS core/*.cpp)
 file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar/*.cpp
@@ -76,36 +92,58 @@ file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar
 # any of their functions is called (variants/README.md lists the rules these files follow).
 file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)
 set_source_files_properties(${FEWHA_AVX2_SOURCES} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
-file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp roofline/*.cpp)
-# The source directory is compiled into one generated file (core/source_dir.hpp), not passed as a
-# definition to every file: identical sources then give identical objects in every checkout.
-set(FEWHA_SOURCE_DIR_CPP ${CMAKE_BINARY_DIR}/generated/source_dir.cpp)
-configure_file(${CMAKE_SOURCE_DIR}/cmake/source_dir.cpp.in ${FEWHA_SOURCE_DIR_CPP} @ONLY)
 add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
-                         ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP}
-                         ${FEWHA_SOURCE_DIR_CPP})
-target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
-target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
-add_dependencies(fewha fewha_build_info)
-target_compile_definitions(fewha PUBLIC
-  FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}")
-target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
-                                   PkgConfig::LAPACKE
-                                   tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
-                                   CLI11::CLI11 xtensor)
+                         ${FEWHA_AVX2_SOURCES} roofline/kernel_costs.cpp ${FEWHA_PRESETS_CPP})
+add_library(fewha::fewha ALIAS fewha)
+# Position-independent so that the Python module (a shared object) can link it.
+set_target_properties(fewha PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_include_directories(fewha PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+                                        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/fewha>)
+target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX CLI11::CLI11
+                            PRIVATE PkgConfig::HWLOC PkgConfig::FFTW PkgConfig::CFITSIO
+                                    tomlplusplus::tomlplusplus $<BUILD_INTERFACE:xtensor>)
 if(FEWHA_LIKWID)
   find_library(LIKWID_LIBRARY likwid REQUIRED)
   find_path(LIKWID_INCLUDE_DIR likwid-marker.h REQUIRED)
-  target_include_directories(fewha PUBLIC ${LIKWID_INCLUDE_DIR})
-  target_link_libraries(fewha PUBLIC ${LIKWID_LIBRARY})
+  target_include_directories(fewha PUBLIC $<BUILD_INTERFACE:${LIKWID_INCLUDE_DIR}>)
+  target_link_libraries(fewha PUBLIC $<BUILD_INTERFACE:${LIKWID_LIBRARY}>)
   target_compile_definitions(fewha PUBLIC FEWHA_LIKWID LIKWID_PERFMON)
 endif()
+
+# fewha_roofline_lib: FLOP/byte model tools, machine description and run records of the programs,
+# and the source directory (core/source_dir.hpp: plot scripts, corpus, baseline). Not installed.
+# The source directory is compiled into one generated file, not passed as a definition to every
+# file: identical sources then give identical objects in every checkout.
+set(FEWHA_SOURCE_DIR_CPP ${PROJECT_BINARY_DIR}/generated/source_dir.cpp)
+configure_file(${PROJECT_SOURCE_DIR}/cmake/source_dir.cpp.in ${FEWHA_SOURCE_DIR_CPP} @ONLY)
+file(GLOB FEWHA_ROOFLINE_SOURCES CONFIGURE_DEPENDS roofline/*.cpp)
+list(REMOVE_ITEM FEWHA_ROOFLINE_SOURCES ${PROJECT_SOURCE_DIR}/roofline/kernel_costs.cpp)
+add_library(fewha_roofline_lib STATIC ${FEWHA_ROOFLINE_SOURCES} ${FEWHA_SOURCE_DIR_CPP})
+target_include_directories(fewha_roofline_lib PRIVATE ${PROJECT_BINARY_DIR}/generated)
+add_dependencies(fewha_roofline_lib fewha_build_info)
+target_compile_definitions(fewha_roofline_lib PUBLIC
+  FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}")
+target_link_libraries(fewha_roofline_lib PUBLIC fewha Eigen3::Eigen PkgConfig::HWLOC
+                                            nlohmann_json::nlohmann_json xtensor)
+
+# fewha_sim: the closed-loop simulator (atmosphere, WFS model, controllers, least squares).
+file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp)
+add_library(fewha_sim STATIC ${FEWHA_SIM_SOURCES})
+target_link_libraries(fewha_sim PUBLIC fewha fewha_roofline_lib Eigen3::Eigen PkgConfig::FFTW
+                                       PkgConfig::LAPACKE nlohmann_json::nlohmann_json
+                                       tomlplusplus::tomlplusplus)
 
 # Command-line programs.
 file(GLOB FEWHA_APP_SOURCES CONFIGURE_DEPENDS apps/fewha/*.cpp)
 add_executable(fewha_cli ${FEWHA_APP_SOURCES})
 set_target_properties(fewha_cli PROPERTIES OUTPUT_NAME fewha)
-target_link_libraries(fewha_cli PRIVATE fewha)
+target_link_libraries(fewha_cli PRIVATE fewha_sim fewha_roofline_lib fewha)
+
+include(${PROJECT_SOURCE_DIR}/cmake/install.cmake)  # install(), export(), fewhaConfig.cmake (docs/library.md)
+
+if(FEWHA_BUILD_PYTHON)
+  add_subdirectory(python)  # the pybind11 module, importable from build/python
+endif()
 
 if(FEWHA_BUILD_BENCH)
   add_subdirectory(bench)

@@ -4,13 +4,13 @@ find_package(benchmark REQUIRED)
 # iterations). Sources in bench/fewha/.
 file(GLOB FEWHA_BENCH_FEWHA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fewha/*.cpp)
 add_executable(bench_fewha ${FEWHA_BENCH_FEWHA_SOURCES})
-target_link_libraries(bench_fewha PRIVATE fewha)
+target_link_libraries(bench_fewha PRIVATE fewha_sim)
 
 # bench_kernels: Google Benchmark micro-benchmarks of every kernel family x variant.
 file(GLOB FEWHA_BENCH_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cpp)
 if(FEWHA_BENCH_KERNEL_SOURCES)
   add_executable(bench_kernels ${FEWHA_BENCH_KERNEL_SOURCES})
-  target_link_libraries(bench_kernels PRIVATE fewha benchmark::benchmark)
+  target_link_libraries(bench_kernels PRIVATE fewha_sim benchmark::benchmark)
 endif()
 
 # perf_gate: the CI performance gate (ratios measured in one run, deterministic figures) against
@@ -18,7 +18,7 @@ endif()
 file(GLOB FEWHA_PERF_GATE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/gate/*.cpp)
 if(FEWHA_PERF_GATE_SOURCES)
   add_executable(perf_gate ${FEWHA_PERF_GATE_SOURCES})
-  target_link_libraries(perf_gate PRIVATE fewha)
+  target_link_libraries(perf_gate PRIVATE fewha_sim)
 endif()
 
 # fewha_soak: the long closed-loop run (memory growth, residual drift, slow frames;
@@ -26,5 +26,5 @@ endif()
 file(GLOB FEWHA_SOAK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/soak/*.cpp)
 if(FEWHA_SOAK_SOURCES)
   add_executable(fewha_soak ${FEWHA_SOAK_SOURCES})
-  target_link_libraries(fewha_soak PRIVATE fewha)
+  target_link_libraries(fewha_soak PRIVATE fewha_sim)
 endif()

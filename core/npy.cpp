@@ -28,7 +28,7 @@
 
 
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
-#error "read_npy/write_npy copy little-endian values without byte swapping"
+#error "read_npy swaps big-endian values and write_npy writes native values as little-endian"
 #endif
 
 namespace fewha {
@@ -211,8 +211,14 @@ std::string numpy_type_name(const std::string& descr) {
   }
 }
 
-// Checks that the dtype is little-endian float32/float64; returns the value size in bytes.
-std::size_t float_value_size(const NpyHeader& header, const std::string& file) {
+// The value layout a float32/float64 descr gives.
+struct ValueLayout {
+  std::size_t size = 0;     // bytes per value, 4 or 8
+  bool big_endian = false;  // '>' (what astropy / FITS data saved with np.save has): swapped
+};
+
+// Checks that the dtype is float32/float64 of either byte order.
+ValueLayout float_value_layout(const NpyHeader& header, const std::string& file) {
   if (header.descr_is_list) {
     throw NpyError(file + ": structured dtype " + header.descr +
                    " is not supported (need float32 or float64)");
@@ -220,12 +226,8 @@ std::size_t float_value_size(const NpyHeader& header, const std::string& file) {
   const std::string& d = header.descr;
   const bool is_f4 = d.size() == 3 && d.compare(1, 2, "f4") == 0;
   const bool is_f8 = d.size() == 3 && d.compare(1, 2, "f8") == 0;
-  if ((is_f4 || is_f8) && (d[0] == '<' || d[0] == '=')) return is_f4 ? 4 : 8;
-  if ((is_f4 || is_f8) && d[0] == '>') {
-    throw NpyError(file + ": dtype " + d + " (big-endian " + (is_f4 ? "float32" : "float64") +
-                   ") is not supported; need little-endian float32 or float64 (convert with "
-                   "a.astype('<" + d.substr(1) + "'))");
-  }
+  if ((is_f4 || is_f8) && (d[0] == '<' || d[0] == '=' || d[0] == '>'))
+    return {is_f4 ? std::size_t(4) : std::size_t(8), d[0] == '>'};
   throw NpyError(file + ": dtype " + numpy_type_name(d) +
                  " is not supported (need float32 or float64)");
 }
@@ -244,14 +246,26 @@ std::uint32_t little_endian_u32(const unsigned char* bytes, std::size_t n) {
   return value;
 }
 
-template <class T>
-void read_values(std::FILE* file, std::size_t count, const std::string& path,
+// Reads `count` values of type T (U: the unsigned integer of the same size, for the swap).
+template <class T, class U>
+void read_values(std::FILE* file, std::size_t count, bool big_endian, const std::string& path,
                  std::vector<double>& out) {
-  std::vector<T> values(count);
-  if (count > 0 && std::fread(values.data(), sizeof(T), count, file) != count) {
+  static_assert(sizeof(T) == sizeof(U), "swap through an integer of the value's size");
+  std::vector<U> raw(count);
+  if (count > 0 && std::fread(raw.data(), sizeof(U), count, file) != count) {
     throw NpyError(path + ": read error after the header: " + system_reason());
   }
-  out.assign(values.begin(), values.end());
+  out.resize(count);
+  for (std::size_t i = 0; i < count; ++i) {
+    U bits = raw[i];
+    if (big_endian) {
+      if constexpr (sizeof(U) == 4) bits = __builtin_bswap32(bits);
+      else bits = __builtin_bswap64(bits);
+    }
+    T value;
+    std::memcpy(&value, &bits, sizeof value);
+    out[i] = value;
+  }
 }
 
 template <class T>
@@ -324,7 +338,8 @@ NpyArray read_npy(const std::string& path) {
   }
   const NpyHeader header = HeaderParser(header_text, path).parse();
 
-  const std::size_t value_size = float_value_size(header, path);
+  const ValueLayout layout = float_value_layout(header, path);
+  const std::size_t value_size = layout.size;
   if (header.fortran_order && header.shape.size() >= 2) {
     throw NpyError(path + ": Fortran-ordered arrays are not supported; save with "
                    "np.ascontiguousarray");
@@ -350,9 +365,9 @@ NpyArray read_npy(const std::string& path) {
   array.shape = header.shape;
   array.dtype = value_size == 4 ? "float32" : "float64";
   if (value_size == 4) {
-    read_values<float>(file, count, path, array.data);
+    read_values<float, std::uint32_t>(file, count, layout.big_endian, path, array.data);
   } else {
-    read_values<double>(file, count, path, array.data);
+    read_values<double, std::uint64_t>(file, count, layout.big_endian, path, array.data);
   }
   return array;
 }

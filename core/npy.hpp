@@ -1,7 +1,8 @@
 // NumPy .npy files for the command line: `fewha op` and `fewha reconstruct` exchange float32 and
 // float64 arrays in C order with Python users (np.save / np.load).
 //
-// Only little-endian float32/float64 C-ordered arrays are accepted; everything else is refused
+// Only float32/float64 C-ordered arrays are accepted (either byte order: big-endian values, as
+// np.save writes data from astropy.io.fits, are byte-swapped); everything else is refused
 // with an NpyError whose message names the file and says what is wrong and how to fix it.
 // No xtensor type appears here: callers see plain std::vector values.
 #pragma once
@@ -28,10 +29,11 @@ struct NpyArray {
   std::size_t size() const;
 };
 
-// Reads a little-endian float32 or float64 C-ordered .npy file (format versions 1.0, 2.0, 3.0).
+// Reads a float32 or float64 C-ordered .npy file (format versions 1.0, 2.0, 3.0), little- or
+// big-endian ('<f4', '>f8', ...; big-endian values are byte-swapped).
 // 0-d arrays (np.save of a scalar) and empty arrays are accepted. NaN/Inf values are kept as they
 // are (see first_non_finite). Any other file -- integer/complex/object/structured dtypes,
-// big-endian data, Fortran order, truncated or over-long data, not an npy file, missing or
+// Fortran order, truncated or over-long data, not an npy file, missing or
 // unreadable file -- raises NpyError naming the file.
 NpyArray read_npy(const std::string& path);
 

@@ -14,6 +14,7 @@
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
 #include "core/finite_options.hpp"
+#include "core/fits.hpp"
 #include "core/npy.hpp"
 
 #include <CLI/CLI.hpp>
@@ -124,6 +125,41 @@ inline void check_npy_bytes(const std::uint8_t* data, std::size_t size,
       (!array.data.empty() && std::memcmp(back.data.data(), array.data.data(),
                                           array.data.size() * sizeof(double)) != 0)) {
     throw FuzzFinding("write_npy -> read_npy of an accepted array changed it (shape " +
+                      format_shape(array.shape) + " -> " + format_shape(back.shape) + ")");
+  }
+}
+
+// read_fits on arbitrary bytes (through a memory file, the path the programs take). For an
+// accepted image: data.size() == size(), a documented dtype, at least one axis, and fits_bytes in
+// that dtype followed by parse_fits gives the same shape, dtype and bits.
+inline void check_fits_bytes(const std::uint8_t* data, std::size_t size) {
+  NpyArray array;
+  {
+    MemoryFile file(data, size);
+    try {
+      array = read_fits(file.path());
+    } catch (const NpyError&) {
+      return;  // refused with the documented error: expected
+    }
+  }
+  if (array.shape.empty() || array.data.size() != array.size())
+    throw FuzzFinding("read_fits returned " + std::to_string(array.data.size()) +
+                      " values for shape " + format_shape(array.shape));
+  if (array.dtype != "float32" && array.dtype != "float64")
+    throw FuzzFinding("read_fits returned dtype '" + array.dtype + "'");
+  std::string bytes;
+  if (array.dtype == "float32") {
+    const std::vector<float> values(array.data.begin(), array.data.end());
+    bytes = fits_bytes("round_trip.fits", array.shape, values.data());
+  } else {
+    bytes = fits_bytes("round_trip.fits", array.shape, array.data.data());
+  }
+  const NpyArray back = parse_fits("round_trip.fits", bytes.data(), bytes.size());
+  if (back.shape != array.shape || back.dtype != array.dtype ||
+      back.data.size() != array.data.size() ||
+      (!array.data.empty() && std::memcmp(back.data.data(), array.data.data(),
+                                          array.data.size() * sizeof(double)) != 0)) {
+    throw FuzzFinding("fits_bytes -> parse_fits of an accepted image changed it (shape " +
                       format_shape(array.shape) + " -> " + format_shape(back.shape) + ")");
   }
 }

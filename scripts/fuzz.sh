@@ -2,10 +2,11 @@
 # Builds the libFuzzer targets (clang-14, ASan + UBSan) and fuzzes each for a bounded time:
 #   fuzz_config  TOML text  -> fewha::parse_config   seeds fuzz/corpus/config, dict fuzz/config.dict
 #   fuzz_npy     .npy bytes -> fewha::read_npy       seeds fuzz/corpus/npy,    dict fuzz/npy.dict
+#   fuzz_fits    FITS bytes -> fewha::read_fits      seeds fuzz/corpus/fits,   dict fuzz/fits.dict
 #   fuzz_cli_number  option value / output name -> CLI11 finite check, output helper
 #                                                    seeds fuzz/corpus/cli_number, dict fuzz/cli_number.dict
 # First every saved finding (tests/data/fuzz_regressions/) is replayed through the instrumented
-# targets, then all fuzz at once (three processes on the cores) for FEWHA_FUZZ_SECONDS (default 60) seconds.
+# targets, then all fuzz at once (one process per target on the cores) for FEWHA_FUZZ_SECONDS (default 60) seconds.
 # Fails on any crash, sanitizer report, hang (> 10 s for one input) or out-of-memory (> 2 GB);
 # the input is then saved under <build>/fuzz-artifacts/ -- make it a regression input
 # (docs/reliability.md says how). Build directory: build-fuzz (FEWHA_FUZZ_BUILD_DIR overrides).
@@ -13,7 +14,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 build=$(realpath -m "${FEWHA_FUZZ_BUILD_DIR:-build-fuzz}")
 seconds=${FEWHA_FUZZ_SECONDS:-60}
-targets=(config npy cli_number)
+targets=(config npy fits cli_number)
 
 bash scripts/install-deps.sh
 
@@ -25,7 +26,7 @@ CC=clang-14 CXX=clang++-14 cmake -S . -B "$build" \
   -DFEWHA_SANITIZE=address,undefined -DFEWHA_BUILD_FUZZ=ON \
   -DFEWHA_BUILD_TESTS=OFF -DFEWHA_BUILD_BENCH=OFF > "$build/configure.log" 2>&1 ||
   { cat "$build/configure.log"; echo "fuzz: configure FAILED"; exit 1; }
-if ! cmake --build "$build" -j"$(nproc)" --target fuzz_config fuzz_npy fuzz_cli_number > "$build/fuzz-build.log" 2>&1; then
+if ! cmake --build "$build" -j"$(nproc)" --target fuzz_config fuzz_npy fuzz_fits fuzz_cli_number > "$build/fuzz-build.log" 2>&1; then
   grep -E "error|Error" "$build/fuzz-build.log" | head -40
   echo "fuzz: build FAILED (see $build/fuzz-build.log)"
   exit 1

@@ -12,7 +12,7 @@ packages=(
   clang-14 libomp-14-dev libclang-rt-14-dev
   python3-numpy python3-pywt python3-matplotlib
   valgrind ccache
-  libhwy-dev pybind11-dev python3-pybind11 libcfitsio-dev
+  libhwy-dev pybind11-dev python3-pybind11 libcfitsio-dev python3-pytest
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -5,7 +5,7 @@ file(GLOB FEWHA_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_
 foreach(src ${FEWHA_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE fewha GTest::gtest GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE fewha_sim GTest::gtest GTest::gtest_main)
   # Paths only where a test uses them, so that the other tests compile to the same objects in
   # every checkout (ccache).
   file(READ ${src} test_text)
@@ -47,8 +47,8 @@ endforeach()
 # into the source tree (tests/check_default_output.sh).
 if(TARGET bench_fewha AND TARGET fewha_roofline)
   add_test(NAME default_output_outside_source
-           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_default_output.sh ${CMAKE_SOURCE_DIR}
-                   ${CMAKE_BINARY_DIR})
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/check_default_output.sh ${PROJECT_SOURCE_DIR}
+                   ${PROJECT_BINARY_DIR})
   set_tests_properties(default_output_outside_source PROPERTIES TIMEOUT 600)
 endif()
 
@@ -57,5 +57,23 @@ endif()
 # scripts/check-self-contained.sh. It lists every offending line when it fails; label
 # `self_contained` (ctest -L self_contained).
 add_test(NAME self_contained_repository
-         COMMAND bash ${CMAKE_SOURCE_DIR}/scripts/check-self-contained.sh ${CMAKE_SOURCE_DIR})
+         COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-self-contained.sh ${PROJECT_SOURCE_DIR})
 set_tests_properties(self_contained_repository PROPERTIES LABELS self_contained TIMEOUT 60)
+
+# The Python module's tests (tests/python, pytest): against `fewha op`, `fewha reconstruct`,
+# `fewha geometry`, PyWavelets, and the README's Python example. No bytecode or pytest cache is
+# written into the source tree.
+if(TARGET fewha_python)
+  add_test(NAME python_module
+           COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider
+                   ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python_module PROPERTIES TIMEOUT 900 ENVIRONMENT
+    "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;FEWHA_CLI=$<TARGET_FILE:fewha_cli>;FEWHA_README=${PROJECT_SOURCE_DIR}/README.md")
+endif()
+
+# The CMake package: the consumer example (examples/consumer, with the README's CMake text)
+# built against `cmake --install` of this build (scripts/check-package.sh; .ci/run also builds
+# it through add_subdirectory).
+add_test(NAME cmake_package_install
+         COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-package.sh ${PROJECT_BINARY_DIR} install)
+set_tests_properties(cmake_package_install PROPERTIES TIMEOUT 900)

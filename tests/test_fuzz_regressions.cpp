@@ -73,6 +73,8 @@ std::string replay(const std::string& target, const fs::path& input) {
     } else if (target == "cli_number") {
       const ScratchDir scratch;
       fewha::fuzz::check_cli_number_text(std::string(bytes.begin(), bytes.end()), scratch.str());
+    } else if (target == "fits") {
+      fewha::fuzz::check_fits_bytes(bytes.data(), bytes.size());
     } else {
       const ScratchDir scratch;
       fewha::fuzz::check_npy_bytes(bytes.data(), bytes.size(), scratch.str());
@@ -163,6 +165,21 @@ TEST(FuzzCorpus, NpySeedsAreAcceptedOrRefusedCleanly) {
   const std::vector<fs::path> seeds = files_in(kCorpus / "npy");
   ASSERT_GE(seeds.size(), 10u) << "seed corpus missing: " << kCorpus / "npy";
   for (const fs::path& seed : seeds) EXPECT_EQ(replay("npy", seed), "") << seed;
+}
+
+TEST(FuzzCorpus, FitsSeedsAreAcceptedOrRefusedCleanly) {
+  const std::vector<fs::path> seeds = files_in(kCorpus / "fits");
+  ASSERT_GE(seeds.size(), 5u) << "seed corpus missing: " << kCorpus / "fits";
+  int accepted = 0;
+  for (const fs::path& seed : seeds) {
+    EXPECT_EQ(replay("fits", seed), "") << seed;
+    try {
+      fewha::read_fits(seed.string());
+      ++accepted;
+    } catch (const fewha::NpyError&) {
+    }
+  }
+  EXPECT_GE(accepted, 3) << "of the FITS seeds only " << accepted << " were accepted";
 }
 
 }  // namespace

@@ -183,6 +183,28 @@ TEST(NpyRead, NonFiniteValuesAreKept) {
   EXPECT_EQ(fewha::first_non_finite(a), 2u);
 }
 
+// np.save of data from astropy.io.fits is big-endian ('>f8'): read by swapping the bytes.
+TEST(NpyRead, BigEndianFloat64IsByteSwapped) {
+  const NpyArray a = fewha::read_npy(fixture("npy_big_endian.npy"));
+  EXPECT_EQ(a.dtype, "float64");
+  EXPECT_EQ(a.shape, (std::vector<std::size_t>{3}));
+  EXPECT_EQ(a.data, (std::vector<double>{0, 1, 2}));
+}
+
+TEST_F(NpyFiles, BigEndianFloat32IsByteSwapped) {
+  const std::string header = "{'descr': '>f4', 'fortran_order': False, 'shape': (2,), }";
+  std::string text = header + std::string(128 - 10 - header.size() - 1, ' ') + "\n";
+  std::string bytes = std::string("\x93NUMPY\x01\x00", 8);
+  bytes += static_cast<char>(text.size());
+  bytes += '\0';
+  bytes += text;
+  bytes += std::string("\x3f\xc0\x00\x00\xc1\x20\x00\x00", 8);  // 1.5f, -10.0f big-endian
+  std::ofstream(file("be32.npy"), std::ios::binary) << bytes;
+  const NpyArray a = fewha::read_npy(file("be32.npy"));
+  EXPECT_EQ(a.dtype, "float32");
+  EXPECT_EQ(a.data, (std::vector<double>{1.5, -10.0}));
+}
+
 struct Refusal {
   const char* file;
   const char* message;  // expected substring (after "<path>: ")
@@ -193,7 +215,6 @@ TEST(NpyRead, RefusesUnsupportedAndBrokenFiles) {
       {"npy_int64.npy", ": dtype int64 is not supported (need float32 or float64)"},
       {"npy_fortran.npy",
        ": Fortran-ordered arrays are not supported; save with np.ascontiguousarray"},
-      {"npy_big_endian.npy", ": dtype >f8 (big-endian float64) is not supported"},
       {"npy_object.npy", ": dtype object is not supported (need float32 or float64)"},
       {"npy_truncated.npy", ": file is truncated: header says 1000 values, found 12"},
       {"npy_truncated_header.npy", ": file is truncated: header length says 118 header bytes, found 30"},

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "core/array_file.hpp"
 #include "core/threads.hpp"
 
 namespace fewha::cli {
@@ -125,12 +126,12 @@ bool is_file(const std::string& path) {
 
 void StagedOutputs::add_npy(const std::string& path, const std::vector<std::size_t>& shape,
                             const float* data) {
-  group_.add(path, npy_bytes(path, shape, data));
+  group_.add(path, array_bytes(path, shape, data));
 }
 
 void StagedOutputs::add_npy(const std::string& path, const std::vector<std::size_t>& shape,
                             const double* data) {
-  group_.add(path, npy_bytes(path, shape, data));
+  group_.add(path, array_bytes(path, shape, data));
 }
 
 void StagedOutputs::add_text(const std::string& path, const std::string& text) {

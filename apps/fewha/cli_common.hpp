@@ -52,6 +52,7 @@ bool is_file(const std::string& path);
 // Output files written together (core/atomic_file.hpp, OutputGroup): each add_* writes the
 // complete file under a unique temporary name next to it; commit() renames all of them onto
 // their paths. Temporaries not committed are removed, so an error part-way leaves no new output.
+// add_npy writes FITS when the path ends in .fits / .fit / .fts (core/array_file.hpp).
 class StagedOutputs {
  public:
   void add_npy(const std::string& path, const std::vector<std::size_t>& shape, const float* data);

@@ -12,10 +12,12 @@
 
 #include "apps/fewha/cli_common.hpp"
 #include "apps/fewha/commands.hpp"
+#include "core/array_file.hpp"
 #include "core/config.hpp"
 #include "core/npy.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
+#include "core/units.hpp"
 #include "variants/registry.hpp"
 
 namespace fewha::cli {
@@ -29,14 +31,16 @@ double seconds_since(clock_type::time_point t) {
 }
 
 // Reads the slopes and checks all of them before anything runs: (frames, n_slopes) or one
-// frame (n_slopes,), every value finite (also after the conversion to float32).
+// frame (n_slopes,), every value finite (also after the conversion to float32). Slopes in
+// arcsec (`rad_per_slope_unit` != 1) are converted to the reconstructor's radians first.
 // With `allow_non_finite` (the predict policy) NaN / Inf slopes are passed on to the
 // reconstructor, which replaces the WFS they belong to for that frame.
 std::vector<float> read_slopes(const std::string& path, const System& sys, std::size_t& frames,
-                               bool allow_non_finite, double saturation_limit) {
+                               bool allow_non_finite, double saturation_limit,
+                               double rad_per_slope_unit) {
   NpyArray s;
   try {
-    s = read_npy(path);
+    s = read_array(path);
   } catch (const NpyError& e) {
     throw NpyError(std::string("--slopes ") + e.what());
   }
@@ -56,6 +60,8 @@ std::vector<float> read_slopes(const std::string& path, const System& sys, std::
   }
   if (frames == 0)
     throw std::invalid_argument(what + ": holds no frames (shape " + format_shape(s.shape) + ")");
+  if (rad_per_slope_unit != 1.0)
+    for (double& v : s.data) v *= rad_per_slope_unit;
   std::vector<float> slopes(s.data.size());
   for (std::size_t i = 0; i < s.data.size(); ++i) {
     slopes[i] = static_cast<float>(s.data[i]);
@@ -121,6 +127,7 @@ Runner register_reconstruct_command(CLI::App& app) {
   struct Args {
     ThreadOptions threads;
     std::string config, slopes, out, variant = "scalar", loop, residuals, bad_frames;
+    std::string slope_units = "rad";
     int iterations = 0;
     double gain = 0;
     bool strict_health = false;
@@ -128,10 +135,19 @@ Runner register_reconstruct_command(CLI::App& app) {
   auto a = std::make_shared<Args>();
   app.add_option("--config", a->config, "Shipped configuration name or TOML file")->required();
   app.add_option("--slopes", a->slopes,
-                 "Measured slopes .npy, (frames, n_slopes) or (n_slopes,); closed-loop residual "
-                 "slopes in closed loop")
+                 "Measured slopes, .npy or FITS (.fits), (frames, n_slopes) or (n_slopes,); "
+                 "closed-loop residual slopes in closed loop")
       ->required();
-  app.add_option("--out", a->out, "DM commands .npy, float32 (frames, n_actuators)")->required();
+  app.add_option("--out", a->out,
+                 "DM commands, .npy or FITS (.fits) by extension, float32 (frames, n_actuators), "
+                 "rad of phase at the reference wavelength")
+      ->required();
+  app.add_option("--slope-units", a->slope_units,
+                 "Units of --slopes: rad (phase difference at atmosphere.wavelength across a "
+                 "subaperture, the reconstructor's own) or arcsec (tilt across a subaperture, as "
+                 "COMPASS writes; converted with 2 pi d / lambda_ref per arcsec)")
+      ->check(CLI::IsMember({"rad", "arcsec"}))
+      ->capture_default_str();
   CLI::Option* iters = app.add_option("--iters", a->iterations,
                                       "PCG iterations per frame (default: loop.iterations)")
                            ->check(CLI::Range(1, 50));
@@ -155,6 +171,7 @@ Runner register_reconstruct_command(CLI::App& app) {
   app.footer(
       "The slopes may be float32 or float64 (converted to float32: the frame path is float32). "
       "Every value is checked before the first frame; on any error no output file is written. "
+      "Units and signs of slopes and commands: docs/library.md (Units). "
       "Progress goes to stderr for runs longer than about 1 s, the summary to stdout.");
 
   return [a, iters, loop, gain, bad_frames]() -> int {
@@ -183,7 +200,8 @@ Runner register_reconstruct_command(CLI::App& app) {
     const ReconstructorOptions options = ReconstructorOptions::from_config(cfg);
     std::size_t frames = 0;
     const std::vector<float> slopes =
-        read_slopes(a->slopes, sys, frames, predict, options.saturation_limit);
+        read_slopes(a->slopes, sys, frames, predict, options.saturation_limit,
+                    a->slope_units == "arcsec" ? slope_rad_per_arcsec(cfg) : 1.0);
 
     const auto setup_start = clock_type::now();
     Reconstructor rec(sys, kernels, options);

@@ -13,6 +13,7 @@ using Runner = std::function<int()>;
 Runner register_config_command(CLI::App& app);
 Runner register_op_command(CLI::App& app);
 Runner register_reconstruct_command(CLI::App& app);
+Runner register_geometry_command(CLI::App& app);  // cmd_geometry.cpp: geometry export
 Runner register_sim_command(CLI::App& app);  // cmd_sim.cpp: the closed-loop simulator
 
 }  // namespace fewha::cli

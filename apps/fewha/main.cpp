@@ -21,9 +21,11 @@ int main(int argc, char** argv) {
     runners[sub] = reg(*sub);
   };
   add("config", "Print or check a configuration", fewha::cli::register_config_command);
-  add("op", "Apply one operator to a .npy file", fewha::cli::register_op_command);
+  add("op", "Apply one operator to a .npy or FITS file", fewha::cli::register_op_command);
   add("reconstruct", "Reconstruct a time series of slopes into DM commands",
       fewha::cli::register_reconstruct_command);
+  add("geometry", "Write the masks, coordinates and slope order of a configuration",
+      fewha::cli::register_geometry_command);
   add("sim", "Closed-loop MCAO simulation: Strehl of FEWHA, exact MAP and LS (and sweeps)",
       fewha::cli::register_sim_command);
   fewha::refuse_non_finite_options(app);
