@@ -138,6 +138,10 @@ file(GLOB FEWHA_APP_SOURCES CONFIGURE_DEPENDS apps/fewha/*.cpp)
 add_executable(fewha_cli ${FEWHA_APP_SOURCES})
 set_target_properties(fewha_cli PROPERTIES OUTPUT_NAME fewha)
 target_link_libraries(fewha_cli PRIVATE fewha_sim fewha_roofline_lib fewha)
+if(NOT FEWHA_TOP_LEVEL)
+  # Inside another project only what it links is built by default.
+  set_target_properties(fewha_cli fewha_sim fewha_roofline_lib PROPERTIES EXCLUDE_FROM_ALL ON)
+endif()
 
 include(${PROJECT_SOURCE_DIR}/cmake/install.cmake)  # install(), export(), fewhaConfig.cmake (docs/library.md)
 

@@ -7,9 +7,7 @@
 include(CMakePackageConfigHelpers)
 set(FEWHA_CMAKE_INSTALL_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/fewha)
 
-install(TARGETS fewha EXPORT fewhaTargets
-        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
-        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fewha)
+install(TARGETS fewha EXPORT fewhaTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 # The headers of the library's own directories; core/source_dir.hpp belongs to the programs.
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/core ${PROJECT_SOURCE_DIR}/kernels
                   ${PROJECT_SOURCE_DIR}/variants

@@ -41,7 +41,8 @@ case "$mode" in
     ;;
   *) echo "check-package: unknown mode '$mode' (install or add_subdirectory)"; exit 2 ;;
 esac
-cmake --build "$work/build" -j"$(nproc)" --target reconstruct_maory > "$work/build.log" ||
+# The default target: inside the consumer only the core library and the example are built.
+cmake --build "$work/build" -j"$(nproc)" > "$work/build.log" ||
   { tail -40 "$work/build.log"; echo "check-package: $mode: consumer build FAILED"; exit 1; }
 "$work/build/reconstruct_maory" "$config" 3
 echo "check-package: $mode: OK"
