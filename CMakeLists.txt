@@ -31,7 +31,8 @@ if(FEWHA_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
     set(CMAKE_CXX_COMPILER_LAUNCHER ${FEWHA_CCACHE_PROGRAM})
   endif()
 endif()
-include(${PROJECT_SOURCE_DIR}/cmake/sanitizers.cmake)  # FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
+# FEWHA_SANITIZE, FEWHA_BUILD_FUZZ (docs/reliability.md)
+include(${PROJECT_SOURCE_DIR}/cmake/sanitizers.cmake)
 
 # The default build runs on any x86-64 CPU: vector code gets -mavx2 -mfma per file
 # (see variants/) and is chosen at run time.
