@@ -55,7 +55,7 @@ class VariantTiles : public ::testing::TestWithParam<std::string> {
   }
 };
 
-TEST_P(VariantTiles, PropagationTilesEqualTheWholeKernel) {
+TEST_P(VariantTiles, BilinearTilesEqualTheWholeKernel) {
   const System& sys = maory();
   for (int g : {0, 6}) {  // an LGS (cone) and an NGS
     for (std::size_t l = 0; l < sys.layers.size(); ++l) {

@@ -20,7 +20,7 @@ const KernelTable<float>& openmp_table() {
     t.name = "openmp";
     t.strategy = ParallelStrategy::local;
     variant_openmp::register_dwt(t);
-    variant_openmp::register_propagation(t);
+    variant_openmp::register_bilinear(t);
     variant_openmp::register_shack_hartmann(t);
     variant_openmp::register_vector_ops(t);
     return t;
@@ -34,7 +34,7 @@ const KernelTable<float>& avx2_table() {
     KernelTable<float> t = reference_kernels<float>();
     t.name = "avx2";
     variant_avx2::register_dwt(t);
-    variant_avx2::register_propagation(t);
+    variant_avx2::register_bilinear(t);
     variant_avx2::register_shack_hartmann(t);
     variant_avx2::register_vector_ops(t);
     return t;

@@ -48,7 +48,7 @@ void register_dwt(const LayerGrid& layer) {
 }
 
 // P_{g,l} (out += P in) or P^T (in += P^T out) with plan layer_to_pupil[g][l].
-void register_propagation(int g, int l) {
+void register_bilinear(int g, int l) {
   const MaoryFixture& f = maory();
   const kernels::BilinearPlan* plan = &f.sys.layer_to_pupil[g][l];
   const std::string size = f.sys.wfs[g].label + "_layer" + std::to_string(l);
@@ -206,8 +206,8 @@ void register_kernel_benchmarks() {
     }
   const int lgs = 0, ngs = f.sys.n_lgs();  // LGS1 and NGS1
   for (int l = 0; l < static_cast<int>(f.sys.layers.size()); ++l) {
-    register_propagation(lgs, l);
-    register_propagation(ngs, l);
+    register_bilinear(lgs, l);
+    register_bilinear(ngs, l);
   }
   register_shack_hartmann();
   register_ngs_binning();

@@ -9,7 +9,7 @@
 namespace fewha::variant_avx2 {
 
 void register_dwt(KernelTable<float>& table);
-void register_propagation(KernelTable<float>& table);      // bilinear P, P^T
+void register_bilinear(KernelTable<float>& table);         // P, P^T (layer -> pupil, mirror fitting)
 void register_shack_hartmann(KernelTable<float>& table);   // Gamma, Gamma^T, NGS binning
 void register_vector_ops(KernelTable<float>& table);       // dot, axpy, xpay, ..., noise weight
 

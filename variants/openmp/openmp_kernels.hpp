@@ -26,7 +26,7 @@ void for_row_blocks(int n, Body body) {
 }
 
 void register_dwt(KernelTable<float>& table);
-void register_propagation(KernelTable<float>& table);      // bilinear P, P^T
+void register_bilinear(KernelTable<float>& table);         // P, P^T (layer -> pupil, mirror fitting)
 void register_shack_hartmann(KernelTable<float>& table);   // Gamma, Gamma^T, NGS binning
 void register_vector_ops(KernelTable<float>& table);       // dot, axpy, xpay, ..., noise weight
 

@@ -1,4 +1,4 @@
-// Bilinear propagation P and its adjoint P^T of the `openmp` variant (docs/mathematics.md, "Geometric propagation P"): OpenMP
+// Bilinear interpolation P (the geometric propagation) and its adjoint P^T of the `openmp` variant (docs/mathematics.md, "Geometric propagation P"): OpenMP
 // threads over plain loops, two 1-D passes through a row buffer on each thread's stack.
 //   P splits the output rows between threads: per row, blend the two input rows along y over the
 //   columns the row reads (a contiguous loop the compiler vectorises), then interpolate along x.
@@ -107,7 +107,7 @@ void bilinear_adjoint_add_openmp(const BilinearPlan& plan, const float* out, flo
 
 }  // namespace
 
-void register_propagation(KernelTable<float>& table) {
+void register_bilinear(KernelTable<float>& table) {
   table.bilinear_apply_add = &bilinear_apply_add_openmp;
   table.bilinear_adjoint_add = &bilinear_adjoint_add_openmp;
   table.bilinear_apply_add_rows = &apply_add_rows;

@@ -1,4 +1,4 @@
-// Bilinear propagation P and its adjoint P^T of the `avx2` variant (docs/mathematics.md, "Geometric propagation P"), float only.
+// Bilinear interpolation P (the geometric propagation) and its adjoint P^T of the `avx2` variant (docs/mathematics.md, "Geometric propagation P"), float only.
 //
 // The map is separable, P = Wy (x) Wx, so both kernels run as two 1-D passes, 8 floats wide:
 //   P:   out += Wy in Wx^T. When kx moves by at most one node per sample
@@ -395,7 +395,7 @@ void bilinear_adjoint_add_avx2(const BilinearPlan& plan, const float* out, float
 
 }  // namespace
 
-void register_propagation(KernelTable<float>& table) {
+void register_bilinear(KernelTable<float>& table) {
   table.bilinear_apply_add = &bilinear_apply_add_avx2;
   table.bilinear_adjoint_add = &bilinear_adjoint_add_avx2;
   table.bilinear_apply_add_rows = &bilinear_apply_add_rows_avx2;
