@@ -22,6 +22,7 @@ const KernelTable<float>& openmp_table() {
     variant_openmp::register_dwt(t);
     variant_openmp::register_bilinear(t);
     variant_openmp::register_shack_hartmann(t);
+    variant_openmp::register_noise_weight(t);
     variant_openmp::register_vector_ops(t);
     return t;
   }();
@@ -36,6 +37,7 @@ const KernelTable<float>& avx2_table() {
     variant_avx2::register_dwt(t);
     variant_avx2::register_bilinear(t);
     variant_avx2::register_shack_hartmann(t);
+    variant_avx2::register_noise_weight(t);
     variant_avx2::register_vector_ops(t);
     return t;
   }();
