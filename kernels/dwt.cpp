@@ -20,29 +20,11 @@
 namespace fewha::kernels {
 namespace {
 
-constexpr int kTaps = 6;
-constexpr int kOffset = 3;  // pywt periodization: output i is centred on input 2i + 3 (see top)
-
-// g[k] = (-1)^(k+1) h[5 - k]: the quadrature-mirror high-pass, equal to pywt's dec_hi.
-template <class T>
-struct Db3Filters {
-  T lo[kTaps];
-  T hi[kTaps];
-  Db3Filters() {
-    for (int k = 0; k < kTaps; ++k) {
-      lo[k] = static_cast<T>(kDb3DecLo[k]);
-      const double sign = (k % 2 == 0) ? -1.0 : 1.0;
-      hi[k] = static_cast<T>(sign * kDb3DecLo[kTaps - 1 - k]);
-    }
-  }
-};
-
-// (2i + kOffset - k) mod m for m >= 2: the argument lies in [kOffset - kTaps + 1, m + 1] =
-// [-2, m + 1], so adding m once makes it non-negative, also for m = 2.
-inline int wrap(int idx, int m) { return (idx + m) % m; }
+constexpr int kTaps = kDb3Taps;
+constexpr int kOffset = kDb3Offset;  // pywt periodization: output i is centred on input 2i + 3
 
 void check_size(int n, int levels, const char* who) {
-  if (levels < 0 || levels > 30 || n != (1 << levels)) {
+  if (!dwt_valid_size(n, levels)) {
     throw std::invalid_argument(std::string(who) + ": need n = 2^levels, got n = " +
                                 std::to_string(n) + ", levels = " + std::to_string(levels));
   }
@@ -51,8 +33,9 @@ void check_size(int n, int levels, const char* who) {
 // Row pass of one analysis level: rows [r0, r1) of src (stride src_stride, length m) are each
 // split into low-pass [0, m/2) and high-pass [m/2, m) halves of the same row of dst (stride m).
 template <class T>
-void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst, int r0,
-                  int r1) {
+void analyse_rows(int m, const T* src, int src_stride, T* dst, int r0, int r1) {
+  const T* lo = kDb3Lo<T>;  // kernels/dwt_filters.hpp
+  const T* hi = kDb3Hi<T>;
   const int half = m / 2;
   for (int y = r0; y < r1; ++y) {
     const T* x = src + static_cast<std::size_t>(y) * src_stride;
@@ -60,9 +43,9 @@ void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T
     for (int i = 0; i < half; ++i) {
       T a = 0, d = 0;
       for (int k = 0; k < kTaps; ++k) {
-        const T v = x[wrap(2 * i + kOffset - k, m)];
-        a += f.lo[k] * v;
-        d += f.hi[k] * v;
+        const T v = x[dwt_wrap(2 * i + kOffset - k, m)];
+        a += lo[k] * v;
+        d += hi[k] * v;
       }
       out[i] = a;
       out[half + i] = d;
@@ -74,8 +57,9 @@ void analyse_rows(const Db3Filters<T>& f, int m, const T* src, int src_stride, T
 // loop): output row i = sum_k h[k] src row (2i + 3 - k) mod m, output row m/2 + i likewise with g,
 // for i in [i0, i1). src has stride m.
 template <class T>
-void analyse_columns(const Db3Filters<T>& f, int m, const T* src, T* dst, int dst_stride, int i0,
-                     int i1) {
+void analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1) {
+  const T* lo = kDb3Lo<T>;  // kernels/dwt_filters.hpp
+  const T* hi = kDb3Hi<T>;
   const int half = m / 2;
   for (int i = i0; i < i1; ++i) {
     T* a = dst + static_cast<std::size_t>(i) * dst_stride;
@@ -83,10 +67,10 @@ void analyse_columns(const Db3Filters<T>& f, int m, const T* src, T* dst, int ds
     std::fill(a, a + m, T(0));
     std::fill(d, d + m, T(0));
     for (int k = 0; k < kTaps; ++k) {
-      const T* row = src + static_cast<std::size_t>(wrap(2 * i + kOffset - k, m)) * m;
+      const T* row = src + static_cast<std::size_t>(dwt_wrap(2 * i + kOffset - k, m)) * m;
       for (int x = 0; x < m; ++x) {
-        a[x] += f.lo[k] * row[x];
-        d[x] += f.hi[k] * row[x];
+        a[x] += lo[k] * row[x];
+        d[x] += hi[k] * row[x];
       }
     }
   }
@@ -96,27 +80,29 @@ void analyse_columns(const Db3Filters<T>& f, int m, const T* src, T* dst, int ds
 // m): sample row y = 2p + s received tap k = 2j + 1 - s of coefficient rows i = p - 1 + j
 // (mod m/2), j = 0, 1, 2 (solve 2i + 3 - k = y for the taps that reach y).
 template <class T>
-void synthesise_columns(const Db3Filters<T>& f, int m, const T* src, int src_stride, T* dst,
-                        int y0, int y1) {
+void synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1) {
+  const T* lo = kDb3Lo<T>;  // kernels/dwt_filters.hpp
+  const T* hi = kDb3Hi<T>;
   const int half = m / 2;
   for (int y = y0; y < y1; ++y) {
     const int p = y / 2, s = y % 2;
     T* row = dst + static_cast<std::size_t>(y) * m;
     std::fill(row, row + m, T(0));
     for (int j = 0; j < 3; ++j) {
-      const int i = wrap(p - 1 + j, half);
+      const int i = dwt_wrap(p - 1 + j, half);
       const int k = 2 * j + 1 - s;
       const T* a = src + static_cast<std::size_t>(i) * src_stride;
       const T* d = src + static_cast<std::size_t>(half + i) * src_stride;
-      for (int x = 0; x < m; ++x) row[x] += f.lo[k] * a[x] + f.hi[k] * d[x];
+      for (int x = 0; x < m; ++x) row[x] += lo[k] * a[x] + hi[k] * d[x];
     }
   }
 }
 
 // Adjoint (= inverse) of analyse_rows, rows [y0, y1) of src (stride m).
 template <class T>
-void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, T* dst, int dst_stride, int y0,
-                     int y1) {
+void synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1) {
+  const T* lo = kDb3Lo<T>;  // kernels/dwt_filters.hpp
+  const T* hi = kDb3Hi<T>;
   const int half = m / 2;
   for (int y = y0; y < y1; ++y) {
     const T* c = src + static_cast<std::size_t>(y) * m;
@@ -124,34 +110,28 @@ void synthesise_rows(const Db3Filters<T>& f, int m, const T* src, T* dst, int ds
     std::fill(x, x + m, T(0));
     for (int i = 0; i < half; ++i) {
       const T a = c[i], d = c[half + i];
-      for (int k = 0; k < kTaps; ++k) x[wrap(2 * i + kOffset - k, m)] += f.lo[k] * a + f.hi[k] * d;
+      for (int k = 0; k < kTaps; ++k) x[dwt_wrap(2 * i + kOffset - k, m)] += lo[k] * a + hi[k] * d;
     }
   }
-}
-
-template <class T>
-const Db3Filters<T>& filters() {
-  static const Db3Filters<T> f;
-  return f;
 }
 
 }  // namespace
 
 template <class T>
 void dwt_analyse_rows(int m, const T* src, int src_stride, T* dst, int r0, int r1, T*) {
-  analyse_rows(filters<T>(), m, src, src_stride, dst, r0, r1);
+  analyse_rows(m, src, src_stride, dst, r0, r1);
 }
 template <class T>
 void dwt_analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1) {
-  analyse_columns(filters<T>(), m, src, dst, dst_stride, i0, i1);
+  analyse_columns(m, src, dst, dst_stride, i0, i1);
 }
 template <class T>
 void dwt_synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1) {
-  synthesise_columns(filters<T>(), m, src, src_stride, dst, y0, y1);
+  synthesise_columns(m, src, src_stride, dst, y0, y1);
 }
 template <class T>
 void dwt_synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1, T*) {
-  synthesise_rows(filters<T>(), m, src, dst, dst_stride, y0, y1);
+  synthesise_rows(m, src, dst, dst_stride, y0, y1);
 }
 
 // Level m = n, n/2, ..., 2: rows of the current m x m approximation block -> work (stride m),

@@ -7,20 +7,13 @@
 // W is orthonormal, so the inverse transform is also the adjoint: dwt2_inverse = W^T = W^-1.
 #pragma once
 
-#include <array>
 #include <cstddef>
+
+#include "kernels/dwt_filters.hpp"
 
 namespace fewha::kernels {
 
-// db3 decomposition low-pass filter (PyWavelets' dec_lo), full double precision (docs/mathematics.md, "Wavelets W and the prior D").
-// Closed form of the 3-vanishing-moment Daubechies filter, in dec_lo order, with q = sqrt(10)
-// and r = sqrt(5 + 2 sqrt(10)):
-//   dec_lo = {1 + q - r, 5 + q - 3r, 10 - 2q - 2r, 10 - 2q + 2r, 5 + q + 3r, 1 + q + r} / (16 sqrt 2).
-// Values: that closed form evaluated in 40-digit arithmetic (mpmath) and rounded to double; they
-// are bit-identical to pywt 1.1.1 Wavelet('db3').dec_lo.
-inline constexpr std::array<double, 6> kDb3DecLo = {
-    0.03522629188570953, -0.08544127388202666, -0.13501102001025458,
-    0.45987750211849154, 0.8068915093110925,   0.33267055295008263};
+// The db3 filter itself (kDb3DecLo, kDb3Lo, kDb3Hi) and the index helpers: kernels/dwt_filters.hpp.
 
 // Scratch that dwt2_forward / dwt2_inverse need for an n x n array.
 inline std::size_t dwt2_work_size(int n) { return static_cast<std::size_t>(n) * n + 2 * n; }

@@ -31,24 +31,20 @@
 #include <cstring>
 
 #include "kernels/dwt.hpp"
+#include "kernels/dwt_filters.hpp"
 #include "variants/avx2/avx2_kernels.hpp"
 
 namespace fewha::variant_avx2 {
 namespace {
 
-// db3 filters in float, evaluated at compile time: lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
-constexpr float kLo[6] = {
-    static_cast<float>(kernels::kDb3DecLo[0]), static_cast<float>(kernels::kDb3DecLo[1]),
-    static_cast<float>(kernels::kDb3DecLo[2]), static_cast<float>(kernels::kDb3DecLo[3]),
-    static_cast<float>(kernels::kDb3DecLo[4]), static_cast<float>(kernels::kDb3DecLo[5])};
-constexpr float kHi[6] = {-kLo[5], kLo[4], -kLo[3], kLo[2], -kLo[1], kLo[0]};
+// The db3 filters in float and the index helpers (kernels/dwt_filters.hpp: constexpr data and
+// static constexpr functions only, safe under -mavx2): lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
+constexpr const float (&kLo)[6] = kernels::kDb3Lo<float>;
+constexpr const float (&kHi)[6] = kernels::kDb3Hi<float>;
+using kernels::dwt_valid_size;
+using kernels::dwt_wrap;
 
 constexpr int kWidth = 8;  // floats per __m256
-
-// (idx + m) mod m for idx >= -m (used only outside inner loops).
-inline int wrap(int idx, int m) { return (idx + m) % m; }
-
-bool valid_size(int n, int levels) { return levels >= 0 && levels <= 30 && n == (1 << levels); }
 
 // ---- analysis --------------------------------------------------------------------------------
 
@@ -140,7 +136,8 @@ void analyse_columns(int m, const float* src, float* dst, int dst_stride, int i0
   }
   for (int i = i0; i < i1; ++i) {
     const float* r[6];
-    for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(wrap(2 * i + 3 - k, m)) * m;
+    for (int k = 0; k < 6; ++k)
+      r[k] = src + static_cast<std::size_t>(dwt_wrap(2 * i + 3 - k, m)) * m;
     float* a = dst + static_cast<std::size_t>(i) * dst_stride;
     float* d = dst + static_cast<std::size_t>(half + i) * dst_stride;
     int x = 0;
@@ -181,7 +178,7 @@ void synthesise_columns(int m, const float* src, int src_stride, float* dst, int
     const float* dr[3];
     float cl[3], ch[3];
     for (int j = 0; j < 3; ++j) {
-      const int i = wrap(p - 1 + j, half);
+      const int i = dwt_wrap(p - 1 + j, half);
       ar[j] = src + static_cast<std::size_t>(i) * src_stride;
       dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
       cl[j] = kLo[1 - s + 2 * j];
@@ -275,7 +272,7 @@ float* line_scratch(int m, float* work, float* small_line) {
 }
 
 void dwt2_forward_avx2(int n, int levels, const float* in, float* out, float* work) {
-  if (!valid_size(n, levels)) {
+  if (!dwt_valid_size(n, levels)) {
     kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
     return;
   }
@@ -293,7 +290,7 @@ void dwt2_forward_avx2(int n, int levels, const float* in, float* out, float* wo
 }
 
 void dwt2_inverse_avx2(int n, int levels, const float* in, float* out, float* work) {
-  if (!valid_size(n, levels)) {
+  if (!dwt_valid_size(n, levels)) {
     kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
     return;
   }

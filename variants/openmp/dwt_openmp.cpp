@@ -18,24 +18,21 @@
 #include <cstddef>
 
 #include "kernels/dwt.hpp"
+#include "kernels/dwt_filters.hpp"
 #include "variants/openmp/openmp_kernels.hpp"
 
 namespace fewha::variant_openmp {
 namespace {
 
-constexpr float kLo[6] = {
-    static_cast<float>(kernels::kDb3DecLo[0]), static_cast<float>(kernels::kDb3DecLo[1]),
-    static_cast<float>(kernels::kDb3DecLo[2]), static_cast<float>(kernels::kDb3DecLo[3]),
-    static_cast<float>(kernels::kDb3DecLo[4]), static_cast<float>(kernels::kDb3DecLo[5])};
-// g[k] = (-1)^(k+1) h[5 - k] (pywt's dec_hi).
-constexpr float kHi[6] = {-kLo[5], kLo[4], -kLo[3], kLo[2], -kLo[1], kLo[0]};
+// The db3 filters in float and the index helpers (kernels/dwt_filters.hpp): lo = dec_lo,
+// hi[k] = (-1)^(k+1) lo[5 - k] (pywt's dec_hi).
+constexpr const float (&kLo)[6] = kernels::kDb3Lo<float>;
+constexpr const float (&kHi)[6] = kernels::kDb3Hi<float>;
+using kernels::dwt_valid_size;
+using kernels::dwt_wrap;
 
 // Smallest level split over threads. At m = 32 a pass is ~25k flops, a few microseconds.
 constexpr int kParallelFrom = 32;
-
-inline int wrap(int idx, int m) { return (idx + m) % m; }
-
-bool valid_size(int n, int levels) { return levels >= 0 && levels <= 30 && n == (1 << levels); }
 
 // ---- analysis: a[i] = sum_k h[k] x[(2i + 3 - k) mod m], d likewise with g -------------------
 
@@ -54,7 +51,7 @@ void analyse_row(int m, const float* x, float* a, float* d) {
     const int i = ends[e];
     float sa = 0, sd = 0;
     for (int k = 5; k >= 0; --k) {
-      const float v = x[wrap(2 * i + 3 - k, m)];
+      const float v = x[dwt_wrap(2 * i + 3 - k, m)];
       sa += kLo[k] * v;
       sd += kHi[k] * v;
     }
@@ -67,7 +64,7 @@ void analyse_row(int m, const float* x, float* a, float* d) {
 void analyse_column_pair(int m, int i, const float* src, float* dst, int dst_stride) {
   const int half = m / 2;
   const float* r[6];
-  for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(wrap(2 * i + 3 - k, m)) * m;
+  for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(dwt_wrap(2 * i + 3 - k, m)) * m;
   float* a = dst + static_cast<std::size_t>(i) * dst_stride;
   float* d = dst + static_cast<std::size_t>(half + i) * dst_stride;
   for (int x = 0; x < m; ++x) {
@@ -94,7 +91,7 @@ void synthesise_row(int m, const float* c, float* x) {
   const int ends[2] = {0, half - 1};
   for (int e = 0; e < (half > 1 ? 2 : 1); ++e) {
     const int p = ends[e];
-    const int i0 = wrap(p - 1, half), i1 = p, i2 = wrap(p + 1, half);
+    const int i0 = dwt_wrap(p - 1, half), i1 = p, i2 = dwt_wrap(p + 1, half);
     x[2 * p] = kLo[1] * a[i0] + kHi[1] * d[i0] + kLo[3] * a[i1] + kHi[3] * d[i1] +
                kLo[5] * a[i2] + kHi[5] * d[i2];
     x[2 * p + 1] = kLo[0] * a[i0] + kHi[0] * d[i0] + kLo[2] * a[i1] + kHi[2] * d[i1] +
@@ -110,7 +107,7 @@ void synthesise_column_row(int m, int y, const float* src, int src_stride, float
   const float* dr[3];
   float cl[3], ch[3];
   for (int j = 0; j < 3; ++j) {
-    const int i = wrap(p - 1 + j, half);
+    const int i = dwt_wrap(p - 1 + j, half);
     ar[j] = src + static_cast<std::size_t>(i) * src_stride;
     dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
     cl[j] = kLo[1 - s + 2 * j];
@@ -168,7 +165,7 @@ void inverse_level(int n, int m, float* out, float* work) {
 }
 
 void dwt2_forward_openmp(int n, int levels, const float* in, float* out, float* work) {
-  if (!valid_size(n, levels)) {
+  if (!dwt_valid_size(n, levels)) {
     kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
     return;
   }
@@ -187,7 +184,7 @@ void dwt2_forward_openmp(int n, int levels, const float* in, float* out, float* 
 }
 
 void dwt2_inverse_openmp(int n, int levels, const float* in, float* out, float* work) {
-  if (!valid_size(n, levels)) {
+  if (!dwt_valid_size(n, levels)) {
     kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
     return;
   }
