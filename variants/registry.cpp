@@ -62,13 +62,14 @@ std::vector<VariantInfo> variants() {
   const bool avx2 = cpu_has_avx2_fma();
   std::vector<VariantInfo> v;
   v.push_back({"scalar", "reference kernels, one thread, plain C++", true, "",
-               &reference_kernels<float>()});
+               &reference_kernels<float>(), KernelClaims{}});
   v.push_back({"openmp", "OpenMP threads over plain loops inside each kernel", true, "",
-               &openmp_table()});
+               &openmp_table(), KernelClaims::all()});
   v.push_back({"avx2", "one thread, AVX2 + FMA intrinsics", avx2, avx2 ? "" : "avx2 and fma",
-               avx2 ? &avx2_table() : nullptr});
+               avx2 ? &avx2_table() : nullptr, KernelClaims::all()});
   v.push_back({"hybrid", "OpenMP over WFSs and layers, AVX2 kernels inside", avx2,
-               avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr});
+               avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr,
+               KernelClaims::all()});  // avx2's kernels
   return v;
 }
 

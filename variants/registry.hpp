@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "kernels/kernel_table.hpp"
+#include "variants/kernel_families.hpp"
 
 namespace fewha {
 
@@ -15,6 +16,9 @@ struct VariantInfo {
   bool available = false;       // this CPU runs it
   std::string missing_feature;  // why not, when unavailable (e.g. "avx2")
   const KernelTable<float>* kernels = nullptr;
+  // Which kernel families it brings itself; it inherits the others from the reference table
+  // (variants/kernel_families.hpp; tests/test_variants_claims.cpp holds the table to it).
+  KernelClaims claims;
 };
 
 // Every variant the build knows, available or not, in a fixed order (scalar first).
