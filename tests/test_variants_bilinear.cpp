@@ -5,7 +5,7 @@
 // spacing, pure unit shifts (the ground layer), plans without the derived data of
 // finalize_interp_1d, and every plan of the MAORY system. Both
 // kernels accumulate, so they start from random non-zero outputs. Results must not depend on the
-// thread count, and a non-scalar variant must really have installed its own kernels.
+// thread count, and the table must hold its own P and P^T exactly where the registry claims them.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -162,11 +162,7 @@ Errors compare_with_reference(const KernelTable<float>& kernels, const BilinearP
   return e;
 }
 
-class PropagationVariant : public ::testing::TestWithParam<std::string> {
- protected:
-  const KernelTable<float>& kernels() const { return fewha::select_variant(GetParam()); }
-  void TearDown() override { fewha::set_threads(1); }
-};
+class VariantBilinear : public fewha::testing::VariantTest {};
 
 void expect_matches_reference(const KernelTable<float>& kernels, const std::vector<NamedPlan>& plans,
                               const std::string& variant) {
@@ -185,28 +181,28 @@ void expect_matches_reference(const KernelTable<float>& kernels, const std::vect
               variant.c_str(), worst_forward, worst_adjoint, plans.size());
 }
 
-TEST_P(PropagationVariant, MatchesReferenceOnSyntheticPlans) {
-  expect_matches_reference(kernels(), synthetic_plans(), GetParam());
+TEST_P(VariantBilinear, MatchesReferenceOnSyntheticPlans) {
+  expect_matches_reference(k, synthetic_plans(), GetParam());
 }
 
-TEST_P(PropagationVariant, MatchesReferenceOnMaoryPlans) {
-  expect_matches_reference(kernels(), maory_plans(), GetParam());
+TEST_P(VariantBilinear, MatchesReferenceOnMaoryPlans) {
+  expect_matches_reference(k, maory_plans(), GetParam());
 }
 
 // A plan whose derived data is missing or stale is served correctly (by the reference path).
-TEST_P(PropagationVariant, PlanWithoutDerivedDataStillCorrect) {
+TEST_P(VariantBilinear, PlanWithoutDerivedDataStillCorrect) {
   std::vector<NamedPlan> plans = synthetic_plans();
   for (NamedPlan& p : plans) {
     p.plan.x.derived_for_size = -1;
     p.plan.y.w0f.clear();
     p.plan.y.derived_for_size = -1;
   }
-  expect_matches_reference(kernels(), plans, GetParam());
+  expect_matches_reference(k, plans, GetParam());
 }
 
 // One result per input, whatever the thread count: bitwise, since no variant's P or P^T reduces
 // across threads (each element is computed by one thread in a fixed order).
-TEST_P(PropagationVariant, SameBitsForOneTwoThreeThreads) {
+TEST_P(VariantBilinear, SameBitsForOneTwoThreeThreads) {
   std::vector<NamedPlan> plans = synthetic_plans();
   const std::vector<NamedPlan> maory = maory_plans();
   plans.insert(plans.end(), maory.begin(), maory.begin() + 3);  // LGS1 on the three layers
@@ -217,9 +213,9 @@ TEST_P(PropagationVariant, SameBitsForOneTwoThreeThreads) {
     for (int threads : ft::determinism_thread_counts()) {
       fewha::set_threads(threads);
       std::vector<float> out = ft::random_values<float>(out_size(p.plan), 7);
-      kernels().bilinear_apply_add(p.plan, in.data(), out.data());
+      k.bilinear_apply_add(p.plan, in.data(), out.data());
       std::vector<float> back = ft::random_values<float>(in_size(p.plan), 8);
-      kernels().bilinear_adjoint_add(p.plan, pupil.data(), back.data());
+      k.bilinear_adjoint_add(p.plan, pupil.data(), back.data());
       forward.push_back(out);
       adjoint.push_back(back);
     }
@@ -234,29 +230,12 @@ TEST_P(PropagationVariant, SameBitsForOneTwoThreeThreads) {
   }
 }
 
-// A variant other than scalar installs its own P and P^T (a missing registration fails here).
-TEST_P(PropagationVariant, RegistersItsOwnKernels) {
-  const KernelTable<float>& reference = fewha::reference_kernels<float>();
-  if (GetParam() == "scalar") {
-    EXPECT_EQ(kernels().bilinear_apply_add, reference.bilinear_apply_add);
-    return;
-  }
-  EXPECT_NE(kernels().bilinear_apply_add, reference.bilinear_apply_add)
-      << GetParam() << " still uses the reference P";
-  EXPECT_NE(kernels().bilinear_adjoint_add, reference.bilinear_adjoint_add)
-      << GetParam() << " still uses the reference P^T";
+// A variant whose registration forgot P or P^T would silently test the reference above.
+TEST_P(VariantBilinear, InstallsTheKernelsItClaims) {
+  expect_claims_hold({fewha::KernelFamily::bilinear});
 }
 
-INSTANTIATE_TEST_SUITE_P(Variants, PropagationVariant,
-                         ::testing::ValuesIn(ft::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
-
-TEST(PropagationVariants, ReportUnavailable) {
-  ft::report_unavailable_variants();
-  const std::vector<std::string> names = ft::available_variants();
-  EXPECT_NE(std::find(names.begin(), names.end(), "openmp"), names.end())
-      << "openmp needs no CPU feature and must always be available";
-}
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantBilinear);
 
 // ---- the derived data of finalize_interp_1d ----
 

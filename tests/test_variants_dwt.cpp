@@ -12,7 +12,8 @@
 //                      and work must stay untouched
 //   threads            bitwise identical results for 1, 2 and 3 threads: the kernels have no
 //                      reductions, each output element is one thread's fixed expression
-//   registry           openmp, avx2 and hybrid really install their own DWT (not the reference)
+//   claims             the table holds its own DWT (whole transforms and level passes) exactly
+//                      where the registry claims it, the reference elsewhere
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -36,13 +37,6 @@ constexpr std::size_t kGuard = 16;       // floats past the end of out and work
 constexpr float kGuardValue = 98765.0f;  // a value no transform of N(0,1) data produces
 
 const std::vector<int> kSizes = {1, 2, 4, 8, 16, 32, 64, 128, 256};
-
-class ReportUnavailable : public ::testing::Environment {
- public:
-  void SetUp() override { testing_support::report_unavailable_variants(); }
-};
-const auto* const kReportEnvironment =
-    ::testing::AddGlobalTestEnvironment(new ReportUnavailable);
 
 int log2_of(int n) {
   int levels = 0;
@@ -84,12 +78,8 @@ std::vector<double> reference(Direction dir, int n, const std::vector<double>& i
   return out;
 }
 
-using fewha::testing::ThreadCountGuard;
-
-class VariantDwt : public ::testing::TestWithParam<std::string> {
+class VariantDwt : public fewha::testing::VariantTest {
  protected:
-  const KernelTable<float>& k = fewha::select_variant(GetParam());
-
   // Relative error of one direction at size n on fresh random input (seeded by n and dir).
   void expect_matches_reference(Direction dir, int n, unsigned seed) {
     const std::size_t count = static_cast<std::size_t>(n) * n;
@@ -143,7 +133,6 @@ TEST_P(VariantDwt, MaorySizes) {
 // No reductions: every output element is computed by one thread with the same arithmetic, so
 // 1, 2 and 3 threads (3 oversubscribes this machine) must agree bit for bit.
 TEST_P(VariantDwt, BitwiseIdenticalForAnyThreadCount) {
-  ThreadCountGuard restore;
   for (Direction dir : {Direction::kForward, Direction::kInverse}) {
     for (int n : kSizes) {
       const std::vector<float> in =
@@ -175,29 +164,11 @@ TEST_P(VariantDwt, RejectsSizesThatAreNotPowersOfTwo) {
   EXPECT_THROW(k.dwt2_forward(4, 3, in.data(), out.data(), work.data()), std::invalid_argument);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantDwt,
-                         ::testing::ValuesIn(testing_support::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
-                         });
-
 // A variant whose registration forgot the DWT would silently test the reference above.
-TEST(VariantDwtRegistry, NonScalarVariantsInstallTheirOwnDwt) {
-  const KernelTable<float>& ref = fewha::reference_kernels<float>();
-  int checked = 0;
-  for (const fewha::VariantInfo& v : fewha::variants()) {
-    if (!v.available) continue;
-    const KernelTable<float>& t = fewha::select_variant(v.name);
-    if (v.name == "scalar") {
-      EXPECT_EQ(t.dwt2_forward, ref.dwt2_forward);
-      EXPECT_EQ(t.dwt2_inverse, ref.dwt2_inverse);
-      continue;
-    }
-    EXPECT_NE(t.dwt2_forward, ref.dwt2_forward) << v.name << " kept the reference dwt2_forward";
-    EXPECT_NE(t.dwt2_inverse, ref.dwt2_inverse) << v.name << " kept the reference dwt2_inverse";
-    ++checked;
-  }
-  EXPECT_GE(checked, 1) << "openmp is always available, so at least one table must be checked";
+TEST_P(VariantDwt, InstallsTheKernelsItClaims) {
+  expect_claims_hold({fewha::KernelFamily::dwt, fewha::KernelFamily::dwt_tiles});
 }
+
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantDwt);
 
 }  // namespace

@@ -31,13 +31,6 @@ namespace testing_support = fewha::testing;
 
 constexpr double kBound = 1e-5;
 
-class ReportUnavailable : public ::testing::Environment {
- public:
-  void SetUp() override { testing_support::report_unavailable_variants(); }
-};
-const auto* const kReportEnvironment =
-    ::testing::AddGlobalTestEnvironment(new ReportUnavailable);
-
 const fewha::System& maory() {
   static const fewha::System sys = fewha::build_system(fewha::Config{});
   return sys;
@@ -115,10 +108,7 @@ bool bitwise_equal(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && (a.empty() || std::memcmp(a.data(), b.data(), a.size() * 4) == 0);
 }
 
-class VariantNoiseWeight : public ::testing::TestWithParam<std::string> {
- protected:
-  const KernelTable<float>& k = fewha::select_variant(GetParam());
-};
+class VariantNoiseWeight : public fewha::testing::VariantTest {};
 
 TEST(VariantNoiseWeightSetup, MaoryHasLgsAndNgsPlans) {
   int lgs = 0, ngs = 0;
@@ -164,7 +154,6 @@ TEST_P(VariantNoiseWeight, InPlaceEqualsSeparateBuffers) {
 }
 
 TEST_P(VariantNoiseWeight, BitwiseReproducibleAcrossRunsAndThreadCounts) {
-  const int threads_before = fewha::thread_count();
   unsigned seed = 200;
   for (const NamedPlan& np : test_plans()) {
     const std::size_t size = 2 * static_cast<std::size_t>(np.plan.n_active);
@@ -178,32 +167,13 @@ TEST_P(VariantNoiseWeight, BitwiseReproducibleAcrossRunsAndThreadCounts) {
             << np.name << ": " << t << " threads, run " << rep + 1 << " differs from 1 thread";
     }
   }
-  fewha::set_threads(threads_before);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantNoiseWeight,
-                         ::testing::ValuesIn(testing_support::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
-                         });
-
-// The openmp and avx2 tables carry their own noise weighting, and hybrid carries avx2's.
-TEST(VariantNoiseWeightRegistry, OpenmpAndAvx2InstallTheirOwnFunction) {
-  const KernelTable<float>& ref = fewha::reference_kernels<float>();
-  int checked = 0;
-  const fewha::KernelTable<float>* avx2 = nullptr;
-  for (const fewha::VariantInfo& v : fewha::variants()) {
-    if (!v.available) continue;
-    if (v.name == "openmp" || v.name == "avx2") {
-      EXPECT_NE(v.kernels->noise_weight, ref.noise_weight) << v.name << ": still the reference";
-      ++checked;
-    }
-    if (v.name == "avx2") avx2 = v.kernels;
-    if (v.name == "hybrid" && avx2) {
-      EXPECT_EQ(v.kernels->noise_weight, avx2->noise_weight) << "hybrid does not use avx2's";
-    }
-  }
-  EXPECT_GT(checked, 0) << "neither openmp nor avx2 is available";
+// openmp and avx2 carry their own noise weighting (hybrid avx2's), as their claims say.
+TEST_P(VariantNoiseWeight, InstallsTheKernelsItClaims) {
+  expect_claims_hold({fewha::KernelFamily::noise_weight});
 }
+
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantNoiseWeight);
 
 }  // namespace

@@ -40,19 +40,20 @@ Fixture& fixture(const std::string& config) {
   return *f;
 }
 
-class VariantOperator : public ::testing::TestWithParam<std::tuple<std::string, std::string>> {
+class VariantOperator : public testing::VariantTest {
  protected:
-  const std::string& variant() const { return std::get<0>(GetParam()); }
-  Fixture& fx() const { return fixture(std::get<1>(GetParam())); }
+  void expect_matches_float64_reference(const std::string& config);
+  void expect_bitwise_same_at_every_thread_count(const std::string& config);
 };
 
 // Every operator of one variant in float32 against the float64 reference. A chain of up to eight
 // float32 kernels rounds more than one kernel does; 1e-5 relative still holds with margin.
-TEST_P(VariantOperator, MatchesFloat64Reference) {
-  const System& sys = fx().sys;
+void VariantOperator::expect_matches_float64_reference(const std::string& config) {
+  const Fixture& fx = fixture(config);
+  const System& sys = fx.sys;
   const double alpha = sys.config.reconstructor.alpha;
-  Tomography<double> ref(sys, fx().prior, alpha, reference_kernels<double>());
-  Tomography<float> op(sys, fx().prior, alpha, select_variant(variant()));
+  Tomography<double> ref(sys, fx.prior, alpha, reference_kernels<double>());
+  Tomography<float> op(sys, fx.prior, alpha, k);
   const auto c = testing::random_values<double>(sys.n_coeffs, 1);
   const auto s = testing::random_values<double>(sys.n_slopes, 2);
   const auto a = testing::random_values<double>(sys.n_actuators, 3);
@@ -94,16 +95,16 @@ TEST_P(VariantOperator, MatchesFloat64Reference) {
 // Every operator at 1, 2, 3 and 5 threads: bitwise the result of 1 thread (the partitions of
 // core/schedule.hpp change who computes an element, never how), and that result matches the
 // float64 reference (the first test).
-TEST_P(VariantOperator, BitwiseSameAtEveryThreadCount) {
-  const System& sys = fx().sys;
+void VariantOperator::expect_bitwise_same_at_every_thread_count(const std::string& config) {
+  const Fixture& fx = fixture(config);
+  const System& sys = fx.sys;
   const auto c = testing::random_values<float>(sys.n_coeffs, 5);
   const auto s = testing::random_values<float>(sys.n_slopes, 6);
   const auto a = testing::random_values<float>(sys.n_actuators, 7);
-  testing::ThreadCountGuard guard;
   std::vector<std::vector<float>> first;
   for (int threads : testing::determinism_thread_counts()) {
     set_threads(threads);
-    Tomography<float> op(sys, fx().prior, sys.config.reconstructor.alpha, select_variant(variant()));
+    Tomography<float> op(sys, fx.prior, sys.config.reconstructor.alpha, k);
     std::vector<std::vector<float>> results;
     auto run = [&](std::size_t n, auto&& f) {
       std::vector<float> out = testing::poisoned(n);
@@ -127,20 +128,23 @@ TEST_P(VariantOperator, BitwiseSameAtEveryThreadCount) {
                            "W^-1", "W^-T"};
     for (std::size_t i = 0; i < results.size(); ++i)
       EXPECT_EQ(0, std::memcmp(results[i].data(), first[i].data(), results[i].size() * sizeof(float)))
-          << variant() << ": " << names[i] << " at " << threads << " threads differs from 1 thread";
+          << variant() << " on " << config << ": " << names[i] << " at " << threads
+          << " threads differs from 1 thread";
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    AllAvailable, VariantOperator,
-    ::testing::Combine(::testing::ValuesIn(testing::available_variants()),
-                       ::testing::Values(std::string("tiny"), std::string("maory"))),
-    [](const auto& info) {
-      std::string name = std::get<0>(info.param) + "_" + std::get<1>(info.param);
-      for (char& ch : name)
-        if (ch == '-') ch = '_';
-      return name;
-    });
+TEST_P(VariantOperator, MatchesFloat64ReferenceOnTiny) { expect_matches_float64_reference("tiny"); }
+TEST_P(VariantOperator, MatchesFloat64ReferenceOnMaory) {
+  expect_matches_float64_reference("maory");
+}
+TEST_P(VariantOperator, BitwiseSameAtEveryThreadCountOnTiny) {
+  expect_bitwise_same_at_every_thread_count("tiny");
+}
+TEST_P(VariantOperator, BitwiseSameAtEveryThreadCountOnMaory) {
+  expect_bitwise_same_at_every_thread_count("maory");
+}
+
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantOperator);
 
 // The full PCG step on MAORY against the scalar variant. Two views:
 // (1) one per-frame solve as the real-time loop runs it (warm start, projection onto the stored
@@ -153,7 +157,7 @@ INSTANTIATE_TEST_SUITE_P(
 //     per-kernel rounding differences (~1e-7) are amplified by the conditioning of M, and the
 //     scalar float32 solve itself differs from a float64 run of the same iterations by the same
 //     order (the test measures and prints that floor).
-class VariantPcg : public ::testing::TestWithParam<std::string> {};
+class VariantPcg : public testing::VariantTest {};
 
 TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
   const Fixture& f = fixture("maory");
@@ -180,7 +184,6 @@ TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
     pcg_scalar.solve(apply_scalar, inv_j.data(), c.data(), r.data(), iterations);
   }
   // ... from which both variants take the same augmented step (projection + 4 iterations).
-  const KernelTable<float>& k = select_variant(GetParam());
   Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
   AugmentedPcg<float> pcg(pcg_scalar, k);
   auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
@@ -216,7 +219,7 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
   };
   PcgStats st_ref, st;
   const std::vector<float> c_ref = solve(reference_kernels<float>(), st_ref);
-  const std::vector<float> c = solve(select_variant(GetParam()), st);
+  const std::vector<float> c = solve(k, st);
   EXPECT_EQ(st.iterations, st_ref.iterations) << GetParam() << " vs scalar";
 
   // The float32 floor: the same iterations in float64.
@@ -238,14 +241,12 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
 TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
   const Fixture& f = fixture("maory");
   const System& sys = f.sys;
-  const KernelTable<float>& k = select_variant(GetParam());
   ModelSlopeStream stream(sys, ModelStreamOptions{});
   std::vector<float> s(sys.n_slopes), b(sys.n_coeffs);
   stream.open_loop_slopes(0, s.data());
   const std::vector<float> inv_j = testing::random_values<float>(sys.n_coeffs, 9);
   std::vector<float> d(inv_j.size());
   for (std::size_t i = 0; i < d.size(); ++i) d[i] = 1e-3f * (1.5f + std::tanh(inv_j[i]));
-  testing::ThreadCountGuard guard;
   std::vector<float> c_first, r_first;
   PcgStats st_first;
   for (int threads : testing::determinism_thread_counts()) {
@@ -287,10 +288,9 @@ TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
 // reductions): the commands of two identical runs are equal to the bit.
 TEST_P(VariantPcg, BitwiseReproducibleRunToRun) {
   const System& sys = fixture("elt-half").sys;
-  const int saved = thread_count();
   set_threads(2);
   auto run = [&]() {
-    Reconstructor rec(sys, select_variant(GetParam()), ReconstructorOptions::from_config(sys.config));
+    Reconstructor rec(sys, k, ReconstructorOptions::from_config(sys.config));
     ModelSlopeStream stream(sys, ModelStreamOptions{});
     CommandDelayLine mirror(sys.n_actuators, sys.config.loop.delay_frames);
     std::vector<float> s(sys.n_slopes), a(sys.n_actuators), all;
@@ -303,14 +303,12 @@ TEST_P(VariantPcg, BitwiseReproducibleRunToRun) {
     return all;
   };
   const std::vector<float> first = run(), second = run();
-  set_threads(saved);
   ASSERT_EQ(first.size(), second.size());
   EXPECT_EQ(0, std::memcmp(first.data(), second.data(), first.size() * sizeof(float)))
       << GetParam() << ": two identical runs at 2 threads differ";
 }
 
-INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantPcg,
-                         ::testing::ValuesIn(testing::available_variants()));
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantPcg);
 
 }  // namespace
 }  // namespace fewha

@@ -3,7 +3,7 @@
 // random-mask sensors of 8, 16, 37 and 74 subapertures across (9, 17, 38, 75 corners: not multiples
 // of 8), the MAORY sensor and its 2 x 2 NGS binning, and plans without the runs of finalize_plan.
 // All four kernels overwrite, so outputs start as NaN. Results must not depend on the thread count,
-// and a non-scalar variant must really have installed its own kernels.
+// and the table must hold its own kernels exactly where the registry claims them.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -175,35 +175,31 @@ void expect_matches_reference(const KernelTable<float>& k, const std::vector<Nam
               variant.c_str(), worst.gamma, worst.gamma_t, worst.bin, worst.bin_t, sensors.size());
 }
 
-class ShackHartmannVariant : public ::testing::TestWithParam<std::string> {
- protected:
-  const KernelTable<float>& kernels() const { return fewha::select_variant(GetParam()); }
-  void TearDown() override { fewha::set_threads(1); }
-};
+class VariantShackHartmann : public fewha::testing::VariantTest {};
 
-TEST_P(ShackHartmannVariant, MatchesReferenceOnSyntheticSensors) {
-  expect_matches_reference(kernels(), synthetic_sensors(), GetParam());
+TEST_P(VariantShackHartmann, MatchesReferenceOnSyntheticSensors) {
+  expect_matches_reference(k, synthetic_sensors(), GetParam());
 }
 
-TEST_P(ShackHartmannVariant, MatchesReferenceOnMaory) {
+TEST_P(VariantShackHartmann, MatchesReferenceOnMaory) {
   const NamedSensor maory = maory_sensor();
   ASSERT_GT(maory.sh.n_active(), 3700) << "MAORY should have about 3836 active subapertures";
   ASSERT_EQ(maory.binning.n_big_active(), 4) << "MAORY's NGS sensor is 2 x 2";
-  expect_matches_reference(kernels(), {maory}, GetParam());
+  expect_matches_reference(k, {maory}, GetParam());
 }
 
 // Without (or with stale) runs the variants must still be right (the reference path).
-TEST_P(ShackHartmannVariant, PlanWithoutRunsStillCorrect) {
+TEST_P(VariantShackHartmann, PlanWithoutRunsStillCorrect) {
   std::vector<NamedSensor> sensors = all_sensors();
   for (NamedSensor& s : sensors) {
     s.sh.runs_for_n_active = -1;
     s.sh.row_runs.clear();
   }
-  expect_matches_reference(kernels(), sensors, GetParam());
+  expect_matches_reference(k, sensors, GetParam());
 }
 
 // Bitwise the same results for 1, 2 and 3 threads: no variant reduces across threads.
-TEST_P(ShackHartmannVariant, SameBitsForOneTwoThreeThreads) {
+TEST_P(VariantShackHartmann, SameBitsForOneTwoThreeThreads) {
   for (const NamedSensor& s : all_sensors()) {
     const std::vector<float> phase = ft::random_values<float>(phase_size(s.sh), 11);
     const std::vector<float> fine_in = ft::random_values<float>(fine_size(s.sh), 12);
@@ -212,13 +208,13 @@ TEST_P(ShackHartmannVariant, SameBitsForOneTwoThreeThreads) {
     for (int threads : ft::determinism_thread_counts()) {
       fewha::set_threads(threads);
       std::vector<float> slopes = ft::poisoned(fine_size(s.sh));
-      kernels().shack_hartmann(s.sh, phase.data(), slopes.data());
+      k.shack_hartmann(s.sh, phase.data(), slopes.data());
       std::vector<float> back = ft::poisoned(phase_size(s.sh));
-      kernels().shack_hartmann_adjoint(s.sh, fine_in.data(), back.data());
+      k.shack_hartmann_adjoint(s.sh, fine_in.data(), back.data());
       std::vector<float> coarse = ft::poisoned(coarse_size(s.binning));
-      kernels().ngs_bin(s.binning, fine_in.data(), coarse.data());
+      k.ngs_bin(s.binning, fine_in.data(), coarse.data());
       std::vector<float> fine = ft::poisoned(fine_size(s.sh));
-      kernels().ngs_bin_adjoint(s.binning, coarse_in.data(), fine.data());
+      k.ngs_bin_adjoint(s.binning, coarse_in.data(), fine.data());
       results[0].push_back(slopes);
       results[1].push_back(back);
       results[2].push_back(coarse);
@@ -234,31 +230,13 @@ TEST_P(ShackHartmannVariant, SameBitsForOneTwoThreeThreads) {
   }
 }
 
-TEST_P(ShackHartmannVariant, RegistersItsOwnKernels) {
-  const KernelTable<float>& reference = fewha::reference_kernels<float>();
-  const KernelTable<float>& k = kernels();
-  if (GetParam() == "scalar") {
-    EXPECT_EQ(k.shack_hartmann, reference.shack_hartmann);
-    return;
-  }
-  EXPECT_NE(k.shack_hartmann, reference.shack_hartmann) << GetParam() << ": reference Gamma";
-  EXPECT_NE(k.shack_hartmann_adjoint, reference.shack_hartmann_adjoint)
-      << GetParam() << ": reference Gamma^T";
-  EXPECT_NE(k.ngs_bin, reference.ngs_bin) << GetParam() << ": reference NGS binning";
-  EXPECT_NE(k.ngs_bin_adjoint, reference.ngs_bin_adjoint)
-      << GetParam() << ": reference NGS binning adjoint";
+// A variant whose registration forgot Gamma, Gamma^T or the binning would silently test the
+// reference above.
+TEST_P(VariantShackHartmann, InstallsTheKernelsItClaims) {
+  expect_claims_hold({fewha::KernelFamily::shack_hartmann, fewha::KernelFamily::ngs_binning});
 }
 
-INSTANTIATE_TEST_SUITE_P(Variants, ShackHartmannVariant,
-                         ::testing::ValuesIn(ft::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
-
-TEST(ShackHartmannVariants, ReportUnavailable) {
-  ft::report_unavailable_variants();
-  const std::vector<std::string> names = ft::available_variants();
-  EXPECT_NE(std::find(names.begin(), names.end(), "openmp"), names.end())
-      << "openmp needs no CPU feature and must always be available";
-}
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantShackHartmann);
 
 // ---- finalize_plan ----
 

@@ -34,10 +34,8 @@ bool bitwise_equal(const std::vector<float>& a, const std::vector<float>& b) {
   return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0;
 }
 
-class VariantTiles : public ::testing::TestWithParam<std::string> {
+class VariantTiles : public testing::VariantTest {
  protected:
-  const KernelTable<float>& k = select_variant(GetParam());
-
   // whole(out) against tile(out, b, e) over every split into 1, 2, 3 and 5 pieces; `out` starts
   // from `start` each time (for the += kernels) and is NaN-free.
   void expect_tiles_equal_whole(const std::string& what, int rows, std::vector<float> start,
@@ -131,7 +129,14 @@ TEST_P(VariantTiles, DwtPassTilesComposeToTheWholeTransform) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantTiles, ::testing::ValuesIn(testing::available_variants()));
+// The tiles the schedules run are the variant's own where it claims them: a forgotten
+// registration would run the reference tiles inside the variant's operators.
+TEST_P(VariantTiles, InstallsTheKernelsItClaims) {
+  expect_claims_hold(
+      {KernelFamily::dwt_tiles, KernelFamily::bilinear_tiles, KernelFamily::shack_hartmann_tiles});
+}
+
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantTiles);
 
 }  // namespace
 }  // namespace fewha

@@ -26,20 +26,12 @@
 
 namespace {
 
-using fewha::KernelTable;
 namespace testing_support = fewha::testing;
 
 constexpr double kUnitRoundoff = 5.9604644775390625e-08;  // 2^-24
 constexpr std::size_t kGuard = 16;                         // sentinel floats past n
 
 const std::vector<std::size_t> kSizes = {0, 1, 7, 8, 9, 31, 1000, 24576, 46010, 300007};
-
-class ReportUnavailable : public ::testing::Environment {
- public:
-  void SetUp() override { testing_support::report_unavailable_variants(); }
-};
-const auto* const kReportEnvironment =
-    ::testing::AddGlobalTestEnvironment(new ReportUnavailable);
 
 std::vector<double> widened(const std::vector<float>& v) { return {v.begin(), v.end()}; }
 
@@ -60,10 +52,7 @@ bool bitwise_equal(const float* a, const float* b, std::size_t n) {
   return n == 0 || std::memcmp(a, b, n * sizeof(float)) == 0;
 }
 
-class VariantVectorOps : public ::testing::TestWithParam<std::string> {
- protected:
-  const KernelTable<float>& k = fewha::select_variant(GetParam());
-};
+class VariantVectorOps : public fewha::testing::VariantTest {};
 
 TEST_P(VariantVectorOps, DotMatchesDoubleReference) {
   double worst = 0;
@@ -164,7 +153,6 @@ TEST_P(VariantVectorOps, CopyIsBitwise) {
 // All five operations at the MAORY sizes and one above every openmp threading threshold, twice per
 // thread count: bitwise equal to the single-thread run every time.
 TEST_P(VariantVectorOps, BitwiseReproducibleAcrossRunsAndThreadCounts) {
-  const int threads_before = fewha::thread_count();
   for (std::size_t n : {std::size_t{24576}, std::size_t{46010}, std::size_t{300007}}) {
     const std::vector<float> x = guarded_random(n, 800 + n), y0 = guarded_random(n, 900 + n);
     struct Outputs {
@@ -202,40 +190,13 @@ TEST_P(VariantVectorOps, BitwiseReproducibleAcrossRunsAndThreadCounts) {
       }
     }
   }
-  fewha::set_threads(threads_before);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantVectorOps,
-                         ::testing::ValuesIn(testing_support::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
-                         });
-
-// The openmp and avx2 tables really carry their own vector operations (not the reference left
-// in place), and hybrid carries avx2's.
-TEST(VariantVectorOpsRegistry, OpenmpAndAvx2InstallTheirOwnFunctions) {
-  const KernelTable<float>& ref = fewha::reference_kernels<float>();
-  std::vector<std::string> checked;
-  for (const fewha::VariantInfo& v : fewha::variants()) {
-    if (!v.available || (v.name != "openmp" && v.name != "avx2")) continue;
-    const KernelTable<float>& t = *v.kernels;
-    EXPECT_NE(t.dot, ref.dot) << v.name << ": dot is the reference";
-    EXPECT_NE(t.axpy, ref.axpy) << v.name << ": axpy is the reference";
-    EXPECT_NE(t.xpay, ref.xpay) << v.name << ": xpay is the reference";
-    EXPECT_NE(t.pointwise_mult, ref.pointwise_mult) << v.name << ": pointwise_mult is reference";
-    EXPECT_NE(t.copy, ref.copy) << v.name << ": copy is the reference";
-    checked.push_back(v.name);
-  }
-  EXPECT_FALSE(checked.empty()) << "neither openmp nor avx2 is available";
-  const KernelTable<float>* avx2 = nullptr;
-  for (const fewha::VariantInfo& v : fewha::variants()) {
-    if (!v.available) continue;
-    if (v.name == "avx2") avx2 = v.kernels;
-    if (v.name == "hybrid" && avx2) {
-      EXPECT_EQ(v.kernels->dot, avx2->dot) << "hybrid does not use avx2's dot";
-      EXPECT_EQ(v.kernels->axpy, avx2->axpy) << "hybrid does not use avx2's axpy";
-    }
-  }
+// openmp and avx2 carry their own vector operations (hybrid avx2's), as their claims say.
+TEST_P(VariantVectorOps, InstallsTheKernelsItClaims) {
+  expect_claims_hold({fewha::KernelFamily::vector_ops});
 }
+
+FEWHA_INSTANTIATE_VARIANT_TESTS(VariantVectorOps);
 
 }  // namespace

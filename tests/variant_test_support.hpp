@@ -1,16 +1,21 @@
 // Shared pieces of the per-family variant tests (tests/test_variants_*.cpp): every variant this
-// CPU runs is checked against the float64 reference, with the same helpers everywhere.
+// CPU runs is checked against the float64 reference, with the same fixture (VariantTest) and
+// helpers everywhere.
 #pragma once
 
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <initializer_list>
 #include <limits>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "core/threads.hpp"
+#include "variants/kernel_families.hpp"
 #include "variants/registry.hpp"
 
 namespace fewha::testing {
@@ -23,12 +28,24 @@ inline std::vector<std::string> available_variants() {
   return names;
 }
 
-// Variants the CPU cannot run are reported, never silently dropped.
+// Variants the CPU cannot run are reported, never silently dropped (once per test program).
 inline void report_unavailable_variants() {
-  for (const VariantInfo& v : variants())
-    if (!v.available)
-      std::printf("[ SKIPPED ] variant %s: this CPU lacks %s\n", v.name.c_str(),
-                  v.missing_feature.c_str());
+  static const bool reported = [] {
+    for (const VariantInfo& v : variants())
+      if (!v.available)
+        std::printf("[ SKIPPED ] variant %s: this CPU lacks %s\n", v.name.c_str(),
+                    v.missing_feature.c_str());
+    return true;
+  }();
+  (void)reported;
+}
+
+// The registry entry of variant `name` (which exists: the names come from the registry).
+inline const VariantInfo& variant_info(const std::string& name) {
+  static const std::vector<VariantInfo> all = variants();
+  for (const VariantInfo& v : all)
+    if (v.name == name) return v;
+  throw std::invalid_argument("no variant named '" + name + "'");
 }
 
 template <class T>
@@ -73,4 +90,45 @@ class ThreadCountGuard {
   int saved_;
 };
 
+// The fixture of every tests/test_variants_*.cpp: one instance per variant this CPU runs (the
+// parameter is its name), instantiated with FEWHA_INSTANTIATE_VARIANT_TESTS. Each file derives
+// its suite, named Variant<Family>: class VariantDwt : public VariantTest {};
+class VariantTest : public ::testing::TestWithParam<std::string> {
+ protected:
+  static void SetUpTestSuite() { report_unavailable_variants(); }
+
+  const std::string& variant() const { return GetParam(); }
+
+  // Fails the test where the variant's table contradicts its registry claim for these families
+  // (variants/kernel_families.hpp): a family it claims but still runs the reference for, or a
+  // family it claims to inherit but replaced.
+  void expect_claims_hold(std::initializer_list<KernelFamily> families) const {
+    const VariantInfo& info = variant_info(variant());
+    for (KernelFamily f : families)
+      for (const std::string& problem :
+           claim_violations(variant(), info.claims, f, k, reference_kernels<float>()))
+        ADD_FAILURE() << problem;
+  }
+
+  // The variant's kernel table.
+  const KernelTable<float>& k = select_variant(GetParam());
+
+ private:
+  ThreadCountGuard thread_count_guard_;  // every test leaves the thread count as it found it
+};
+
+// Test names "<variant>" (gtest's default would be the index).
+struct VariantParamName {
+  std::string operator()(const ::testing::TestParamInfo<std::string>& info) const {
+    return info.param;
+  }
+};
+
 }  // namespace fewha::testing
+
+// Instantiates Suite (derived from fewha::testing::VariantTest) for every variant this CPU runs:
+// tests are named AllAvailable/<Suite>.<Test>/<variant>.
+#define FEWHA_INSTANTIATE_VARIANT_TESTS(Suite)                                         \
+  INSTANTIATE_TEST_SUITE_P(AllAvailable, Suite,                                        \
+                           ::testing::ValuesIn(::fewha::testing::available_variants()), \
+                           ::fewha::testing::VariantParamName())
