@@ -94,7 +94,7 @@ void VariantOperator::expect_matches_float64_reference(const std::string& config
 
 // Every operator at 1, 2, 3 and 5 threads: bitwise the result of 1 thread (the partitions of
 // core/schedule.hpp change who computes an element, never how), and that result matches the
-// float64 reference (the first test).
+// float64 reference (the MatchesFloat64Reference tests).
 void VariantOperator::expect_bitwise_same_at_every_thread_count(const std::string& config) {
   const Fixture& fx = fixture(config);
   const System& sys = fx.sys;
