@@ -20,8 +20,9 @@ const KernelTable<float>& openmp_table() {
     t.name = "openmp";
     t.strategy = ParallelStrategy::local;
     variant_openmp::register_dwt(t);
-    variant_openmp::register_propagation(t);
+    variant_openmp::register_bilinear(t);
     variant_openmp::register_shack_hartmann(t);
+    variant_openmp::register_noise_weight(t);
     variant_openmp::register_vector_ops(t);
     return t;
   }();
@@ -34,8 +35,9 @@ const KernelTable<float>& avx2_table() {
     KernelTable<float> t = reference_kernels<float>();
     t.name = "avx2";
     variant_avx2::register_dwt(t);
-    variant_avx2::register_propagation(t);
+    variant_avx2::register_bilinear(t);
     variant_avx2::register_shack_hartmann(t);
+    variant_avx2::register_noise_weight(t);
     variant_avx2::register_vector_ops(t);
     return t;
   }();
@@ -60,13 +62,14 @@ std::vector<VariantInfo> variants() {
   const bool avx2 = cpu_has_avx2_fma();
   std::vector<VariantInfo> v;
   v.push_back({"scalar", "reference kernels, one thread, plain C++", true, "",
-               &reference_kernels<float>()});
+               &reference_kernels<float>(), KernelClaims{}});
   v.push_back({"openmp", "OpenMP threads over plain loops inside each kernel", true, "",
-               &openmp_table()});
+               &openmp_table(), KernelClaims::all()});
   v.push_back({"avx2", "one thread, AVX2 + FMA intrinsics", avx2, avx2 ? "" : "avx2 and fma",
-               avx2 ? &avx2_table() : nullptr});
+               avx2 ? &avx2_table() : nullptr, KernelClaims::all()});
   v.push_back({"hybrid", "OpenMP over WFSs and layers, AVX2 kernels inside", avx2,
-               avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr});
+               avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr,
+               KernelClaims::all()});  // avx2's kernels
   return v;
 }
 
