@@ -19,6 +19,29 @@ const char* to_string(DirectionDrop reason) {
   return "unknown";
 }
 
+const char* to_string(PcgTermination reason) {
+  switch (reason) {
+    case PcgTermination::iteration_limit: return "iteration limit";
+    case PcgTermination::converged: return "converged";
+    case PcgTermination::breakdown: return "PCG breakdown (p^T M p <= 0 or not finite)";
+    case PcgTermination::non_finite_residual: return "residual not finite on entry";
+  }
+  return "unknown";
+}
+
+double StopRule::target(double entry_residual) const {
+  if (!(tolerance_ > 0)) return 0.0;
+  if (rhs_norm_ < 0) return tolerance_ * entry_residual;
+  // tol |b| through the ratio to |r| on entry, as the callers converted it before the rule
+  // existed: the stop decisions (and so the results) stay bitwise what they were.
+  const double rel = entry_residual > 0 ? tolerance_ * rhs_norm_ / entry_residual : 1.0;
+  return rel * entry_residual;
+}
+
+double StopRule::reference(double entry_residual) const {
+  return rhs_norm_ < 0 ? entry_residual : rhs_norm_;
+}
+
 template <class T>
 AugmentedPcg<T>::AugmentedPcg(std::size_t n, int capacity, const KernelTable<T>& kernels)
     : n_(n), capacity_(capacity), k_(&kernels), shared_(n) {
@@ -50,7 +73,7 @@ void AugmentedPcg<T>::prepare(int threads) {
 template <class T>
 DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<T>& P,
                                            const std::vector<T>& Q, double* gram,
-                                           double& coupling) const {
+                                           double& coupling, int& keep) const {
   // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction.
   for (int i = 0; i < m; ++i)
     for (int j = 0; j <= i; ++j) {
@@ -70,11 +93,15 @@ DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<
                                 : std::numeric_limits<double>::infinity();
       coupling = std::max(coupling, cij);
     }
-  // In-place Cholesky G = L L^T (lower triangle).
+  // In-place Cholesky G = L L^T (lower triangle). The pivot d_j / G_jj is the part of p_j's
+  // M-norm that the earlier directions do not already span.
+  keep = m;
   for (int j = 0; j < m; ++j) {
-    double d = gram[j * m + j];
+    const double g_jj = gram[j * m + j];
+    double d = g_jj;
     for (int k = 0; k < j; ++k) d -= gram[j * m + k] * gram[j * m + k];
     if (!(d > 0) || !std::isfinite(d)) return DirectionDrop::gram_not_spd;
+    if (keep == m && !(d >= guards_.min_relative_pivot * g_jj)) keep = j;
     gram[j * m + j] = std::sqrt(d);
     for (int i = j + 1; i < m; ++i) {
       double v = gram[i * m + j];
@@ -103,17 +130,39 @@ void AugmentedPcg<T>::project_coefficients(Team& team, int m, const std::vector<
 }
 
 template <class T>
-PcgStats AugmentedPcg<T>::solve(const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
-                                int max_iterations, double rel_tol, bool augment) {
+PcgStats AugmentedPcg<T>::solve_augmented(const Operator& apply_M, const T* inv_jacobi, T* c,
+                                          T* r, const StopRule& stop, const PcgMonitor& monitor) {
   // The vector operations on one thread; apply_M is not told of this team, so an operator that
   // runs threads of its own (Tomography) still does.
   Team team(0, 1, shared_);
-  return solve(team, apply_M, inv_jacobi, c, r, max_iterations, rel_tol, augment);
+  return run(team, Strategy::augmented, apply_M, inv_jacobi, c, r, stop, monitor);
 }
 
 template <class T>
-PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c,
-                                T* r, int max_iterations, double rel_tol, bool augment) {
+PcgStats AugmentedPcg<T>::solve_plain(const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                                      const StopRule& stop, const PcgMonitor& monitor) {
+  Team team(0, 1, shared_);
+  return run(team, Strategy::plain, apply_M, inv_jacobi, c, r, stop, monitor);
+}
+
+template <class T>
+PcgStats AugmentedPcg<T>::solve_augmented(Team& team, const Operator& apply_M,
+                                          const T* inv_jacobi, T* c, T* r, const StopRule& stop,
+                                          const PcgMonitor& monitor) {
+  return run(team, Strategy::augmented, apply_M, inv_jacobi, c, r, stop, monitor);
+}
+
+template <class T>
+PcgStats AugmentedPcg<T>::solve_plain(Team& team, const Operator& apply_M, const T* inv_jacobi,
+                                      T* c, T* r, const StopRule& stop,
+                                      const PcgMonitor& monitor) {
+  return run(team, Strategy::plain, apply_M, inv_jacobi, c, r, stop, monitor);
+}
+
+template <class T>
+PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& apply_M,
+                              const T* inv_jacobi, T* c, T* r, const StopRule& stop,
+                              const PcgMonitor& monitor) {
   // Every thread runs this loop; the scalars (dots, alpha, beta, the stop rule) are the same on
   // all of them, so they take the same branches. Shared state (stored_, P_, Q_, chol_) is only
   // read until the leader updates it at the end, between barriers.
@@ -121,7 +170,8 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
   double* w = scratch_[team.thread()].data();
   double* y = w + capacity_;
   double* gram = y + capacity_;
-  // Without augmentation this is plain PCG: the stored directions are neither used nor replaced.
+  // The plain strategy neither uses nor replaces the stored directions.
+  const bool augment = strategy == Strategy::augmented;
   int stored = augment ? stored_ : 0;
   PcgStats stats;
   const double r_initial = std::sqrt(team.dot(k, n_, r, r));
@@ -130,7 +180,7 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
   // A non-finite residual cannot be repaired here (the solver has no b): leave c and r as they
   // are, forget the directions and let the caller restore a consistent state.
   if (!std::isfinite(r_initial)) {
-    stats.non_finite_residual = true;
+    stats.termination = PcgTermination::non_finite_residual;
     if (augment) {
       drop(stats, DirectionDrop::non_finite_residual);
       if (team.leader()) stored_ = 0;
@@ -165,7 +215,6 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
         }
       }
       if (!finite) stats.projection_growth = std::numeric_limits<double>::infinity();
-      stats.projection_rejected = true;
       drop(stats, DirectionDrop::projection_rejected);
       stored = 0;
       r_norm = std::sqrt(team.dot(k, n_, r, r));
@@ -174,14 +223,28 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
   stats.projected_residual = r_norm;
 
   int new_count = 0;
-  const double target = rel_tol * r_initial;
+  const double target = stop.target(r_initial);
+  // The monitor's numbers, formed by the leader only (they do not feed back into the solve).
+  const double reference = stop.reference(r_initial);
+  PcgIteration seen;
+  seen.target = target;
+  auto report = [&](int iteration, double residual) {
+    if (!monitor || !team.leader()) return;
+    seen.iteration = iteration;
+    seen.residual = residual;
+    seen.relative_residual = reference > 0 ? residual / reference : 0.0;
+    monitor(seen);
+  };
+  report(0, r_norm);
   double rz = 0;
+  const int max_iterations = stop.max_iterations();
   for (int it = 0; it < max_iterations && r_norm > target; ++it) {
     const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, z_.data());  // z = J^-1 r
+    const double beta = it == 0 ? 0.0 : rz_new / rz;
     if (it == 0) {
-      team.copy(k, n_, z_.data(), p_.data());                                         // p = z
+      team.copy(k, n_, z_.data(), p_.data());                                   // p = z
     } else {
-      team.xpay(k, n_, z_.data(), static_cast<T>(rz_new / rz), p_.data());  // p = z + beta p
+      team.xpay(k, n_, z_.data(), static_cast<T>(beta), p_.data());  // p = z + beta p
     }
     rz = rz_new;
     if (stored > 0) {                                   // p -= P G^-1 Q^T p
@@ -194,7 +257,7 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
     if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
       // Zero or negative curvature (M not SPD: a broken configuration or operator) or an
       // overflow: stop before the step, so c and r keep the last good iterate.
-      stats.breakdown = true;
+      stats.termination = PcgTermination::breakdown;
       stats.breakdown_iteration = it;
       stats.breakdown_curvature = pq;
       break;
@@ -204,6 +267,12 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
     team.axpy(k, n_, static_cast<T>(-alpha), q_.data(), r);  // r -= alpha q
     r_norm = std::sqrt(team.dot(k, n_, r, r));
     ++stats.iterations;
+    if (monitor && team.leader()) {
+      seen.alpha = alpha;
+      seen.beta = beta;
+      seen.curvature = pq;
+    }
+    report(stats.iterations, r_norm);
     if (new_count < capacity_) {
       team.copy(k, n_, p_.data(), &newP_[new_count * n_]);
       team.copy(k, n_, q_.data(), &newQ_[new_count * n_]);
@@ -211,23 +280,28 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
     }
   }
   stats.final_residual = r_norm;
+  if (stats.termination != PcgTermination::breakdown)
+    stats.termination = r_norm > target ? PcgTermination::iteration_limit
+                                        : PcgTermination::converged;
   stats.residual_grew = !(r_norm <= guards_.max_residual_growth * r_initial);
 
   // The stored directions after this solve, decided alike on every thread, written by the leader.
   int keep = augment ? stored : stored_;
   bool replace = false;
-  if (augment && stats.breakdown) {
+  if (augment && stats.broke_down()) {
     // Directions built next to a breakdown (or the stored ones that fed it) are not trusted.
     drop(stats, DirectionDrop::breakdown);
     keep = 0;
   } else if (augment && new_count > 0) {
     // This solve's directions replace the stored ones (Algorithm 1: P^(i+1), Q^(i+1)).
     replace = true;
-    keep = new_count;
-    const DirectionDrop why = factor_gram(team, new_count, newP_, newQ_, gram, stats.gram_coupling);
+    const DirectionDrop why =
+        factor_gram(team, new_count, newP_, newQ_, gram, stats.gram_coupling, keep);
     if (why != DirectionDrop::none) {
       drop(stats, why);
       keep = 0;
+    } else {
+      stats.directions_discarded = new_count - keep;
     }
   }
   team.barrier();  // every thread is done reading P_, Q_, chol_ and writing newP_, newQ_
@@ -235,7 +309,9 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
     if (replace) {
       std::swap(P_, newP_);
       std::swap(Q_, newQ_);
-      std::copy(gram, gram + static_cast<std::size_t>(new_count) * new_count, chol_.begin());
+      // The leading keep x keep block of the factor (row stride new_count) at stride keep.
+      for (int i = 0; i < keep; ++i)
+        for (int j = 0; j < keep; ++j) chol_[i * keep + j] = gram[i * new_count + j];
     }
     stored_ = keep;
   }
@@ -245,7 +321,6 @@ PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* in
 
 template <class T>
 void AugmentedPcg<T>::drop(PcgStats& stats, DirectionDrop why) {
-  stats.directions_dropped = true;
   if (stats.drop_reason == DirectionDrop::none) stats.drop_reason = why;
 }
 

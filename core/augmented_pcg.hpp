@@ -39,23 +39,76 @@ enum class DirectionDrop {
 };
 const char* to_string(DirectionDrop reason);
 
+// Why the PCG loop ended.
+enum class PcgTermination {
+  iteration_limit,      // ran StopRule::max_iterations steps
+  converged,            // |r| reached the stop rule's target
+  breakdown,            // p^T M p <= 0 or not finite: stopped before the step
+  non_finite_residual,  // r was not finite on entry: nothing was done
+};
+const char* to_string(PcgTermination reason);
+
 struct PcgStats {
+  PcgTermination termination = PcgTermination::iteration_limit;
   int iterations = 0;
   double initial_residual = 0;    // |r| on entry, before the projection
   double projected_residual = 0;  // |r| after the projection onto the stored directions
   double final_residual = 0;      // |r| on exit (the recursively updated residual)
-  bool breakdown = false;         // p^T M p <= 0 or not finite: stopped early
-  bool directions_dropped = false;  // the stored directions were dropped (drop_reason says why)
   // Safeguards (PcgSafeguards): what was detected, with the numbers.
-  DirectionDrop drop_reason = DirectionDrop::none;
+  DirectionDrop drop_reason = DirectionDrop::none;  // why the stored directions were dropped
   int breakdown_iteration = -1;     // iteration (0-based) whose direction broke down
   double breakdown_curvature = 0;   // its p^T M p
   double gram_coupling = 0;         // max off-diagonal |G_ij| / sqrt(G_ii G_jj) of the new P
-  bool projection_rejected = false;  // projection undone (non-finite or |r| grew by > bound)
-  double projection_growth = 0;      // |r| after / before the projection (before any undo)
-  bool residual_grew = false;        // final |r| > max_residual_growth x initial |r|
-  bool non_finite_residual = false;  // r on entry was not finite: c, r left untouched
+  double projection_growth = 0;     // |r| after / before the projection (before any undo)
+  bool residual_grew = false;       // final |r| > max_residual_growth x initial |r|
+  int directions_discarded = 0;     // new directions not stored: nearly dependent on earlier ones
+                                    // (PcgSafeguards::min_relative_pivot)
+
+  bool broke_down() const { return termination == PcgTermination::breakdown; }
+  bool directions_dropped() const { return drop_reason != DirectionDrop::none; }
 };
+
+// When a solve stops: after max_iterations steps, or once |r| <= tolerance x |r| on entry, or
+// once |r| <= tolerance x |b| (Algorithm 1's warm start makes |r| on entry differ from |b|; the
+// solver has no b, so the caller passes its norm here and the rule does the conversion).
+class StopRule {
+ public:
+  static StopRule iterations(int max_iterations) { return StopRule(max_iterations, 0, -1); }
+  static StopRule relative_to_entry(int max_iterations, double tolerance) {
+    return StopRule(max_iterations, tolerance, -1);
+  }
+  // tolerance <= 0: no early stop, as iterations().
+  static StopRule relative_to_rhs(int max_iterations, double tolerance, double rhs_norm) {
+    return StopRule(max_iterations, tolerance, rhs_norm);
+  }
+
+  int max_iterations() const { return max_iterations_; }
+  double tolerance() const { return tolerance_; }
+  // The |r| at which the solve stops, given |r| on entry.
+  double target(double entry_residual) const;
+  // What |r| is divided by in PcgIteration::relative_residual: |b| if known, else |r| on entry.
+  double reference(double entry_residual) const;
+
+ private:
+  StopRule(int k, double tol, double rhs) : max_iterations_(k), tolerance_(tol), rhs_norm_(rhs) {}
+  int max_iterations_;
+  double tolerance_;
+  double rhs_norm_;  // < 0: the tolerance is relative to |r| on entry
+};
+
+// What a monitor sees once after the projection (iteration 0) and after every step.
+struct PcgIteration {
+  int iteration = 0;             // steps taken so far
+  double residual = 0;           // |r| (the recursively updated residual)
+  double relative_residual = 0;  // |r| / StopRule::reference: |r| / |b| or |r| / |r on entry|
+  double target = 0;             // the stop rule's |r| target
+  double alpha = 0;              // this step's length r^T z / p^T M p (0 at iteration 0)
+  double beta = 0;               // this step's r^T z / previous r^T z (0 for the first step)
+  double curvature = 0;          // this step's p^T M p
+};
+// Called by the team's leader thread only (the other threads go on to the next barrier), so it
+// may write to unsynchronised state; it must not touch c or r.
+using PcgMonitor = std::function<void(const PcgIteration&)>;
 
 // Bounds of the solver's safeguards. Defaults are far outside what a healthy MAORY or elt-half
 // run shows (docs/reliability.md: coupling below 0.1, projection growth below 1.1), so they
@@ -64,6 +117,11 @@ struct PcgSafeguards {
   double max_gram_coupling = 0.9;       // drop P when two stored directions are this M-parallel
   double max_projection_growth = 10.0;  // undo the projection if |r| grows by more than this
   double max_residual_growth = 10.0;    // flag residual_grew above this final / initial ratio
+  // Keep only the leading new directions whose Cholesky pivot of G, relative to G_jj, is at least
+  // this: the squared sine of the M-angle between p_j and the span of p_1..p_(j-1) (1 for exact
+  // conjugacy). Long solves (tens of directions) lose conjugacy in float32, and a nearly
+  // dependent P makes G^-1 amplify the rounding of P and Q = M P until c and r disagree.
+  double min_relative_pivot = 0.5;
 };
 
 template <class T>
@@ -76,19 +134,28 @@ class AugmentedPcg {
   // The same solver state (stored directions) driven by another variant's kernels.
   AugmentedPcg(const AugmentedPcg& state, const KernelTable<T>& kernels);
 
-  // Solves M c = b given the warm start c and its residual r = b - M c (both updated in place).
-  // Stops after max_iterations or when |r| <= rel_tol |r_initial|. With `augment` the stored
-  // directions are used and replaced by this solve's; without, they are left untouched.
-  // c and r stay finite whenever they are finite on entry (a breakdown stops before its step).
-  PcgStats solve(const Operator& apply_M, const T* inv_jacobi, T* c, T* r, int max_iterations,
-                 double rel_tol = 0.0, bool augment = true);
-  // (The vector operations run in the calling thread; apply_M may run threads of its own.)
+  // Solves M c = b given the warm start c and its residual r = b - M c (both updated in place),
+  // until `stop` says so. c and r stay finite whenever they are finite on entry (a breakdown
+  // stops before its step). `monitor`, if set, sees every iteration (PcgMonitor).
+  //
+  // solve_augmented: projects onto the stored directions, M-orthogonalises against them, and
+  // replaces them by this solve's (Algorithm 1, line 8).
+  // solve_plain: Jacobi PCG from the warm start; the stored directions are neither used nor
+  // changed (the simulator's exact MAP reference, the cold solves of `fewha op solve`).
+  //
+  // These run the vector operations in the calling thread; apply_M may run threads of its own.
+  PcgStats solve_augmented(const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                           const StopRule& stop, const PcgMonitor& monitor = {});
+  PcgStats solve_plain(const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                       const StopRule& stop, const PcgMonitor& monitor = {});
   // The same on a team (core/execution.hpp): every thread of the team calls it with the same
   // arguments, apply_M runs on the same team, the vector operations on each thread's blocks.
   // Every thread returns the same stats; the result does not depend on the team size.
   // prepare(team.size()) must have been called outside the region.
-  PcgStats solve(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
-                 int max_iterations, double rel_tol = 0.0, bool augment = true);
+  PcgStats solve_augmented(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                           const StopRule& stop, const PcgMonitor& monitor = {});
+  PcgStats solve_plain(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c, T* r,
+                       const StopRule& stop, const PcgMonitor& monitor = {});
   // Per-thread scratch for teams of up to `threads` threads.
   void prepare(int threads);
 
@@ -105,9 +172,14 @@ class AugmentedPcg {
   void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
                             double* y) const;
   // Forms G = P^T Q of m directions and its Cholesky factor into `gram` (m x m); `coupling`
-  // gets the largest normalised off-diagonal. Returns none, gram_not_spd or gram_coupling.
+  // gets the largest normalised off-diagonal, `keep` the number of leading directions whose
+  // relative pivots pass PcgSafeguards::min_relative_pivot (their factor is the leading block of
+  // `gram`). Returns none, gram_not_spd or gram_coupling.
   DirectionDrop factor_gram(Team& team, int m, const std::vector<T>& P, const std::vector<T>& Q,
-                            double* gram, double& coupling) const;
+                            double* gram, double& coupling, int& keep) const;
+  enum class Strategy { augmented, plain };
+  PcgStats run(Team& team, Strategy strategy, const Operator& apply_M, const T* inv_jacobi, T* c,
+               T* r, const StopRule& stop, const PcgMonitor& monitor);
   // Records that the stored directions are dropped (the caller sets its count to 0).
   static void drop(PcgStats& stats, DirectionDrop why);
 

@@ -181,7 +181,8 @@ void Reconstructor::cold_restart(FrameReport& report) {
 bool Reconstructor::solve_needs_recovery(const PcgStats& st, bool c_finite) const {
   const bool periodic = opt_.residual_refresh_interval > 0 &&
                         (frames_ + 1) % opt_.residual_refresh_interval == 0;
-  return !c_finite || st.residual_grew || st.non_finite_residual || periodic;
+  return !c_finite || st.residual_grew ||
+         st.termination == PcgTermination::non_finite_residual || periodic;
 }
 
 void Reconstructor::recover_after_solve(FrameReport& report, bool c_finite) {
@@ -283,14 +284,13 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
     // Line 8: augmented PCG from the warm start c.
     auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
-    // A tolerance on |r| / |b| becomes the solver's tolerance relative to its initial residual.
-    double rel_tol = 0.0;
-    if (opt_.tolerance > 0) {
-      const double r0 = std::sqrt(team.dot(k, n_c, r_.data(), r_.data()));
-      rel_tol = r0 > 0 ? opt_.tolerance * rhs_norm / r0 : 1.0;
-    }
-    const PcgStats st = pcg_.solve(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(),
-                                   opt_.iterations, rel_tol, opt_.augment);
+    const StopRule stop = StopRule::relative_to_rhs(opt_.iterations, opt_.tolerance, rhs_norm);
+    const PcgStats st =
+        opt_.augment
+            ? pcg_.solve_augmented(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(), stop,
+                                   monitor_)
+            : pcg_.solve_plain(team, apply_M, inv_jacobi_.data(), c_.data(), r_.data(), stop,
+                               monitor_);
     const bool finite = std::isfinite(team.dot(k, n_c, c_.data(), c_.data()));
     if (team.leader()) {
       report.pcg = st;

@@ -132,6 +132,9 @@ class Reconstructor {
   void reset();  // back to the state before the first frame
   const ReconstructorOptions& options() const { return opt_; }
   void set_gain(double gain) { opt_.gain = gain; }
+  // Sees every PCG iteration of every frame (core/augmented_pcg.hpp, PcgMonitor: called by the
+  // leader thread inside reconstruct_frame); empty = none.
+  void set_monitor(PcgMonitor monitor) { monitor_ = std::move(monitor); }
   const System& system() const { return sys_; }
   Tomography<float>& tomography() { return op_; }
   const JacobiPreconditioner& preconditioner() const { return jacobi_; }
@@ -147,6 +150,7 @@ class Reconstructor {
   JacobiPreconditioner jacobi_;
   std::vector<float> inv_jacobi_;
   AugmentedPcg<float> pcg_;
+  PcgMonitor monitor_;
   std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c

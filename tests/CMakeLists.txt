@@ -18,6 +18,10 @@ foreach(src ${FEWHA_TEST_SOURCES})
   if(name STREQUAL "test_cli" OR name STREQUAL "test_sim_cli" OR name STREQUAL "test_config")
     add_dependencies(${name} fewha_cli)  # runs the real binary
   endif()
+  if(name STREQUAL "test_soak_monitor" AND TARGET fewha_soak)
+    add_dependencies(${name} fewha_soak)  # runs the real binary
+    target_compile_definitions(${name} PRIVATE FEWHA_SOAK="$<TARGET_FILE:fewha_soak>")
+  endif()
   if(name STREQUAL "test_cli_reliability")
     add_dependencies(${name} fewha_cli)  # runs the real binaries
     foreach(tool fewha_soak fewha_roofline perf_gate)

@@ -397,7 +397,7 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
     const FrameReport r = rec.reconstruct_frame(slopes.data(), commands.data());
     delay.push(commands.data());
     ASSERT_EQ(r.pcg.iterations, 2) << "frame " << frame;
-    ASSERT_FALSE(r.pcg.directions_dropped || r.pcg.breakdown || r.recovered())
+    ASSERT_FALSE(r.pcg.directions_dropped() || r.pcg.broke_down() || r.recovered())
         << "frame " << frame << " left the healthy path the model counts";
   }
   const KernelCost model = frame_cost(sys, 2, 2, true);

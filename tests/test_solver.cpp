@@ -71,11 +71,11 @@ TEST(Solver, PcgToConvergenceEqualsDenseCholesky) {
   AugmentedPcg<double> pcg(t.sys.n_coeffs, 1, reference_kernels<double>());
   std::vector<double> c(t.sys.n_coeffs, 0.0), r = b;
   auto apply = [&](const double* in, double* out) { t.op.apply_M(in, out); };
-  const PcgStats st = pcg.solve(apply, jacobi.inverse_diagonal().data(), c.data(), r.data(),
-                                5000, 1e-13, false);
+  const PcgStats st = pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c.data(),
+                                      r.data(), StopRule::relative_to_entry(5000, 1e-13));
   const double err = (Eigen::Map<Eigen::VectorXd>(c.data(), c.size()) - exact).norm() / exact.norm();
   EXPECT_LT(err, 1e-9) << "PCG after " << st.iterations << " iterations vs dense Cholesky";
-  EXPECT_FALSE(st.breakdown);
+  EXPECT_FALSE(st.broke_down());
 }
 
 TEST(Solver, FloatOperatorMatchesDouble) {
@@ -119,15 +119,15 @@ TEST(Solver, AugmentedPcgNeedsFewerIterationsOnFrozenFlow) {
       s.assign(sf.begin(), sf.end());
       op.rhs(s.data(), b.data());
       op.apply_M(c.data(), mc.data());
-      double bnorm = 0, rnorm = 0;
+      double bnorm = 0;
       for (std::size_t k = 0; k < b.size(); ++k) {
         r[k] = b[k] - mc[k];
         bnorm += b[k] * b[k];
-        rnorm += r[k] * r[k];
       }
-      const double rel = tol * std::sqrt(bnorm) / std::max(std::sqrt(rnorm), 1e-300);
-      const PcgStats st = pcg.solve(apply, jacobi.inverse_diagonal().data(), c.data(), r.data(),
-                                    max_iterations, std::min(rel, 1.0), augment);
+      const StopRule stop = StopRule::relative_to_rhs(max_iterations, tol, std::sqrt(bnorm));
+      const double* inv_j = jacobi.inverse_diagonal().data();
+      const PcgStats st = augment ? pcg.solve_augmented(apply, inv_j, c.data(), r.data(), stop)
+                                  : pcg.solve_plain(apply, inv_j, c.data(), r.data(), stop);
       if (i > 0) total[mode] += st.iterations;  // frame 0 has nothing to reuse
     }
   }

@@ -73,15 +73,15 @@ TEST(SolverSafeguards, IndefiniteOperatorBreaksDownCleanly) {
   for (int frame = 0; frame < 6; ++frame) {
     const std::vector<double> b = random_vector(n, 11 + frame);
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 50);
+    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(50));
     ASSERT_TRUE(all_finite(c) && all_finite(r)) << "frame " << frame;
     EXPECT_LT(residual_mismatch(d, b, c, r), 1e-12) << "frame " << frame;
-    if (st.breakdown) {
+    if (st.broke_down()) {
       ++breakdowns;
       EXPECT_LE(st.breakdown_curvature, 0.0) << "frame " << frame;
       EXPECT_GE(st.breakdown_iteration, 0);
       EXPECT_EQ(st.iterations, st.breakdown_iteration) << "no step along the bad direction";
-      EXPECT_TRUE(st.directions_dropped);
+      EXPECT_TRUE(st.directions_dropped());
       EXPECT_EQ(st.drop_reason, DirectionDrop::breakdown) << to_string(st.drop_reason);
       EXPECT_EQ(pcg.stored_directions(), 0);
     }
@@ -99,9 +99,8 @@ TEST(SolverSafeguards, ZeroNegativeAndNanCurvature) {
   for (double value : {-2.0, 0.0, nan}) {
     AugmentedPcg<double> pcg(n, 2, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve(diagonal(std::vector<double>(n, value)), ones.data(), c.data(),
-                                  r.data(), 10);
-    EXPECT_TRUE(st.breakdown) << "M = " << value << " I";
+    const PcgStats st = pcg.solve_augmented(diagonal(std::vector<double>(n, value)), ones.data(), c.data(), r.data(), StopRule::iterations(10));
+    EXPECT_TRUE(st.broke_down()) << "M = " << value << " I";
     EXPECT_EQ(st.breakdown_iteration, 0);
     EXPECT_EQ(st.iterations, 0);
     if (std::isnan(value)) {
@@ -124,14 +123,14 @@ TEST(SolverSafeguards, ProjectionThatGrowsTheResidualIsUndone) {
   AugmentedPcg<double> pcg(2, 1, reference_kernels<double>());
   // First solve: one iteration from r = (1e-4, 1) stores p = r, q = M p.
   std::vector<double> c = {0.0, 0.0}, r = {1e-4, 1.0};
-  pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 1);
+  pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(1));
   ASSERT_EQ(pcg.stored_directions(), 1);
   // Second solve from r = (0, 1): y = p^T r / p^T M p = 1 / 2e-4, r - q y = (-5000, 0.5).
   const std::vector<double> b = {0.0, 1.0};
   c = {0.0, 0.0};
   r = b;
-  const PcgStats st = pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 1);
-  EXPECT_TRUE(st.projection_rejected);
+  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(1));
+  EXPECT_TRUE(st.drop_reason == DirectionDrop::projection_rejected);
   EXPECT_NEAR(st.projection_growth, 5000.0, 1.0) << "|r| after / before the projection";
   EXPECT_EQ(st.drop_reason, DirectionDrop::projection_rejected) << to_string(st.drop_reason);
   EXPECT_DOUBLE_EQ(st.projected_residual, 1.0) << "the undo restores r";
@@ -145,11 +144,11 @@ TEST(SolverSafeguards, ProjectionThatGrowsTheResidualIsUndone) {
   AugmentedPcg<double> lenient(2, 1, reference_kernels<double>());
   lenient.set_safeguards({0.9, 1e6, 10.0});
   std::vector<double> c2 = {0.0, 0.0}, r2 = {1e-4, 1.0};
-  lenient.solve(diagonal(d), ones.data(), c2.data(), r2.data(), 1);
+  lenient.solve_augmented(diagonal(d), ones.data(), c2.data(), r2.data(), StopRule::iterations(1));
   c2 = {0.0, 0.0};
   r2 = b;
-  const PcgStats st2 = lenient.solve(diagonal(d), ones.data(), c2.data(), r2.data(), 0);
-  EXPECT_FALSE(st2.projection_rejected);
+  const PcgStats st2 = lenient.solve_augmented(diagonal(d), ones.data(), c2.data(), r2.data(), StopRule::iterations(0));
+  EXPECT_FALSE(st2.drop_reason == DirectionDrop::projection_rejected);
   EXPECT_NEAR(st2.projected_residual, 5000.0, 1.0);
 }
 
@@ -180,9 +179,9 @@ TEST(SolverSafeguards, DirectionsThatLostConjugacyAreDropped) {
   {
     AugmentedPcg<double> pcg(n, 4, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve(broken, ones.data(), c.data(), r.data(), 4);
+    const PcgStats st = pcg.solve_augmented(broken, ones.data(), c.data(), r.data(), StopRule::iterations(4));
     EXPECT_GT(st.gram_coupling, 0.9) << "x^T M x > 0 always, but p_i^T M p_j is not 0";
-    EXPECT_TRUE(st.directions_dropped);
+    EXPECT_TRUE(st.directions_dropped());
     EXPECT_TRUE(st.drop_reason == DirectionDrop::gram_coupling ||
                 st.drop_reason == DirectionDrop::gram_not_spd)
         << to_string(st.drop_reason);
@@ -192,9 +191,9 @@ TEST(SolverSafeguards, DirectionsThatLostConjugacyAreDropped) {
   {
     AugmentedPcg<double> pcg(n, 4, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 4);
+    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(4));
     EXPECT_LT(st.gram_coupling, 1e-10) << "symmetric M: conjugate to rounding";
-    EXPECT_FALSE(st.directions_dropped);
+    EXPECT_FALSE(st.directions_dropped());
     EXPECT_EQ(pcg.stored_directions(), 4);
   }
 }
@@ -207,12 +206,12 @@ TEST(SolverSafeguards, NonFiniteResidualOnEntry) {
   for (std::size_t i = 0; i < n; ++i) d[i] = 1.0 + 0.1 * i;  // 2 iterations do not converge
   AugmentedPcg<double> pcg(n, 2, reference_kernels<double>());
   std::vector<double> c(n, 0.0), r = random_vector(n, 1);
-  pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 2);
+  pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(2));
   ASSERT_EQ(pcg.stored_directions(), 2);
   const std::vector<double> c_before = c;
   r[7] = std::numeric_limits<double>::infinity();
-  const PcgStats st = pcg.solve(diagonal(d), ones.data(), c.data(), r.data(), 2);
-  EXPECT_TRUE(st.non_finite_residual);
+  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(2));
+  EXPECT_TRUE(st.termination == PcgTermination::non_finite_residual);
   EXPECT_EQ(st.iterations, 0);
   EXPECT_EQ(st.drop_reason, DirectionDrop::non_finite_residual);
   EXPECT_EQ(pcg.stored_directions(), 0);
@@ -234,7 +233,7 @@ TEST(SolverSafeguards, SilentOnAHealthyLoop) {
     stream.closed_loop_slopes(i, mirror.applied().data(), s.data());
     const FrameReport rep = rec.reconstruct_frame(s.data(), a.data());
     mirror.push(a.data());
-    EXPECT_FALSE(rep.pcg.breakdown || rep.pcg.directions_dropped || rep.pcg.residual_grew ||
+    EXPECT_FALSE(rep.pcg.broke_down() || rep.pcg.directions_dropped() || rep.pcg.residual_grew ||
                  rep.recovered())
         << "frame " << i << ": " << to_string(rep.pcg.drop_reason);
     max_coupling = std::max(max_coupling, rep.pcg.gram_coupling);
@@ -263,7 +262,7 @@ TEST(SolverSafeguards, ReconstructorWithIndefiniteConfigurationStaysFinite) {
     mirror.push(a.data());
     ASSERT_TRUE(all_finite(a)) << "frame " << i;
     ASSERT_TRUE(all_finite(rec.coefficients()) && all_finite(rec.residual())) << "frame " << i;
-    breakdowns += rep.pcg.breakdown;
+    breakdowns += rep.pcg.broke_down();
     recoveries += rep.recovered();
   }
   EXPECT_GT(breakdowns, 0) << "alpha = -50 should give negative curvature";

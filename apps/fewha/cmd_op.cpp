@@ -128,6 +128,7 @@ std::function<std::string(std::size_t)> slope_describer(OpKind kind, const Syste
 struct SolveSettings {
   double tol = 1e-6;
   int max_iterations = 500;
+  bool monitor = false;  // one stderr line per PCG iteration
 };
 
 // A finite input whose result is not finite in the working precision (message: what overflowed).
@@ -186,10 +187,17 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                             (std::isnan(b[i]) ? "NaN" : "Inf"));
   r = b;  // residual of the zero start
   AugmentedPcg<T> pcg(n, 1, k);
+  // The start is c = 0, so |r| on entry is |b| and the stop rule's relative residual |r| / |b|.
+  const PcgMonitor print_iteration = [](const PcgIteration& it) {
+    std::fprintf(stderr, "fewha op solve: iteration %d |r| %.6e |r|/|b| %.6e\n", it.iteration,
+                 it.residual, it.relative_residual);
+  };
   const auto t1 = clock::now();
   const PcgStats stats =
-      pcg.solve([&op](const T* x, T* y) { op.apply_M(x, y); }, inv_jacobi.data(), res.out.data(),
-                r.data(), settings.max_iterations, settings.tol, false);
+      pcg.solve_plain([&op](const T* x, T* y) { op.apply_M(x, y); }, inv_jacobi.data(),
+                      res.out.data(), r.data(),
+                      StopRule::relative_to_entry(settings.max_iterations, settings.tol),
+                      settings.monitor ? print_iteration : PcgMonitor{});
   const double solve_s = std::chrono::duration<double>(clock::now() - t1).count();
 
   // The recursively updated residual can drift from b - M c; report the true one too.
@@ -212,7 +220,7 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                 stats.iterations, rel, true_rel, settings.tol, b_norm, setup, solve_s);
   res.report = line;
   // Not converging is reported, not an error: the last iterate is still written.
-  if (stats.breakdown) {
+  if (stats.broke_down()) {
     res.warning = "fewha op: warning: PCG breakdown (p^T M p <= 0 or not finite) after " +
                   std::to_string(stats.iterations) + " iterations; the last iterate is written\n";
   } else if (rel > settings.tol) {
@@ -436,10 +444,14 @@ Runner register_op_command(CLI::App& app) {
           ->capture_default_str();
   CLI::Option* nodal = app.add_option("--nodal-out", a->nodal_out,
                                       "solve: also write the nodal layers W^-1 c (n_coeffs,)");
+  CLI::Option* monitor = app.add_flag(
+      "--monitor", a->solve.monitor,
+      "solve: print one line per PCG iteration to stderr (iteration, |r|, |r|/|b|; iteration 0 "
+      "is the start)");
   app.footer([a] { return shapes_footer(a->config); });
   a->threads.add_to(app);
 
-  return [a, wfs, layer, tol, max_iters, nodal]() -> int {
+  return [a, wfs, layer, tol, max_iters, nodal, monitor]() -> int {
     const OperatorSpec& spec = find_operator(a->name);
     // Options that the operator would ignore are refused: ignoring them would hide a mistake.
     if (wfs->count() && !spec.uses_wfs)
@@ -447,7 +459,7 @@ Runner register_op_command(CLI::App& app) {
     if (layer->count() && !spec.uses_layer)
       throw std::invalid_argument("--layer is not used by operator " + std::string(spec.name));
     if (spec.kind != OpKind::solve)
-      for (CLI::Option* o : {tol, max_iters, nodal})
+      for (CLI::Option* o : {tol, max_iters, nodal, monitor})
         if (o->count())
           throw std::invalid_argument(o->get_name() + " is only used by operator solve");
     const KernelTable<float>& variant_kernels = select_variant(a->variant);

@@ -206,7 +206,7 @@ Runner register_reconstruct_command(CLI::App& app) {
       const double rel = r.rhs_norm > 0 ? r.pcg.final_residual / r.rhs_norm : 0.0;
       residual_sum += r.pcg.final_residual;
       relative_sum += rel;
-      breakdowns += r.pcg.breakdown ? 1 : 0;
+      breakdowns += r.pcg.broke_down() ? 1 : 0;
       const int replaced = __builtin_popcountll(r.replaced_wfs);
       frames_with_replacements += replaced > 0 ? 1 : 0;
       replaced_wfs_frames += replaced;
@@ -215,7 +215,7 @@ Runner register_reconstruct_command(CLI::App& app) {
       char line[320];
       std::snprintf(line, sizeof line, "%zu,%d,%.9g,%.9g,%.9g,%.9g,%.9g,%d,%d,%d,%d,%.6f\n", f,
                     r.pcg.iterations, r.rhs_norm, r.pcg.initial_residual, r.pcg.projected_residual,
-                    r.pcg.final_residual, rel, r.pcg.breakdown ? 1 : 0, replaced,
+                    r.pcg.final_residual, rel, r.pcg.broke_down() ? 1 : 0, replaced,
                     r.frame_skipped ? 1 : 0, r.recovered() ? 1 : 0, frame_ms[f]);
       csv += line;
       progress.update(f + 1);

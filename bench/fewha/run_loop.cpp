@@ -50,8 +50,8 @@ RunResult run_frames(const RunInputs& in, const RunSpec& spec, const KernelTable
       residual_sum += relative;
       r.max_relative_residual = std::max(r.max_relative_residual, relative);
       iterations_sum += report.pcg.iterations;
-      r.breakdowns += report.pcg.breakdown ? 1 : 0;
-      r.directions_dropped += report.pcg.directions_dropped ? 1 : 0;
+      r.breakdowns += report.pcg.broke_down() ? 1 : 0;
+      r.directions_dropped += report.pcg.directions_dropped() ? 1 : 0;
     }
     progress.frame_done(i);
   }

@@ -32,8 +32,8 @@ StreamFigures run_fixed_stream(const System& sys, int frames, bool record_slopes
     mirror.push(commands.data());
     fig.iterations.push_back(rep.pcg.iterations);
     fig.final_residuals.push_back(rep.pcg.final_residual);
-    fig.breakdowns += rep.pcg.breakdown;
-    fig.directions_dropped += rep.pcg.directions_dropped;
+    fig.breakdowns += rep.pcg.broke_down();
+    fig.directions_dropped += rep.pcg.directions_dropped();
   }
 
   // Cold solve of frame 0 (the mirror was flat, so these are open-loop slopes) to the tolerance.
@@ -42,9 +42,11 @@ StreamFigures run_fixed_stream(const System& sys, int frames, bool record_slopes
   op.rhs(first_slopes.data(), b.data());
   std::vector<float> r = b;
   AugmentedPcg<float> pcg(sys.n_coeffs, 1, reference_kernels<float>());
-  const PcgStats st = pcg.solve([&op](const float* in, float* out) { op.apply_M(in, out); },
-                                rec.inverse_jacobi().data(), c.data(), r.data(), 500,
-                                fig.tolerance, /*augment=*/false);
+  // r = b on entry, so the tolerance relative to the entry residual is one on |r| / |b|.
+  const PcgStats st =
+      pcg.solve_plain([&op](const float* in, float* out) { op.apply_M(in, out); },
+                      rec.inverse_jacobi().data(), c.data(), r.data(),
+                      StopRule::relative_to_entry(500, fig.tolerance));
   fig.iterations_to_tolerance = st.iterations;
   fig.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return fig;

@@ -64,7 +64,7 @@ void register_frame(int iterations) {
       const FrameReport r = loop.reconstruct();
       FEWHA_MARKER_STOP(region);
       pcg_iterations += r.pcg.iterations;
-      dropped += r.pcg.directions_dropped || r.pcg.breakdown;
+      dropped += r.pcg.directions_dropped() || r.pcg.broke_down();
     }
     state.counters["pcg_iterations"] = benchmark::Counter(pcg_iterations, benchmark::Counter::kAvgIterations);
     state.counters["dropped"] = benchmark::Counter(dropped, benchmark::Counter::kAvgIterations);

@@ -83,7 +83,11 @@ json summary_json(const SoakResult& r) {
         {"state_resets_or_held_commands", r.recoveries},
         {"residual_refreshes", r.refreshes},
         {"max_gram_coupling", r.max_gram_coupling},
-        {"max_projection_growth", r.max_projection_growth}}},
+        {"max_projection_growth", r.max_projection_growth},
+        {"step_contraction", r.step_contraction},
+        {"pcg_steps", r.solver_steps},
+        {"stagnant_steps", r.stagnant_steps},
+        {"max_step_growth", r.max_step_growth}}},
       {"bad_frames",
        {{"faults_injected", r.faults_injected},
         {"frames_with_replaced_wfs", r.frames_with_replaced_wfs},
@@ -206,7 +210,8 @@ std::string soak_summary(const SoakResult& r) {
     << fmt("%.4g", r.residual_level_last) << "; recursion drift max " << fmt("%.3g", r.drift_max)
     << "\n"
     << "solver: " << r.breakdowns << " breakdowns, " << r.directions_dropped
-    << " dropped, " << r.recoveries << " resets; bad frames: " << r.faults_injected
+    << " dropped, " << r.recoveries << " resets, " << r.stagnant_steps << " of "
+    << r.solver_steps << " PCG steps without |r| decrease; bad frames: " << r.faults_injected
     << " injected, " << r.frames_with_replaced_wfs << " replaced, " << r.non_finite_frames
     << " non-finite\n"
     << (r.failures.empty() ? "soak passed" : "soak FAILED") << "\n";

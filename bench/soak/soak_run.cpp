@@ -218,6 +218,26 @@ SoakResult run_soak(const SoakOptions& options) {
   FrameValidity validity = FrameValidity::all_delivered(sys);
   r.rss_before_loop_kib = resident_kib();
 
+  // The solver's monitor (leader thread, inside the timed frame: a division and a few adds per
+  // iteration) records how much every PCG step shrinks |r|.
+  std::vector<double> step_sum(static_cast<std::size_t>(ro.iterations), 0.0);
+  std::vector<long long> step_count(step_sum.size(), 0);
+  double previous_residual = 0;
+  rec.set_monitor([&](const PcgIteration& it) {
+    if (it.iteration > 0 && previous_residual > 0 &&
+        it.iteration <= static_cast<int>(step_sum.size())) {
+      const double ratio = it.residual / previous_residual;
+      step_sum[it.iteration - 1] += ratio;
+      ++step_count[it.iteration - 1];
+      ++r.solver_steps;
+      if (!(ratio < 1)) {
+        ++r.stagnant_steps;
+        r.max_step_growth = std::max(r.max_step_growth, ratio);
+      }
+    }
+    previous_residual = it.residual;
+  });
+
   const auto t_loop = Clock::now();
   const long long progress_every = std::max<long long>(1, o.frames / 10);
   for (long long i = 0; i < o.frames; ++i) {
@@ -239,8 +259,8 @@ SoakResult run_soak(const SoakOptions& options) {
     if (first_non_finite(commands.data(), commands.size()) < commands.size() ||
         !std::isfinite(rep.pcg.final_residual))
       ++r.non_finite_frames;
-    r.breakdowns += rep.pcg.breakdown;
-    r.directions_dropped += rep.pcg.directions_dropped;
+    r.breakdowns += rep.pcg.broke_down();
+    r.directions_dropped += rep.pcg.directions_dropped();
     r.recoveries += rep.state_reset || rep.commands_held;
     r.refreshes += rep.residual_refreshed;
     if (rep.residual_refreshed && rep.rhs_norm > 0)
@@ -261,6 +281,9 @@ SoakResult run_soak(const SoakOptions& options) {
                    seconds_since(t_loop), resident_kib());
   }
   r.loop_seconds = seconds_since(t_loop);
+  rec.set_monitor({});
+  for (std::size_t k = 0; k < step_sum.size(); ++k)
+    r.step_contraction.push_back(step_count[k] ? step_sum[k] / step_count[k] : 0.0);
   finish_statistics(r);
   return r;
 }

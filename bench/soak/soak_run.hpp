@@ -75,6 +75,13 @@ struct SoakResult {
   int breakdowns = 0, directions_dropped = 0, recoveries = 0, refreshes = 0;
   int faults_injected = 0, frames_with_replaced_wfs = 0, skipped_frames = 0;
   double max_gram_coupling = 0, max_projection_growth = 0;
+  // From the solver's per-iteration monitor: the mean |r_k| / |r_(k-1)| of PCG step k (index
+  // k - 1; step 1 starts from the projected residual), the steps that did not shrink |r| (PCG
+  // minimises the error's M-norm, so |r| may grow a little; many such steps mean stagnation)
+  // and the largest such growth.
+  std::vector<double> step_contraction;
+  long long stagnant_steps = 0, solver_steps = 0;
+  double max_step_growth = 0;
 
   std::vector<std::string> failures;  // empty: passed
 };
