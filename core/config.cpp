@@ -1,6 +1,7 @@
 // Configuration: reading TOML (with `base = "NAME"` inheritance), validation and the TOML dump.
 // The schema mirrors the structs of core/config.hpp key for key; docs/configuration.md lists it.
 #include "core/config.hpp"
+#include "core/config_keys.hpp"
 
 #include <toml++/toml.h>
 
@@ -27,29 +28,8 @@ namespace {
 // ---------------------------------------------------------------------------------------------
 // Number and string formatting
 
-// Shortest %g text (15, 16 or 17 significant digits) that reads back to exactly `v`, with a tidy
-// exponent ("5.89e-7", not "5.89e-07"). `as_toml_float` appends ".0" to integral values so that
-// the TOML type stays floating point.
 std::string format_double(double v, bool as_toml_float) {
-  if (std::isnan(v)) return "nan";
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buf[40];
-  for (int digits = 15; digits <= 17; ++digits) {
-    std::snprintf(buf, sizeof buf, "%.*g", digits, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  std::string s = buf;
-  const auto e = s.find('e');
-  if (e != std::string::npos) {
-    std::string exponent = s.substr(e + 1);
-    const bool negative = exponent[0] == '-';
-    std::size_t first = (exponent[0] == '-' || exponent[0] == '+') ? 1 : 0;
-    while (first + 1 < exponent.size() && exponent[first] == '0') ++first;
-    s = s.substr(0, e) + "e" + (negative ? "-" : "") + exponent.substr(first);
-  } else if (as_toml_float && s.find('.') == std::string::npos) {
-    s += ".0";
-  }
-  return s;
+  return format_config_double(v, as_toml_float);
 }
 
 std::string fmt(double v) { return format_double(v, false); }
@@ -197,24 +177,24 @@ class TableReader {
     reader.finish();
   }
 
-  // An array of tables [[key]]: replaces the whole list; `fill(reader, item)` reads one entry.
-  template <class Item, class Fill>
-  void table_array(const char* key, std::vector<Item>& out, Fill&& fill) {
+  // An array of tables [[key]]: replaces the whole list (`resize(n)`); `fill(reader, i)` reads
+  // entry i.
+  template <class Resize, class Fill>
+  void table_array(const char* key, Resize&& resize, Fill&& fill) {
     const toml::node* node = find(key);
     if (!node) return;
     const toml::array* array = node->as_array();
     if (!array) wrong_type(origin_, *node, key_path(key), "an array of tables ([[" +
                                                               std::string(key) + "]])");
-    std::vector<Item> items(array->size());
+    resize(array->size());
     for (std::size_t i = 0; i < array->size(); ++i) {
       const std::string entry_path = key_path(key) + "[" + std::to_string(i) + "]";
       const toml::table* entry = array->get(i)->as_table();
       if (!entry) wrong_type(origin_, *array->get(i), entry_path, "a table");
       TableReader reader(*entry, entry_path, origin_);
-      fill(reader, items[i]);
+      fill(reader, i);
       reader.finish();
     }
-    out = std::move(items);
   }
 
   // Marks a key as known without reading it (handled elsewhere, e.g. `base`).
@@ -245,99 +225,46 @@ class TableReader {
   std::vector<std::string> known_;
 };
 
-constexpr const char* kLayerKeys = "altitude, cn2_fraction, levels, spacing";
-constexpr const char* kDmKeys = "altitude, actuators, pitch";
+// Reads one key of the registration into its Config field.
+void read_key(TableReader& r, const ConfigKey& key, Config& cfg, std::size_t entry,
+              const std::string& entry_keys) {
+  std::visit(
+      [&](auto get) {
+        if (entry_keys.empty()) r.value(key.name, *get(cfg, entry));
+        else r.required(key.name, *get(cfg, entry), entry_keys.c_str());
+      },
+      key.field);
+}
 
-// Applies every key of `root` on top of `cfg`. The order of the reads is the order of the
-// "has:" list in unknown-key messages, so it follows the structs.
+// Applies every key of `root` on top of `cfg`, table by table in the registration's order
+// (which is the order of the "has:" list in unknown-key messages).
 void apply_table(const toml::table& root, const std::string& origin, Config& cfg) {
   TableReader top(root, "", origin);
-  top.value("name", cfg.name);
+  const std::vector<ConfigKey>& keys = config_keys();
+  for (const ConfigKey& k : keys)
+    if (std::string(k.table).empty()) read_key(top, k, cfg, 0, "");
   top.skip("base");
-  top.table("telescope", [&](TableReader& r) {
-    r.value("diameter", cfg.telescope.diameter);
-    r.value("obstruction_ratio", cfg.telescope.obstruction_ratio);
-    r.value("n_sub", cfg.telescope.n_sub);
-  });
-  top.table("lgs", [&](TableReader& r) {
-    LgsConfig& l = cfg.lgs;
-    r.value("count", l.count);
-    r.value("asterism_diameter_arcsec", l.asterism_diameter_arcsec);
-    r.value("azimuths_deg", l.azimuths_deg);
-    r.value("height", l.height);
-    r.value("na_fwhm", l.na_fwhm);
-    r.value("spot_fwhm_arcsec", l.spot_fwhm_arcsec);
-    r.value("wavelength", l.wavelength);
-    r.value("pixels", l.pixels);
-    r.value("launch_radius", l.launch_radius);
-    r.value("photons", l.photons);
-  });
-  top.table("ngs", [&](TableReader& r) {
-    NgsConfig& n = cfg.ngs;
-    r.value("count", n.count);
-    r.value("asterism_diameter_arcsec", n.asterism_diameter_arcsec);
-    r.value("azimuths_deg", n.azimuths_deg);
-    r.value("n_sub", n.n_sub);
-    r.value("wavelength", n.wavelength);
-    r.value("spot_fwhm_arcsec", n.spot_fwhm_arcsec);
-    r.value("photons", n.photons);
-  });
-  top.table_array("layers", cfg.layers, [&](TableReader& r, LayerConfig& layer) {
-    r.required("altitude", layer.altitude, kLayerKeys);
-    r.required("cn2_fraction", layer.cn2_fraction, kLayerKeys);
-    r.required("levels", layer.levels, kLayerKeys);
-    r.required("spacing", layer.spacing, kLayerKeys);
-  });
-  top.table_array("dms", cfg.dms, [&](TableReader& r, DmConfig& dm) {
-    r.required("altitude", dm.altitude, kDmKeys);
-    r.required("actuators", dm.actuators, kDmKeys);
-    r.required("pitch", dm.pitch, kDmKeys);
-  });
-  top.table("atmosphere", [&](TableReader& r) {
-    AtmosphereConfig& a = cfg.atmosphere;
-    r.value("r0", a.r0);
-    r.value("L0", a.L0);
-    r.value("wavelength", a.wavelength);
-    r.value("altitudes", a.altitudes);
-    r.value("cn2_percent", a.cn2_percent);
-    r.value("wind_speeds", a.wind_speeds);
-    r.value("seed", a.seed);
-  });
-  top.table("loop", [&](TableReader& r) {
-    r.value("mode", cfg.loop.mode);
-    r.value("rate_hz", cfg.loop.rate_hz);
-    r.value("delay_frames", cfg.loop.delay_frames);
-    r.value("gain", cfg.loop.gain);
-    r.value("iterations", cfg.loop.iterations);
-  });
-  top.table("reconstructor", [&](TableReader& r) {
-    ReconstructorConfig& rc = cfg.reconstructor;
-    r.value("alpha", rc.alpha);
-    r.value("alpha_eta", rc.alpha_eta);
-    r.value("tau", rc.tau);
-    r.value("prior_scale", rc.prior_scale);
-    r.value("tip_tilt_removal", rc.tip_tilt_removal);
-    r.value("bad_frames", rc.bad_frames);
-    r.value("wfs_field_of_view_arcsec", rc.wfs_field_of_view_arcsec);
-    r.value("saturation_limit_arcsec", rc.saturation_limit_arcsec);
-    r.value("dm_stroke_um", rc.dm_stroke_um);
-  });
-  top.table("science", [&](TableReader& r) {
-    r.value("wavelength", cfg.science.wavelength);
-    r.value("offsets_arcsec", cfg.science.offsets_arcsec);
-  });
-  top.table("sim", [&](TableReader& r) {
-    SimConfig& sc = cfg.sim;
-    r.value("samples_per_subap", sc.samples_per_subap);
-    r.value("profile_layers", sc.profile_layers);
-    r.value("subharmonics", sc.subharmonics);
-    r.value("lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
-    r.value("psf_padding", sc.psf_padding);
-    r.value("warmup_frames", sc.warmup_frames);
-    r.value("ls_condition", sc.ls_condition);
-    r.value("ls_gain", sc.ls_gain);
-    r.value("noise_seed", sc.noise_seed);
-  });
+  for (const ConfigTable& t : config_tables()) {
+    const std::string table = t.name;
+    if (table.empty()) continue;
+    if (!t.array) {
+      top.table(t.name, [&](TableReader& r) {
+        for (const ConfigKey& k : keys)
+          if (table == k.table) read_key(r, k, cfg, 0, "");
+      });
+      continue;
+    }
+    // Every entry of an array of tables sets all of its keys (there is no sensible default).
+    std::vector<std::string> names;
+    for (const ConfigKey& k : keys)
+      if (table == k.table) names.push_back(k.name);
+    const std::string entry_keys = join(names, ", ");
+    top.table_array(t.name, [&](std::size_t n) { resize_table(cfg, table, n); },
+                    [&](TableReader& r, std::size_t i) {
+                      for (const ConfigKey& k : keys)
+                        if (table == k.table) read_key(r, k, cfg, i, entry_keys);
+                    });
+  }
   top.finish();
 }
 
@@ -482,12 +409,70 @@ void check_sum(const std::string& what, const std::vector<double>& values, doubl
 }
 
 void check_star_count(const std::string& prefix, int count, const std::vector<double>& azimuths) {
-  check_int_min(prefix + ".count", count, 0);
   if (azimuths.size() != static_cast<std::size_t>(count))
     throw ConfigError(prefix + ".azimuths_deg has " + std::to_string(azimuths.size()) +
                       " entries but " + prefix + ".count = " + std::to_string(count) +
                       ": must list one azimuth per guide star");
-  check_each_finite(prefix + ".azimuths_deg", azimuths);
+}
+
+// One rule of a key's registration (core/config_keys.hpp) on its value.
+void check_rule(const std::string& key, const KeyRule& rule, double v) {
+  switch (rule.kind) {
+    case KeyRule::finite: check_finite(key, v); break;
+    case KeyRule::positive: check_positive(key, v); break;
+    case KeyRule::non_negative: check_non_negative(key, v); break;
+    case KeyRule::closed: check_closed(key, v, rule.lo, rule.hi); break;
+    case KeyRule::half_open: check_half_open(key, v, rule.lo, rule.hi); break;
+    case KeyRule::physical: check_physical(key, v, rule.lo, rule.hi, rule.text); break;
+    case KeyRule::none: break;
+    default: throw std::logic_error(key + ": rule not for a number");
+  }
+}
+void check_integer_rule(const std::string& key, const KeyRule& rule, long long v) {
+  switch (rule.kind) {
+    case KeyRule::int_range:
+      check_int_range(key, v, static_cast<long long>(rule.lo), static_cast<long long>(rule.hi));
+      break;
+    case KeyRule::int_min: check_int_min(key, v, static_cast<long long>(rule.lo)); break;
+    case KeyRule::none: break;
+    default: throw std::logic_error(key + ": rule not for an integer");
+  }
+}
+void check_rule(const std::string& key, const KeyRule& rule, int v) {
+  check_integer_rule(key, rule, v);
+}
+void check_rule(const std::string& key, const KeyRule& rule, unsigned v) {
+  check_integer_rule(key, rule, v);
+}
+void check_rule(const std::string& key, const KeyRule& rule, bool) {
+  if (rule.kind != KeyRule::none) throw std::logic_error(key + ": rule not for a boolean");
+}
+void check_rule(const std::string& key, const KeyRule& rule, const std::string& v) {
+  if (rule.kind == KeyRule::non_empty) {
+    if (v.empty()) invalid(key, quote(v), "must not be empty");
+  } else if (rule.kind == KeyRule::one_of) {
+    // "a|b" -> must be "a" or "b"
+    std::vector<std::string> values;
+    std::string text = rule.text;
+    for (std::size_t from = 0;;) {
+      const std::size_t bar = text.find('|', from);
+      values.push_back(quote(text.substr(from, bar - from)));
+      if (bar == std::string::npos) break;
+      from = bar + 1;
+    }
+    if (std::find(values.begin(), values.end(), quote(v)) == values.end())
+      invalid(key, quote(v), "must be " + join(values, " or "));
+  } else if (rule.kind != KeyRule::none) {
+    throw std::logic_error(key + ": rule not for a string");
+  }
+}
+void check_rule(const std::string& key, const KeyRule& rule, const std::vector<double>& v) {
+  switch (rule.kind) {
+    case KeyRule::each_finite: check_each_finite(key, v); break;
+    case KeyRule::each_non_negative: check_each_non_negative(key, v); break;
+    case KeyRule::none: break;
+    default: throw std::logic_error(key + ": rule not for an array");
+  }
 }
 
 }  // namespace
@@ -542,14 +527,23 @@ Config load_config(const std::string& name_or_path) {
 }
 
 void validate(const Config& cfg) {
-  if (cfg.name.empty()) throw ConfigError("name = \"\": must not be empty");
+  // Every key's own rules (core/config_keys.cpp), in the order of the registration.
+  Config& fields = const_cast<Config&>(cfg);  // the accessors only read here
+  for (const ConfigKey& key : config_keys()) {
+    const std::string table = key.table;
+    const bool array = table == "layers" || table == "dms";
+    const std::size_t n = table_entries(cfg, table);
+    for (std::size_t e = 0; e < n; ++e) {
+      const std::string path = table.empty() ? std::string(key.name)
+                               : array       ? item(table, e) + "." + key.name
+                                             : table + "." + key.name;
+      for (const KeyRule& rule : key.rules)
+        std::visit([&](auto get) { check_rule(path, rule, *get(fields, e)); }, key.field);
+    }
+  }
 
-  // Telescope (docs/mathematics.md, Grids).
+  // The rules across keys.
   const TelescopeConfig& t = cfg.telescope;
-  check_positive("telescope.diameter", t.diameter);
-  check_half_open("telescope.obstruction_ratio", t.obstruction_ratio, 0.0, 1.0);
-  check_int_min("telescope.n_sub", t.n_sub, 2);
-
   // Layers and DMs (the reconstructor's grids) come before the guide stars, whose height is
   // checked against the layers.
   if (cfg.layers.empty()) throw ConfigError("layers is empty: at least one layer is needed");
@@ -558,11 +552,6 @@ void validate(const Config& cfg) {
   std::vector<double> fractions;
   for (std::size_t l = 0; l < cfg.layers.size(); ++l) {
     const LayerConfig& layer = cfg.layers[l];
-    const std::string key = item("layers", l);
-    check_non_negative(key + ".altitude", layer.altitude);
-    check_closed(key + ".cn2_fraction", layer.cn2_fraction, 0.0, 1.0);
-    check_int_range(key + ".levels", layer.levels, 1, 12);
-    check_positive(key + ".spacing", layer.spacing);
     fractions.push_back(layer.cn2_fraction);
     if (layer.altitude > max_layer_altitude) {
       max_layer_altitude = layer.altitude;
@@ -578,70 +567,39 @@ void validate(const Config& cfg) {
                       "altitudes)");
   for (std::size_t l = 0; l < cfg.dms.size(); ++l) {
     const DmConfig& dm = cfg.dms[l];
-    const std::string key = item("dms", l);
-    check_finite(key + ".altitude", dm.altitude);
     const double layer_altitude = cfg.layers[l].altitude;
     if (std::fabs(dm.altitude - layer_altitude) > 1e-9 * std::max(1.0, layer_altitude))
-      invalid(key + ".altitude", fmt(dm.altitude),
+      invalid(item("dms", l) + ".altitude", fmt(dm.altitude),
               "must equal " + item("layers", l) + ".altitude = " + fmt(layer_altitude) +
                   " (layers are reconstructed at the DM altitudes)");
-    check_int_min(key + ".actuators", dm.actuators, 2);
-    check_positive(key + ".pitch", dm.pitch);
   }
 
   // Laser guide stars.
   const LgsConfig& lgs = cfg.lgs;
   check_star_count("lgs", lgs.count, lgs.azimuths_deg);
-  check_non_negative("lgs.asterism_diameter_arcsec", lgs.asterism_diameter_arcsec);
-  check_finite("lgs.height", lgs.height);
   if (!(lgs.height > max_layer_altitude))
     invalid("lgs.height", fmt(lgs.height),
             "must be above the highest layer (" + item("layers", highest_layer) +
                 ".altitude = " + fmt(max_layer_altitude) + ")");
-  check_non_negative("lgs.na_fwhm", lgs.na_fwhm);
-  check_positive("lgs.spot_fwhm_arcsec", lgs.spot_fwhm_arcsec);
-  check_positive("lgs.wavelength", lgs.wavelength);
-  check_int_min("lgs.pixels", lgs.pixels, 1);
-  check_finite("lgs.launch_radius", lgs.launch_radius);  // negative means D/2
-  check_positive("lgs.photons", lgs.photons);
   const double fov = cfg.reconstructor.wfs_field_of_view_arcsec;
-  check_physical("reconstructor.wfs_field_of_view_arcsec", fov, 0.1, 3600,
-                 "the field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: about "
-                 "16 arcsec)");
   const double d = t.diameter / t.n_sub;
   check_spot("lgs.spot_fwhm_arcsec", lgs.spot_fwhm_arcsec, lgs.wavelength, d, fov);
-  check_physical("lgs.photons", lgs.photons, 1, 1e9, kPhotonPhysics);
 
   // Natural guide stars (the low-order sensor bins the fine subapertures, docs/mathematics.md,
   // Shack-Hartmann Gamma).
   const NgsConfig& ngs = cfg.ngs;
   check_star_count("ngs", ngs.count, ngs.azimuths_deg);
-  check_non_negative("ngs.asterism_diameter_arcsec", ngs.asterism_diameter_arcsec);
-  check_int_min("ngs.n_sub", ngs.n_sub, 1);
   if (t.n_sub % ngs.n_sub != 0)
     invalid("ngs.n_sub", std::to_string(ngs.n_sub),
             "must divide telescope.n_sub = " + std::to_string(t.n_sub));
-  check_positive("ngs.wavelength", ngs.wavelength);
-  check_non_negative("ngs.spot_fwhm_arcsec", ngs.spot_fwhm_arcsec);  // 0 means lambda / d
-  if (ngs.spot_fwhm_arcsec != 0)
+  if (ngs.spot_fwhm_arcsec != 0)  // 0 means lambda / d
     check_spot("ngs.spot_fwhm_arcsec", ngs.spot_fwhm_arcsec, ngs.wavelength,
                t.diameter / ngs.n_sub, fov);
-  check_positive("ngs.photons", ngs.photons);
-  check_physical("ngs.photons", ngs.photons, 1, 1e9, kPhotonPhysics);
   if (lgs.count + ngs.count < 1)
     throw ConfigError("lgs.count + ngs.count = 0: at least one guide star is needed");
 
   // Atmosphere (simulation).
   const AtmosphereConfig& a = cfg.atmosphere;
-  check_positive("atmosphere.r0", a.r0);
-  check_physical("atmosphere.r0", a.r0, 0.02, 1.0,
-                 "the Fried parameter at 500 nm; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 "
-                 "arcsec, beyond any observatory's range (it also sets the prior's strength)");
-  check_positive("atmosphere.L0", a.L0);
-  check_physical("atmosphere.L0", a.L0, 1, 1e5,
-                 "the outer scale; sites measure 10 to 100 m, and below 1 m the prior would "
-                 "remove the turbulence a subaperture pair sees");
-  check_positive("atmosphere.wavelength", a.wavelength);
   if (a.altitudes.empty())
     throw ConfigError("atmosphere.altitudes is empty: at least one turbulent layer is needed");
   auto check_length = [&](const char* key, const std::vector<double>& values) {
@@ -652,63 +610,19 @@ void validate(const Config& cfg) {
   };
   check_length("atmosphere.cn2_percent", a.cn2_percent);
   check_length("atmosphere.wind_speeds", a.wind_speeds);
-  check_each_non_negative("atmosphere.altitudes", a.altitudes);
-  check_each_non_negative("atmosphere.cn2_percent", a.cn2_percent);
-  check_each_non_negative("atmosphere.wind_speeds", a.wind_speeds);
   check_sum("atmosphere.cn2_percent", a.cn2_percent, 100.0);
   for (std::size_t i = 0; i < a.altitudes.size(); ++i)
     if (!(a.altitudes[i] < lgs.height))
       invalid(item("atmosphere.altitudes", i), fmt(a.altitudes[i]),
               "must be below lgs.height = " + fmt(lgs.height));
 
-  // Loop (Algorithm 1).
-  const LoopConfig& loop = cfg.loop;
-  if (loop.mode != "open" && loop.mode != "closed")
-    invalid("loop.mode", quote(loop.mode), "must be \"open\" or \"closed\"");
-  check_positive("loop.rate_hz", loop.rate_hz);
-  // The control law uses the command the measurement saw, so at least one frame of delay.
-  check_int_range("loop.delay_frames", loop.delay_frames, 1, 100);
-  check_closed("loop.gain", loop.gain, 0.0, 1.0);
-  check_int_range("loop.iterations", loop.iterations, 1, 50);
-
-  // Reconstructor (docs/mathematics.md, Noise C_eta to System, preconditioner and solver).
-  const ReconstructorConfig& r = cfg.reconstructor;
-  check_positive("reconstructor.alpha", r.alpha);
-  check_physical("reconstructor.alpha", r.alpha, 1e-6, 1e6,
-                 "the prior's weight against the noise (MAP is 1); beyond six decades one of the "
-                 "two terms of M is below float32's 7 digits and the solution is noise or zero");
-  check_closed("reconstructor.alpha_eta", r.alpha_eta, 0.0, 1.0);
-  check_non_negative("reconstructor.tau", r.tau);
-  check_physical("reconstructor.tau", r.tau, 0, 1e6,
-                 "the Jacobi threshold relative to alpha (tuned: 0.3 to 1); beyond 1e6 the "
-                 "preconditioner's floor swamps M in float32");
-  check_positive("reconstructor.prior_scale", r.prior_scale);
-  check_physical("reconstructor.prior_scale", r.prior_scale, 1e-3, 1e3,
-                 "the calibration factor on the prior's D (calibrated: 0.35); three decades "
-                 "away the prior no longer describes von Karman turbulence");
-  if (r.bad_frames != "strict" && r.bad_frames != "predict")
-    invalid("reconstructor.bad_frames", quote(r.bad_frames), "must be \"strict\" or \"predict\"");
-  check_non_negative("reconstructor.saturation_limit_arcsec", r.saturation_limit_arcsec);
-  check_positive("reconstructor.dm_stroke_um", r.dm_stroke_um);
-  check_physical("reconstructor.dm_stroke_um", r.dm_stroke_um, 0.1, 1000,
-                 "the DM stroke as wavefront; deformable mirrors have a few to a few hundred um");
-
   // Science evaluation.
-  check_positive("science.wavelength", cfg.science.wavelength);
   if (cfg.science.offsets_arcsec.empty())
     throw ConfigError("science.offsets_arcsec is empty: at least one science direction is needed");
-  check_each_finite("science.offsets_arcsec", cfg.science.offsets_arcsec);
 
-  // Simulator.
-  const SimConfig& sc = cfg.sim;
-  check_int_range("sim.samples_per_subap", sc.samples_per_subap, 1, 16);
-  check_int_range("sim.profile_layers", sc.profile_layers, 0,
+  // Simulator: the compressed profile has at most as many layers as the profile.
+  check_int_range("sim.profile_layers", cfg.sim.profile_layers, 0,
                   static_cast<long long>(cfg.atmosphere.altitudes.size()));
-  check_non_negative("sim.lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
-  check_closed("sim.psf_padding", sc.psf_padding, 1.0, 8.0);
-  check_int_min("sim.warmup_frames", sc.warmup_frames, 0);
-  check_closed("sim.ls_condition", sc.ls_condition, 1.0, 1e12);
-  check_closed("sim.ls_gain", sc.ls_gain, 0.0, 1.0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -777,94 +691,19 @@ std::string dump_toml(const Config& cfg) {
   TomlWriter w;
   w.comment("Effective FEWHA configuration (every key; see docs/configuration.md).");
   w.comment("Lengths in metres, angles in arcsec or degrees as the key names say.");
-  w.key("name", cfg.name);
-
-  w.table("telescope");
-  w.key("diameter", cfg.telescope.diameter, "m");
-  w.key("obstruction_ratio", cfg.telescope.obstruction_ratio, "diameter ratio");
-  w.key("n_sub", cfg.telescope.n_sub, "subapertures across");
-
-  const LgsConfig& lgs = cfg.lgs;
-  w.table("lgs");
-  w.key("count", lgs.count);
-  w.key("asterism_diameter_arcsec", lgs.asterism_diameter_arcsec);
-  w.key("azimuths_deg", lgs.azimuths_deg);
-  w.key("height", lgs.height, "m");
-  w.key("na_fwhm", lgs.na_fwhm, "m");
-  w.key("spot_fwhm_arcsec", lgs.spot_fwhm_arcsec);
-  w.key("wavelength", lgs.wavelength, "m");
-  w.key("pixels", lgs.pixels, "per subaperture (informational)");
-  w.key("launch_radius", lgs.launch_radius, "m; negative means D/2");
-  w.key("photons", lgs.photons, "per subaperture per frame");
-
-  const NgsConfig& ngs = cfg.ngs;
-  w.table("ngs");
-  w.key("count", ngs.count);
-  w.key("asterism_diameter_arcsec", ngs.asterism_diameter_arcsec);
-  w.key("azimuths_deg", ngs.azimuths_deg);
-  w.key("n_sub", ngs.n_sub, "subapertures across the low-order sensor");
-  w.key("wavelength", ngs.wavelength, "m");
-  w.key("spot_fwhm_arcsec", ngs.spot_fwhm_arcsec, "0 means lambda / d_NGS");
-  w.key("photons", ngs.photons, "per subaperture per frame");
-
-  for (const LayerConfig& layer : cfg.layers) {
-    w.table_array_entry("layers");
-    w.key("altitude", layer.altitude, "m");
-    w.key("cn2_fraction", layer.cn2_fraction);
-    w.key("levels", layer.levels, "2^levels nodes across");
-    w.key("spacing", layer.spacing, "m");
+  Config& fields = const_cast<Config&>(cfg);  // the accessors only read here
+  const std::vector<ConfigKey>& keys = config_keys();
+  for (const ConfigTable& t : config_tables()) {
+    const std::string table = t.name;
+    const std::size_t n = table_entries(cfg, table);
+    for (std::size_t e = 0; e < n; ++e) {
+      if (t.array) w.table_array_entry(t.name);
+      else if (!table.empty()) w.table(t.name);
+      for (const ConfigKey& k : keys)
+        if (table == k.table)
+          std::visit([&](auto get) { w.key(k.name, *get(fields, e), k.note); }, k.field);
+    }
   }
-  for (const DmConfig& dm : cfg.dms) {
-    w.table_array_entry("dms");
-    w.key("altitude", dm.altitude, "m");
-    w.key("actuators", dm.actuators, "across");
-    w.key("pitch", dm.pitch, "m");
-  }
-
-  const AtmosphereConfig& a = cfg.atmosphere;
-  w.table("atmosphere");
-  w.key("r0", a.r0, "m at atmosphere.wavelength");
-  w.key("L0", a.L0, "m");
-  w.key("wavelength", a.wavelength, "m");
-  w.key("altitudes", a.altitudes, "m");
-  w.key("cn2_percent", a.cn2_percent);
-  w.key("wind_speeds", a.wind_speeds, "m/s");
-  w.key("seed", a.seed);
-
-  w.table("loop");
-  w.key("mode", cfg.loop.mode, "\"open\" or \"closed\"");
-  w.key("rate_hz", cfg.loop.rate_hz);
-  w.key("delay_frames", cfg.loop.delay_frames);
-  w.key("gain", cfg.loop.gain);
-  w.key("iterations", cfg.loop.iterations, "PCG iterations per frame");
-
-  const ReconstructorConfig& r = cfg.reconstructor;
-  w.table("reconstructor");
-  w.key("alpha", r.alpha);
-  w.key("alpha_eta", r.alpha_eta);
-  w.key("tau", r.tau);
-  w.key("prior_scale", r.prior_scale);
-  w.key("tip_tilt_removal", r.tip_tilt_removal);
-  w.key("bad_frames", r.bad_frames, "\"strict\" or \"predict\"");
-  w.key("wfs_field_of_view_arcsec", r.wfs_field_of_view_arcsec, "of a subaperture");
-  w.key("saturation_limit_arcsec", r.saturation_limit_arcsec, "0 = half the field of view");
-  w.key("dm_stroke_um", r.dm_stroke_um, "wavefront; beyond it the loop is reset");
-
-  w.table("science");
-  w.key("wavelength", cfg.science.wavelength, "m");
-  w.key("offsets_arcsec", cfg.science.offsets_arcsec);
-
-  const SimConfig& sc = cfg.sim;
-  w.table("sim");
-  w.key("samples_per_subap", sc.samples_per_subap, "phase samples per subaperture side");
-  w.key("profile_layers", sc.profile_layers, "0 = full profile");
-  w.key("subharmonics", sc.subharmonics);
-  w.key("lgs_tip_tilt_rms_arcsec", sc.lgs_tip_tilt_rms_arcsec);
-  w.key("psf_padding", sc.psf_padding);
-  w.key("warmup_frames", sc.warmup_frames);
-  w.key("ls_condition", sc.ls_condition);
-  w.key("ls_gain", sc.ls_gain);
-  w.key("noise_seed", sc.noise_seed);
   return w.str();
 }
 

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/config.hpp"
+#include "core/config_keys.hpp"
 #include "core/npy.hpp"
 #include "core/prior.hpp"
 #include "core/reconstructor.hpp"
@@ -334,6 +335,60 @@ TEST_F(Cli, SolveReachesTheToleranceAndWritesNodalLayers) {
       << few.out;
   EXPECT_NE(few.err.find("warning: not converged"), std::string::npos) << few.err;
   EXPECT_TRUE(fs::exists(path("few.npy")));
+}
+
+TEST_F(Cli, SolveMonitorPrintsOneLinePerIteration) {
+  const System& sys = tiny();
+  const std::vector<double> s = model_slopes(sys);
+  write_npy(path("s.npy"), {sys.n_slopes}, s.data());
+  const CliResult res = run("op solve --config tiny --in '" + path("s.npy") + "' --out '" +
+                            path("c.npy") + "' --max-iters 5 --monitor");
+  ASSERT_EQ(res.code, 0) << res.err;
+  std::istringstream lines(res.err);
+  std::string line;
+  int expected = 0;
+  double first_rel = -1, last_abs = -1, last_rel = -1;
+  while (std::getline(lines, line)) {
+    if (line.rfind("fewha op solve: iteration ", 0) != 0) continue;
+    int it = -1;
+    double abs_r = 0, rel_r = 0;
+    ASSERT_EQ(std::sscanf(line.c_str(), "fewha op solve: iteration %d |r| %lf |r|/|b| %lf", &it,
+                          &abs_r, &rel_r),
+              3)
+        << line;
+    EXPECT_EQ(it, expected++) << line;
+    if (it == 0) first_rel = rel_r;
+    last_abs = abs_r;
+    last_rel = rel_r;
+  }
+  EXPECT_EQ(expected, 6) << "iteration 0 (the start) and one line per step:\n" << res.err;
+  EXPECT_DOUBLE_EQ(first_rel, 1.0) << "c = 0 at the start: |r| = |b|";
+  EXPECT_LT(last_rel, 1.0);
+  EXPECT_GT(last_abs, 0.0);
+  // The last line is the residual the report states.
+  char want[64];
+  std::snprintf(want, sizeof want, "relative residual %.3e", last_rel);
+  EXPECT_NE(res.out.find(want), std::string::npos) << res.out << " vs " << want;
+  // Without --monitor nothing per iteration is printed; another operator refuses it.
+  const CliResult quiet = run("op solve --config tiny --in '" + path("s.npy") + "' --out '" +
+                              path("c.npy") + "' --max-iters 5");
+  EXPECT_EQ(quiet.err.find("fewha op solve: iteration"), std::string::npos) << quiet.err;
+  const CliResult other = run("op rhs --config tiny --in '" + path("s.npy") + "' --out '" +
+                              path("b.npy") + "' --monitor");
+  EXPECT_NE(other.code, 0);
+  EXPECT_NE(other.err.find("--monitor is only used by operator solve"), std::string::npos)
+      << other.err;
+}
+
+// The registration's docs tables, as docs/configuration.md carries them, one per TOML table.
+TEST_F(Cli, ConfigKeysMarkdownPrintsEveryTable) {
+  const CliResult res = run("config --keys-markdown");
+  ASSERT_EQ(res.code, 0) << res.err;
+  for (const ConfigTable& t : config_tables())
+    EXPECT_NE(res.out.find(config_keys_markdown(t.name)), std::string::npos) << t.name;
+  EXPECT_NE(res.out.find("[[layers]]\n\n| key | type | unit | MAORY |"), std::string::npos)
+      << res.out;
+  EXPECT_NE(run("config --keys-markdown --dump").code, 0) << "one action at a time";
 }
 
 TEST_F(Cli, OpHelpListsEveryOperatorWithTheConfigurationsShapes) {

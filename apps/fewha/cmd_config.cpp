@@ -1,10 +1,12 @@
-// `fewha config`: print (--dump), list (--list) or check (--check) configurations.
+// `fewha config`: print (--dump), list (--list) or check (--check) configurations, or print the
+// keys' registration as the Markdown tables of docs/configuration.md (--keys-markdown).
 #include <cstdio>
 #include <memory>
 #include <string>
 
 #include "apps/fewha/commands.hpp"
 #include "core/config.hpp"
+#include "core/config_keys.hpp"
 #include "core/memory_estimate.hpp"
 #include "core/system.hpp"
 
@@ -17,6 +19,7 @@ struct ConfigOptions {
   bool dump = false;
   bool list = false;
   bool check = false;
+  bool keys_markdown = false;
 };
 
 // One line per shipped configuration, summarised from its loaded values (not a fixed text).
@@ -44,11 +47,26 @@ Runner register_config_command(CLI::App& app) {
       app.add_flag("--check", options->check,
                    "Validate the configuration and run the cheap set-up checks (geometry, active "
                    "subapertures, footprints, memory estimate); print 'ok: NAME'");
-  dump->excludes(list)->excludes(check);
-  list->excludes(check);
+  CLI::Option* keys = app.add_flag(
+      "--keys-markdown", options->keys_markdown,
+      "Print every key (type, unit, default, allowed range, meaning) as the Markdown tables of "
+      "docs/configuration.md, one per TOML table");
+  dump->excludes(list)->excludes(check)->excludes(keys);
+  list->excludes(check)->excludes(keys);
+  check->excludes(keys);
 
   return [options]() -> int {
     if (options->list) return list_shipped();
+    if (options->keys_markdown) {
+      for (const ConfigTable& t : config_tables()) {
+        const std::string name = t.name;
+        std::printf("%s\n\n%s\n", name.empty()      ? "Top level"
+                                   : t.array ? ("[[" + name + "]]").c_str()
+                                             : ("[" + name + "]").c_str(),
+                    config_keys_markdown(name).c_str());
+      }
+      return 0;
+    }
     if (options->check) {
       const Config cfg = load_config(options->config);  // throws ConfigError when invalid
       // The set-up checks that need no heavy computation: the memory estimate, then the
@@ -63,7 +81,7 @@ Runner register_config_command(CLI::App& app) {
       std::fputs(dump_toml(load_config(options->config)).c_str(), stdout);
       return 0;
     }
-    std::fprintf(stderr, "fewha config: choose one of --dump, --list, --check "
+    std::fprintf(stderr, "fewha config: choose one of --dump, --list, --check, --keys-markdown "
                          "(see fewha config --help)\n");
     return 2;
   };
