@@ -78,6 +78,46 @@ TEST(Solver, PcgToConvergenceEqualsDenseCholesky) {
   EXPECT_FALSE(st.broke_down());
 }
 
+// The stop rule converts a tolerance on |r| / |b| or on |r| / |r_0| into the |r| target; the
+// termination says which rule ended the solve.
+TEST(Solver, StopRuleTargetsAndTermination) {
+  EXPECT_EQ(StopRule::iterations(5).target(3.0), 0.0);
+  EXPECT_EQ(StopRule::relative_to_entry(5, 1e-3).target(4.0), 4e-3);
+  EXPECT_DOUBLE_EQ(StopRule::relative_to_rhs(5, 1e-3, 2.0).target(7.0), 2e-3);
+  EXPECT_EQ(StopRule::relative_to_rhs(5, 1e-3, 2.0).target(0.0), 0.0);
+  EXPECT_EQ(StopRule::relative_to_rhs(5, 0.0, 2.0).target(7.0), 0.0) << "no tolerance";
+  EXPECT_EQ(StopRule::relative_to_rhs(5, 1e-3, 2.0).reference(7.0), 2.0);
+  EXPECT_EQ(StopRule::relative_to_entry(5, 1e-3).reference(7.0), 7.0);
+
+  TinySystem t;
+  const std::vector<double> s = random_vector(t.sys.n_slopes, 7);
+  std::vector<double> b(t.sys.n_coeffs);
+  t.op.rhs(s.data(), b.data());
+  JacobiPreconditioner jacobi(t.op, t.sys.config.reconstructor.tau);
+  auto apply = [&](const double* in, double* out) { t.op.apply_M(in, out); };
+  double b_norm = 0;
+  for (double v : b) b_norm += v * v;
+  b_norm = std::sqrt(b_norm);
+  // A warm start whose |r_0| is 4 |b|: the two relative rules differ by that factor.
+  std::vector<double> c(t.sys.n_coeffs, 0.0), r(t.sys.n_coeffs);
+  for (std::size_t i = 0; i < r.size(); ++i) r[i] = 4.0 * b[i];
+  AugmentedPcg<double> pcg(t.sys.n_coeffs, 1, reference_kernels<double>());
+  std::vector<double> c2 = c, r2 = r;
+  const PcgStats to_rhs = pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c.data(),
+                                          r.data(), StopRule::relative_to_rhs(5000, 1e-3, b_norm));
+  const PcgStats to_entry = pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c2.data(),
+                                            r2.data(), StopRule::relative_to_entry(5000, 1e-3));
+  EXPECT_EQ(to_rhs.termination, PcgTermination::converged) << to_string(to_rhs.termination);
+  EXPECT_LE(to_rhs.final_residual, 1e-3 * b_norm);
+  EXPECT_LE(to_entry.final_residual, 4e-3 * b_norm);
+  EXPECT_LT(to_entry.iterations, to_rhs.iterations);
+  std::vector<double> c3(t.sys.n_coeffs, 0.0), r3 = b;
+  const PcgStats limited = pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c3.data(),
+                                           r3.data(), StopRule::relative_to_rhs(3, 1e-9, b_norm));
+  EXPECT_EQ(limited.termination, PcgTermination::iteration_limit);
+  EXPECT_EQ(limited.iterations, 3);
+}
+
 TEST(Solver, FloatOperatorMatchesDouble) {
   TinySystem t;
   Tomography<float> opf(t.sys, t.prior, t.sys.config.reconstructor.alpha, reference_kernels<float>());

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <map>
 #include <memory>
+#include <thread>
 #include <vector>
 
 #include "core/augmented_pcg.hpp"
@@ -280,6 +281,63 @@ TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
     EXPECT_EQ(st.final_residual, st_first.final_residual) << threads << " threads";
     EXPECT_EQ(st.iterations, st_first.iterations) << threads << " threads";
   }
+}
+
+// The solver's monitor on a team: called by the leader alone, once at the start and once per
+// step, with the residual the stats report; the solve is bitwise the one without a monitor.
+TEST_P(VariantPcg, MonitorSeesEveryIterationOnTheLeaderOnly) {
+  const Fixture& f = fixture("maory");
+  const System& sys = f.sys;
+  const KernelTable<float>& k = select_variant(GetParam());
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  std::vector<float> s(sys.n_slopes), b(sys.n_coeffs);
+  stream.open_loop_slopes(0, s.data());
+  Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
+  op.rhs(s.data(), b.data());
+  const std::vector<float> inv_j(sys.n_coeffs, 1e-3f);
+  auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
+  const int team_size = team_threads(k.strategy);
+  op.prepare(team_size);
+  std::vector<PcgIteration> seen;
+  std::vector<std::thread::id> callers;
+  std::thread::id leader;
+  auto solve = [&](const PcgMonitor& monitor, std::vector<float>& c, std::vector<float>& r) {
+    AugmentedPcg<float> pcg(sys.n_coeffs, 4, k);
+    pcg.prepare(team_size);
+    TeamShared shared(sys.n_coeffs);
+    PcgStats st;
+    run_team(team_size, shared, [&](Team& team) {
+      const PcgStats mine = pcg.solve_plain(team, apply, inv_j.data(), c.data(), r.data(),
+                                            StopRule::iterations(4), monitor);
+      if (team.leader()) {
+        st = mine;
+        leader = std::this_thread::get_id();
+      }
+    });
+    return st;
+  };
+  std::vector<float> c(sys.n_coeffs, 0.f), r = b, c_quiet = c, r_quiet = b;
+  const PcgStats st = solve(
+      [&](const PcgIteration& it) {
+        seen.push_back(it);
+        callers.push_back(std::this_thread::get_id());
+      },
+      c, r);
+  const PcgStats quiet = solve({}, c_quiet, r_quiet);
+  ASSERT_EQ(seen.size(), static_cast<std::size_t>(st.iterations) + 1);
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    EXPECT_EQ(seen[i].iteration, static_cast<int>(i));
+    EXPECT_EQ(callers[i], leader) << "call " << i << " not on the leader";
+  }
+  EXPECT_EQ(seen.front().residual, st.initial_residual);
+  EXPECT_EQ(seen.back().residual, st.final_residual);
+  EXPECT_DOUBLE_EQ(seen.back().relative_residual, st.final_residual / st.initial_residual);
+  EXPECT_GT(seen.back().alpha, 0.0);
+  EXPECT_GT(seen.back().curvature, 0.0);
+  EXPECT_EQ(st.termination, PcgTermination::iteration_limit);
+  EXPECT_EQ(0, std::memcmp(c.data(), c_quiet.data(), c.size() * sizeof(float))) << GetParam();
+  EXPECT_EQ(0, std::memcmp(r.data(), r_quiet.data(), r.size() * sizeof(float))) << GetParam();
+  EXPECT_EQ(st.final_residual, quiet.final_residual);
 }
 
 // At a fixed thread count a variant is bitwise reproducible from run to run (no unordered
