@@ -59,7 +59,8 @@ TEST(EndToEnd, EltHalfReconstructionExplainsLgsWavefronts) {
   AugmentedPcg<double> pcg(sys.n_coeffs, 1, reference_kernels<double>());
   auto apply = [&](const double* in, double* out) { op.apply_M(in, out); };
   const PcgStats st =
-      pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c.data(), r.data(), StopRule::relative_to_entry(200, 1e-6));
+      pcg.solve_plain(apply, jacobi.inverse_diagonal().data(), c.data(), r.data(),
+                      StopRule::relative_to_entry(200, 1e-6));
   op.wavelet_to_nodal(c.data(), nodal.data());
 
   const std::vector<int> nodes = pupil_nodes(sys);

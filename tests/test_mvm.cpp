@@ -42,7 +42,9 @@ std::vector<double> map_commands_by_pcg(const System& sys, const std::vector<flo
   op.rhs(s64.data(), b.data());
   std::vector<double> r = b;
   AugmentedPcg<double> pcg(sys.n_coeffs, 1, reference_kernels<double>());
-  const PcgStats stats = pcg.solve_plain([&](const double* x, double* y) { op.apply_M(x, y); }, jacobi.inverse_diagonal().data(), c.data(), r.data(), StopRule::relative_to_entry(20000, 1e-13));
+  const PcgStats stats = pcg.solve_plain([&](const double* x, double* y) { op.apply_M(x, y); },
+                                         jacobi.inverse_diagonal().data(), c.data(), r.data(),
+                                         StopRule::relative_to_entry(20000, 1e-13));
   *iterations = stats.iterations;
   std::vector<double> nodal(sys.n_coeffs), a(sys.n_actuators);
   op.wavelet_to_nodal(c.data(), nodal.data());

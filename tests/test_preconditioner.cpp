@@ -297,7 +297,8 @@ int pcg_iterations(Problem<T>& p, const std::vector<double>& inv_jacobi, double 
   p.op.rhs(slopes.data(), b.data());
   auto apply_M = [&](const T* in, T* out) { p.op.apply_M(in, out); };
   AugmentedPcg<T> pcg(n, 1, p.op.kernels());
-  const PcgStats stats = pcg.solve_plain(apply_M, inv.data(), c.data(), b.data(), StopRule::relative_to_entry(10000, rel_tol));
+  const PcgStats stats = pcg.solve_plain(apply_M, inv.data(), c.data(), b.data(),
+                                         StopRule::relative_to_entry(10000, rel_tol));
   EXPECT_FALSE(stats.broke_down());
   EXPECT_LE(stats.final_residual, rel_tol * stats.initial_residual) << stats.iterations;
   return stats.iterations;

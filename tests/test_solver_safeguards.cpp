@@ -73,7 +73,8 @@ TEST(SolverSafeguards, IndefiniteOperatorBreaksDownCleanly) {
   for (int frame = 0; frame < 6; ++frame) {
     const std::vector<double> b = random_vector(n, 11 + frame);
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(50));
+    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(),
+                                            StopRule::iterations(50));
     ASSERT_TRUE(all_finite(c) && all_finite(r)) << "frame " << frame;
     EXPECT_LT(residual_mismatch(d, b, c, r), 1e-12) << "frame " << frame;
     if (st.broke_down()) {
@@ -99,7 +100,8 @@ TEST(SolverSafeguards, ZeroNegativeAndNanCurvature) {
   for (double value : {-2.0, 0.0, nan}) {
     AugmentedPcg<double> pcg(n, 2, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve_augmented(diagonal(std::vector<double>(n, value)), ones.data(), c.data(), r.data(), StopRule::iterations(10));
+    const PcgStats st = pcg.solve_augmented(diagonal(std::vector<double>(n, value)), ones.data(),
+                                            c.data(), r.data(), StopRule::iterations(10));
     EXPECT_TRUE(st.broke_down()) << "M = " << value << " I";
     EXPECT_EQ(st.breakdown_iteration, 0);
     EXPECT_EQ(st.iterations, 0);
@@ -129,7 +131,8 @@ TEST(SolverSafeguards, ProjectionThatGrowsTheResidualIsUndone) {
   const std::vector<double> b = {0.0, 1.0};
   c = {0.0, 0.0};
   r = b;
-  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(1));
+  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(),
+                                          StopRule::iterations(1));
   EXPECT_TRUE(st.drop_reason == DirectionDrop::projection_rejected);
   EXPECT_NEAR(st.projection_growth, 5000.0, 1.0) << "|r| after / before the projection";
   EXPECT_EQ(st.drop_reason, DirectionDrop::projection_rejected) << to_string(st.drop_reason);
@@ -147,7 +150,8 @@ TEST(SolverSafeguards, ProjectionThatGrowsTheResidualIsUndone) {
   lenient.solve_augmented(diagonal(d), ones.data(), c2.data(), r2.data(), StopRule::iterations(1));
   c2 = {0.0, 0.0};
   r2 = b;
-  const PcgStats st2 = lenient.solve_augmented(diagonal(d), ones.data(), c2.data(), r2.data(), StopRule::iterations(0));
+  const PcgStats st2 = lenient.solve_augmented(diagonal(d), ones.data(), c2.data(), r2.data(),
+                                               StopRule::iterations(0));
   EXPECT_FALSE(st2.drop_reason == DirectionDrop::projection_rejected);
   EXPECT_NEAR(st2.projected_residual, 5000.0, 1.0);
 }
@@ -179,7 +183,8 @@ TEST(SolverSafeguards, DirectionsThatLostConjugacyAreDropped) {
   {
     AugmentedPcg<double> pcg(n, 4, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve_augmented(broken, ones.data(), c.data(), r.data(), StopRule::iterations(4));
+    const PcgStats st = pcg.solve_augmented(broken, ones.data(), c.data(), r.data(),
+                                            StopRule::iterations(4));
     EXPECT_GT(st.gram_coupling, 0.9) << "x^T M x > 0 always, but p_i^T M p_j is not 0";
     EXPECT_TRUE(st.directions_dropped());
     EXPECT_TRUE(st.drop_reason == DirectionDrop::gram_coupling ||
@@ -191,7 +196,8 @@ TEST(SolverSafeguards, DirectionsThatLostConjugacyAreDropped) {
   {
     AugmentedPcg<double> pcg(n, 4, reference_kernels<double>());
     std::vector<double> c(n, 0.0), r = b;
-    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(4));
+    const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(),
+                                            StopRule::iterations(4));
     EXPECT_LT(st.gram_coupling, 1e-10) << "symmetric M: conjugate to rounding";
     EXPECT_FALSE(st.directions_dropped());
     EXPECT_EQ(pcg.stored_directions(), 4);
@@ -210,7 +216,8 @@ TEST(SolverSafeguards, NonFiniteResidualOnEntry) {
   ASSERT_EQ(pcg.stored_directions(), 2);
   const std::vector<double> c_before = c;
   r[7] = std::numeric_limits<double>::infinity();
-  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(), StopRule::iterations(2));
+  const PcgStats st = pcg.solve_augmented(diagonal(d), ones.data(), c.data(), r.data(),
+                                          StopRule::iterations(2));
   EXPECT_TRUE(st.termination == PcgTermination::non_finite_residual);
   EXPECT_EQ(st.iterations, 0);
   EXPECT_EQ(st.drop_reason, DirectionDrop::non_finite_residual);

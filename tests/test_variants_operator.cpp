@@ -178,7 +178,8 @@ TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
     for (std::size_t k = 0; k < b.size(); ++k) r[k] += b[k] - b_prev[k];  // Algorithm 1, line 7
     b_prev = b;
     if (i == 3) break;
-    pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c.data(), r.data(), StopRule::iterations(iterations));
+    pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c.data(), r.data(),
+                               StopRule::iterations(iterations));
   }
   // ... from which both variants take the same augmented step (projection + 4 iterations).
   const KernelTable<float>& k = select_variant(GetParam());
@@ -186,8 +187,11 @@ TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
   AugmentedPcg<float> pcg(pcg_scalar, k);
   auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
   std::vector<float> c_ref = c, r_ref = r;
-  const PcgStats st_ref = pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c_ref.data(), r_ref.data(), StopRule::iterations(iterations));
-  const PcgStats st = pcg.solve_augmented(apply, inv_j.data(), c.data(), r.data(), StopRule::iterations(iterations));
+  const PcgStats st_ref = pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c_ref.data(),
+                                                     r_ref.data(),
+                                                     StopRule::iterations(iterations));
+  const PcgStats st = pcg.solve_augmented(apply, inv_j.data(), c.data(), r.data(),
+                                          StopRule::iterations(iterations));
   EXPECT_EQ(pcg.stored_directions(), iterations);
   EXPECT_EQ(st.iterations, st_ref.iterations);
   const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
@@ -212,7 +216,8 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
     op.rhs(s.data(), b.data());
     AugmentedPcg<float> pcg(sys.n_coeffs, 4, k);
     auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
-    st = pcg.solve_plain(apply, inv_j.data(), c.data(), b.data(), StopRule::relative_to_entry(500, tol));
+    st = pcg.solve_plain(apply, inv_j.data(), c.data(), b.data(),
+                         StopRule::relative_to_entry(500, tol));
     return c;
   };
   PcgStats st_ref, st;
@@ -225,7 +230,8 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
   ref.rhs(s64.data(), b.data());
   AugmentedPcg<double> pcg64(sys.n_coeffs, 4, reference_kernels<double>());
   auto apply64 = [&](const double* in, double* out) { ref.apply_M(in, out); };
-  pcg64.solve_plain(apply64, jacobi.inverse_diagonal().data(), c64.data(), b.data(), StopRule::iterations(st_ref.iterations));
+  pcg64.solve_plain(apply64, jacobi.inverse_diagonal().data(), c64.data(), b.data(),
+                    StopRule::iterations(st_ref.iterations));
   const double floor = relative_error(c_ref, c64);
   const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
   std::printf("%s: %d iterations (scalar %d); solution vs scalar %.3g; scalar float32 vs float64 %.3g\n",
@@ -263,7 +269,8 @@ TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
       pcg.prepare(team_size);
       TeamShared shared(sys.n_coeffs);
       run_team(team_size, shared, [&](Team& team) {
-        const PcgStats mine = pcg.solve_augmented(team, apply, d.data(), c.data(), r.data(), StopRule::iterations(3));
+        const PcgStats mine = pcg.solve_augmented(team, apply, d.data(), c.data(), r.data(),
+                                                  StopRule::iterations(3));
         if (team.leader()) st = mine;
       });
     }

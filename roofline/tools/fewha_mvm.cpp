@@ -128,7 +128,9 @@ json estimate_build(const System& sys, int threads) {
   set_threads(1);
   PcgStats stats;
   const double t_pcg = wall_seconds([&] {
-    stats = pcg.solve_plain([&](const double* in, double* o) { op.apply_M(in, o); }, jacobi.inverse_diagonal().data(), c.data(), r.data(), StopRule::relative_to_entry(20000, 1e-6));
+    stats = pcg.solve_plain([&](const double* in, double* o) { op.apply_M(in, o); },
+                            jacobi.inverse_diagonal().data(), c.data(), r.data(),
+                            StopRule::relative_to_entry(20000, 1e-6));
   });
   set_threads(threads);
 
@@ -256,7 +258,9 @@ json exact_check(const System& sys, const MvmReconstructor& mvm, const float* sl
   AugmentedPcg<double> pcg(sys.n_coeffs, 1, reference_kernels<double>());
   PcgStats stats;
   const double seconds = wall_seconds([&] {
-    stats = pcg.solve_plain([&](const double* in, double* o) { op.apply_M(in, o); }, jacobi.inverse_diagonal().data(), c.data(), r.data(), StopRule::relative_to_entry(max_iterations, 1e-10));
+    stats = pcg.solve_plain([&](const double* in, double* o) { op.apply_M(in, o); },
+                            jacobi.inverse_diagonal().data(), c.data(), r.data(),
+                            StopRule::relative_to_entry(max_iterations, 1e-10));
   });
   std::vector<double> nodal(sys.n_coeffs), a(sys.n_actuators);
   op.wavelet_to_nodal(c.data(), nodal.data());
