@@ -10,7 +10,14 @@
 // stored ones. In exact arithmetic P is M-conjugate and P^T Q diagonal; in float32 conjugacy
 // decays, and treating P^T Q as diagonal then makes the projection diverge. So the small m x m
 // Gram matrix G = P^T Q is formed in full (m^2 dot products per frame, m = 2..4 in real time) and
-// solved by Cholesky; if G is not positive definite the stored directions are dropped.
+// solved by Cholesky; if G is not positive definite the stored directions are dropped. Of the
+// new directions only those before the first whose Cholesky pivot falls below
+// PcgSafeguards::min_relative_pivot x G_jj are stored: long solves (tens of iterations) lose
+// conjugacy, and a nearly dependent P made them diverge.
+//
+// A StopRule says when a solve ends (iterations, |r| / |r_0| or |r| / |b|), a PcgMonitor sees
+// every iteration, PcgStats::termination says why it ended; solve_augmented and solve_plain are
+// the two strategies (with and without the stored directions).
 //
 // Safeguards (docs/reliability.md), each reported in PcgStats with its numbers: a breakdown
 // (p^T M p <= 0 or not finite) stops before the step and drops the directions; directions whose

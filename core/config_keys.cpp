@@ -86,7 +86,8 @@ std::vector<ConfigKey> make_keys() {
      {non_negative()}},
     {"lgs", "spot_fwhm_arcsec", "arcsec", nullptr,
      "in [lambda / d, `reconstructor.wfs_field_of_view_arcsec`]",
-     "FWHM f of the non-elongated spot: no smaller than the subaperture's diffraction limit (0.24 arcsec at 589 nm, d = 0.5 m), no wider than its field of view",
+     "FWHM f of the non-elongated spot: no smaller than the subaperture's diffraction limit (0.24 "
+     "arcsec at 589 nm, d = 0.5 m), no wider than its field of view",
      field<double>([](Config& c, std::size_t i) { return &c.lgs.spot_fwhm_arcsec; }),
      {positive()}},
     {"lgs", "wavelength", "m", "m",
@@ -101,12 +102,15 @@ std::vector<ConfigKey> make_keys() {
      {int_min(1)}},
     {"lgs", "launch_radius", "m", "m; negative means D/2",
      "finite",
-     "radius of the laser launch point at each LGS's azimuth; negative means D/2 (side launch at the pupil edge)",
+     "radius of the laser launch point at each LGS's azimuth; negative means D/2 (side launch at "
+     "the pupil edge)",
      field<double>([](Config& c, std::size_t i) { return &c.lgs.launch_radius; }),
      {finite()}},
     {"lgs", "photons", "-", "per subaperture per frame",
      "in [1, 1e9]",
-     "photons per subaperture per frame; below 1 there is no spot, above 1e9 no detector holds the charge (full wells are about 1e5 electrons per pixel) and the noise weights overflow float32",
+     "photons per subaperture per frame; below 1 there is no spot, above 1e9 no detector holds "
+     "the charge (full wells are about 1e5 electrons per pixel) and the noise weights overflow "
+     "float32",
      field<double>([](Config& c, std::size_t i) { return &c.lgs.photons; }),
      {positive(), physical(1, 1e9, kPhotonPhysics)}},
     {"ngs", "count", "-", nullptr,
@@ -126,7 +130,8 @@ std::vector<ConfigKey> make_keys() {
      {each_finite()}},
     {"ngs", "n_sub", "-", "subapertures across the low-order sensor",
      "integer >= 1 that divides `telescope.n_sub`",
-     "subapertures across the NGS sensor. Each big subaperture averages the fine slopes inside it (docs/mathematics.md, Shack-Hartmann Gamma); 1 means tip-tilt only",
+     "subapertures across the NGS sensor. Each big subaperture averages the fine slopes inside it "
+     "(docs/mathematics.md, Shack-Hartmann Gamma); 1 means tip-tilt only",
      field<int>([](Config& c, std::size_t i) { return &c.ngs.n_sub; }),
      {int_min(1)}},
     {"ngs", "wavelength", "m", "m",
@@ -181,16 +186,19 @@ std::vector<ConfigKey> make_keys() {
      {positive()}},
     {"atmosphere", "r0", "m", "m at atmosphere.wavelength",
      "in [0.02, 1]",
-     "Fried parameter at `wavelength`; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 arcsec, beyond any observatory",
+     "Fried parameter at `wavelength`; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 arcsec, beyond "
+     "any observatory",
      field<double>([](Config& c, std::size_t i) { return &c.atmosphere.r0; }),
-     {positive(), physical(0.02, 1.0, "the Fried parameter at 500 nm; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 "
-                       "arcsec, beyond any observatory's range (it also sets the prior's strength)")}},
+     {positive(), physical(0.02, 1.0,
+                   "the Fried parameter at 500 nm; 0.02 m is 5 arcsec of seeing and 1 m is 0.1 "
+                   "arcsec, beyond any observatory's range (it also sets the prior's strength)")}},
     {"atmosphere", "L0", "m", "m",
      "in [1, 1e5]",
      "outer scale; sites measure 10 to 100 m",
      field<double>([](Config& c, std::size_t i) { return &c.atmosphere.L0; }),
-     {positive(), physical(1, 1e5, "the outer scale; sites measure 10 to 100 m, and below 1 m the prior would "
-                       "remove the turbulence a subaperture pair sees")}},
+     {positive(), physical(1, 1e5,
+                   "the outer scale; sites measure 10 to 100 m, and below 1 m the prior would "
+                   "remove the turbulence a subaperture pair sees")}},
     {"atmosphere", "wavelength", "m", "m",
      "> 0",
      "reference wavelength of r0 and of all phases",
@@ -243,10 +251,13 @@ std::vector<ConfigKey> make_keys() {
      {int_range(1, 50)}},
     {"reconstructor", "alpha", "-", nullptr,
      "in [1e-6, 1e6]",
-     "weight of the prior in M (our units, tuned in the simulator); beyond six decades one of the two terms of M is below float32's 7 digits",
+     "weight of the prior in M (our units, tuned in the simulator); beyond six decades one of the "
+     "two terms of M is below float32's 7 digits",
      field<double>([](Config& c, std::size_t i) { return &c.reconstructor.alpha; }),
-     {positive(), physical(1e-6, 1e6, "the prior's weight against the noise (MAP is 1); beyond six decades one of "
-                       "the two terms of M is below float32's 7 digits and the solution is noise or zero")}},
+     {positive(), physical(1e-6, 1e6,
+                   "the prior's weight against the noise (MAP is 1); beyond six decades one of "
+                   "the two terms of M is below float32's 7 digits and the solution is noise or "
+                   "zero")}},
     {"reconstructor", "alpha_eta", "-", nullptr,
      "[0, 1]",
      "weight of the LGS spot elongation in the noise model",
@@ -254,16 +265,21 @@ std::vector<ConfigKey> make_keys() {
      {closed(0.0, 1.0)}},
     {"reconstructor", "tau", "-", nullptr,
      "in [0, 1e6]",
-     "threshold of the Jacobi preconditioner, paper eq. (12); the paper's 1e5 is in its units and turns J into a multiple of I in ours",
+     "threshold of the Jacobi preconditioner, paper eq. (12); the paper's 1e5 is in its units and "
+     "turns J into a multiple of I in ours",
      field<double>([](Config& c, std::size_t i) { return &c.reconstructor.tau; }),
-     {non_negative(), physical(0, 1e6, "the Jacobi threshold relative to alpha (tuned: 0.3 to 1); beyond 1e6 the "
-                       "preconditioner's floor swamps M in float32")}},
+     {non_negative(), physical(0, 1e6,
+                   "the Jacobi threshold relative to alpha (tuned: 0.3 to 1); beyond 1e6 the "
+                   "preconditioner's floor swamps M in float32")}},
     {"reconstructor", "prior_scale", "-", nullptr,
      "in [1e-3, 1e3]",
-     "calibration constant on the prior D (docs/mathematics.md, Wavelets W and the prior D); 0.35 = 1/2.83 from the measured coefficient variances of simulated layers (docs/prior-calibration.md)",
+     "calibration constant on the prior D (docs/mathematics.md, Wavelets W and the prior D); 0.35 "
+     "= 1/2.83 from the measured coefficient variances of simulated layers "
+     "(docs/prior-calibration.md)",
      field<double>([](Config& c, std::size_t i) { return &c.reconstructor.prior_scale; }),
-     {positive(), physical(1e-3, 1e3, "the calibration factor on the prior's D (calibrated: 0.35); three decades "
-                       "away the prior no longer describes von Karman turbulence")}},
+     {positive(), physical(1e-3, 1e3,
+                   "the calibration factor on the prior's D (calibrated: 0.35); three decades "
+                   "away the prior no longer describes von Karman turbulence")}},
     {"reconstructor", "tip_tilt_removal", "bool", nullptr,
      "true / false",
      "apply (I - T) C^-1 (I - T) to the LGS slopes",
@@ -271,26 +287,38 @@ std::vector<ConfigKey> make_keys() {
      {}},
     {"reconstructor", "bad_frames", "-", "\"strict\" or \"predict\"",
      "\"strict\" / \"predict\"",
-     "what a frame with a bad WFS does (docs/reliability.md): strict refuses non-finite slopes and missing WFSs; predict replaces the WFS by the model's prediction for that frame",
+     "what a frame with a bad WFS does (docs/reliability.md): strict refuses non-finite slopes "
+     "and missing WFSs; predict replaces the WFS by the model's prediction for that frame",
      field<std::string>([](Config& c, std::size_t i) { return &c.reconstructor.bad_frames; }),
      {one_of("strict|predict")}},
     {"reconstructor", "wfs_field_of_view_arcsec", "arcsec", "of a subaperture",
      "in [0.1, 3600]",
-     "field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: about 16 arcsec); sets the default saturation limit and bounds the spot sizes",
-     field<double>([](Config& c, std::size_t i) { return &c.reconstructor.wfs_field_of_view_arcsec; }),
-     {physical(0.1, 3600, "the field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: "
-                       "about 16 arcsec)")}},
+     "field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: about 16 arcsec); sets "
+     "the default saturation limit and bounds the spot sizes",
+     field<double>([](Config& c, std::size_t i) {
+        return &c.reconstructor.wfs_field_of_view_arcsec;
+      }),
+     {physical(0.1, 3600,
+                   "the field of view of one Shack-Hartmann subaperture (MAORY's LGS WFS: about "
+                   "16 arcsec)")}},
     {"reconstructor", "saturation_limit_arcsec", "arcsec", "0 = half the field of view",
      ">= 0",
-     "largest tilt across a subaperture a slope can measure; 0 = half the field of view (below). A WFS with a larger slope counts as saturated: predict replaces it for that frame, and `fewha reconstruct` refuses such slopes under strict",
-     field<double>([](Config& c, std::size_t i) { return &c.reconstructor.saturation_limit_arcsec; }),
+     "largest tilt across a subaperture a slope can measure; 0 = half the field of view (below). "
+     "A WFS with a larger slope counts as saturated: predict replaces it for that frame, and "
+     "`fewha reconstruct` refuses such slopes under strict",
+     field<double>([](Config& c, std::size_t i) {
+        return &c.reconstructor.saturation_limit_arcsec;
+      }),
      {non_negative()}},
     {"reconstructor", "dm_stroke_um", "um", "wavefront; beyond it the loop is reset",
      "in [0.1, 1000]",
-     "DM stroke as wavefront (optical path; about the ELT M4's); a command beyond it cannot be applied, and the reconstructor then resets its solver and the commands to a flat DM (docs/reliability.md)",
+     "DM stroke as wavefront (optical path; about the ELT M4's); a command beyond it cannot be "
+     "applied, and the reconstructor then resets its solver and the commands to a flat DM "
+     "(docs/reliability.md)",
      field<double>([](Config& c, std::size_t i) { return &c.reconstructor.dm_stroke_um; }),
-     {positive(), physical(0.1, 1000, "the DM stroke as wavefront; deformable mirrors have a few to a few hundred "
-                       "um")}},
+     {positive(), physical(0.1, 1000,
+                   "the DM stroke as wavefront; deformable mirrors have a few to a few hundred "
+                   "um")}},
     {"science", "wavelength", "m", "m",
      "> 0",
      "evaluation wavelength (K band)",
@@ -308,7 +336,8 @@ std::vector<ConfigKey> make_keys() {
      {int_range(1, 16)}},
     {"sim", "profile_layers", "-", "0 = full profile",
      "integer in [0, number of profile layers]",
-     "0: the full `[atmosphere]` profile (35 layers); k: compressed to k layers of about equal Cn2 (\"eso35-compressed-k\")",
+     "0: the full `[atmosphere]` profile (35 layers); k: compressed to k layers of about equal "
+     "Cn2 (\"eso35-compressed-k\")",
      field<int>([](Config& c, std::size_t i) { return &c.sim.profile_layers; }),
      {}},
     {"sim", "subharmonics", "bool", nullptr,
