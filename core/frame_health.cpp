@@ -6,7 +6,7 @@ namespace fewha {
 namespace {
 
 bool forced_refresh(const FrameReport& r) {
-  return r.residual_refreshed && (r.pcg.residual_grew || r.pcg.non_finite_residual);
+  return r.residual_refreshed && (r.pcg.residual_grew || r.pcg.termination == PcgTermination::non_finite_residual);
 }
 
 }  // namespace

@@ -112,10 +112,17 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                             (std::isnan(b[i]) ? "NaN" : "Inf"));
   r = b;  // residual of the zero start
   AugmentedPcg<T> pcg(n, 1, k);
+  // The start is c = 0, so |r| on entry is |b| and the stop rule's relative residual |r| / |b|.
+  const PcgMonitor print_iteration = [](const PcgIteration& it) {
+    std::fprintf(stderr, "fewha op solve: iteration %d |r| %.6e |r|/|b| %.6e\n", it.iteration,
+                 it.residual, it.relative_residual);
+  };
   const auto t1 = clock::now();
   const PcgStats stats =
-      pcg.solve([&op](const T* x, T* y) { op.apply_M(x, y); }, inv_jacobi.data(), res.out.data(),
-                r.data(), settings.max_iterations, settings.tol, false);
+      pcg.solve_plain([&op](const T* x, T* y) { op.apply_M(x, y); }, inv_jacobi.data(),
+                      res.out.data(), r.data(),
+                      StopRule::relative_to_entry(settings.max_iterations, settings.tol),
+                      settings.monitor ? print_iteration : PcgMonitor{});
   const double solve_s = std::chrono::duration<double>(clock::now() - t1).count();
 
   // The recursively updated residual can drift from b - M c; report the true one too.
@@ -138,7 +145,7 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                 stats.iterations, rel, true_rel, settings.tol, b_norm, setup, solve_s);
   res.report = line;
   // Not converging is reported, not an error: the last iterate is still written.
-  if (stats.breakdown) {
+  if (stats.broke_down()) {
     res.warning = "fewha op: warning: PCG breakdown (p^T M p <= 0 or not finite) after " +
                   std::to_string(stats.iterations) + " iterations; the last iterate is written\n";
   } else if (rel > settings.tol) {
@@ -148,9 +155,9 @@ OpResult<T> solve_tomography(const System& sys, const KernelTable<T>& k, const T
                   rel, settings.tol, stats.iterations);
     res.warning = line;
   }
-  res.unhealthy = stats.breakdown || rel > settings.tol;
+  res.unhealthy = stats.broke_down() || rel > settings.tol;
   res.health = std::string("fewha op: health: 1 solve, ") +
-               (stats.breakdown ? "PCG breakdown" : rel > settings.tol ? "not converged"
+               (stats.broke_down() ? "PCG breakdown" : rel > settings.tol ? "not converged"
                                                                         : "converged") +
                " after " + std::to_string(stats.iterations) + " iterations\n";
   res.nodal.resize(n);

@@ -51,6 +51,7 @@ using Shape = std::vector<std::size_t>;
 struct SolveSettings {
   double tol = 1e-6;
   int max_iterations = 500;
+  bool monitor = false;  // one stderr line per PCG iteration
 };
 
 // A finite input whose result is not finite in the working precision (message: what overflowed).

@@ -221,7 +221,8 @@ class PyReconstructor {
     d["rhs_norm"] = last_.rhs_norm;
     d["initial_residual"] = last_.pcg.initial_residual;
     d["final_residual"] = last_.pcg.final_residual;
-    d["breakdown"] = last_.pcg.breakdown;
+    d["breakdown"] = last_.pcg.broke_down();
+    d["termination"] = to_string(last_.pcg.termination);
     d["replaced_wfs"] = last_.replaced_wfs;
     d["frame_skipped"] = last_.frame_skipped;
     d["recovered"] = last_.recovered();

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <map>
 #include <memory>
+#include <thread>
 #include <vector>
 
 #include "core/augmented_pcg.hpp"
@@ -181,15 +182,19 @@ TEST_P(VariantPcg, AugmentedStepMatchesScalarOnMaory) {
     for (std::size_t k = 0; k < b.size(); ++k) r[k] += b[k] - b_prev[k];  // Algorithm 1, line 7
     b_prev = b;
     if (i == 3) break;
-    pcg_scalar.solve(apply_scalar, inv_j.data(), c.data(), r.data(), iterations);
+    pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c.data(), r.data(),
+                               StopRule::iterations(iterations));
   }
   // ... from which both variants take the same augmented step (projection + 4 iterations).
   Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
   AugmentedPcg<float> pcg(pcg_scalar, k);
   auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
   std::vector<float> c_ref = c, r_ref = r;
-  const PcgStats st_ref = pcg_scalar.solve(apply_scalar, inv_j.data(), c_ref.data(), r_ref.data(), iterations);
-  const PcgStats st = pcg.solve(apply, inv_j.data(), c.data(), r.data(), iterations);
+  const PcgStats st_ref = pcg_scalar.solve_augmented(apply_scalar, inv_j.data(), c_ref.data(),
+                                                     r_ref.data(),
+                                                     StopRule::iterations(iterations));
+  const PcgStats st = pcg.solve_augmented(apply, inv_j.data(), c.data(), r.data(),
+                                          StopRule::iterations(iterations));
   EXPECT_EQ(pcg.stored_directions(), iterations);
   EXPECT_EQ(st.iterations, st_ref.iterations);
   const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
@@ -214,7 +219,8 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
     op.rhs(s.data(), b.data());
     AugmentedPcg<float> pcg(sys.n_coeffs, 4, k);
     auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
-    st = pcg.solve(apply, inv_j.data(), c.data(), b.data(), 500, tol, false);
+    st = pcg.solve_plain(apply, inv_j.data(), c.data(), b.data(),
+                         StopRule::relative_to_entry(500, tol));
     return c;
   };
   PcgStats st_ref, st;
@@ -227,8 +233,8 @@ TEST_P(VariantPcg, ConvergedSolveMatchesScalarOnMaory) {
   ref.rhs(s64.data(), b.data());
   AugmentedPcg<double> pcg64(sys.n_coeffs, 4, reference_kernels<double>());
   auto apply64 = [&](const double* in, double* out) { ref.apply_M(in, out); };
-  pcg64.solve(apply64, jacobi.inverse_diagonal().data(), c64.data(), b.data(), st_ref.iterations,
-              0.0, false);
+  pcg64.solve_plain(apply64, jacobi.inverse_diagonal().data(), c64.data(), b.data(),
+                    StopRule::iterations(st_ref.iterations));
   const double floor = relative_error(c_ref, c64);
   const double diff = relative_error(c, std::vector<double>(c_ref.begin(), c_ref.end()));
   std::printf("%s: %d iterations (scalar %d); solution vs scalar %.3g; scalar float32 vs float64 %.3g\n",
@@ -264,7 +270,8 @@ TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
       pcg.prepare(team_size);
       TeamShared shared(sys.n_coeffs);
       run_team(team_size, shared, [&](Team& team) {
-        const PcgStats mine = pcg.solve(team, apply, d.data(), c.data(), r.data(), 3);
+        const PcgStats mine = pcg.solve_augmented(team, apply, d.data(), c.data(), r.data(),
+                                                  StopRule::iterations(3));
         if (team.leader()) st = mine;
       });
     }
@@ -282,6 +289,63 @@ TEST_P(VariantPcg, TeamSolveBitwiseEqualsSerialSolve) {
     EXPECT_EQ(st.final_residual, st_first.final_residual) << threads << " threads";
     EXPECT_EQ(st.iterations, st_first.iterations) << threads << " threads";
   }
+}
+
+// The solver's monitor on a team: called by the leader alone, once at the start and once per
+// step, with the residual the stats report; the solve is bitwise the one without a monitor.
+TEST_P(VariantPcg, MonitorSeesEveryIterationOnTheLeaderOnly) {
+  const Fixture& f = fixture("maory");
+  const System& sys = f.sys;
+  const KernelTable<float>& k = select_variant(GetParam());
+  ModelSlopeStream stream(sys, ModelStreamOptions{});
+  std::vector<float> s(sys.n_slopes), b(sys.n_coeffs);
+  stream.open_loop_slopes(0, s.data());
+  Tomography<float> op(sys, f.prior, sys.config.reconstructor.alpha, k);
+  op.rhs(s.data(), b.data());
+  const std::vector<float> inv_j(sys.n_coeffs, 1e-3f);
+  auto apply = [&](const float* in, float* out) { op.apply_M(in, out); };
+  const int team_size = team_threads(k.strategy);
+  op.prepare(team_size);
+  std::vector<PcgIteration> seen;
+  std::vector<std::thread::id> callers;
+  std::thread::id leader;
+  auto solve = [&](const PcgMonitor& monitor, std::vector<float>& c, std::vector<float>& r) {
+    AugmentedPcg<float> pcg(sys.n_coeffs, 4, k);
+    pcg.prepare(team_size);
+    TeamShared shared(sys.n_coeffs);
+    PcgStats st;
+    run_team(team_size, shared, [&](Team& team) {
+      const PcgStats mine = pcg.solve_plain(team, apply, inv_j.data(), c.data(), r.data(),
+                                            StopRule::iterations(4), monitor);
+      if (team.leader()) {
+        st = mine;
+        leader = std::this_thread::get_id();
+      }
+    });
+    return st;
+  };
+  std::vector<float> c(sys.n_coeffs, 0.f), r = b, c_quiet = c, r_quiet = b;
+  const PcgStats st = solve(
+      [&](const PcgIteration& it) {
+        seen.push_back(it);
+        callers.push_back(std::this_thread::get_id());
+      },
+      c, r);
+  const PcgStats quiet = solve({}, c_quiet, r_quiet);
+  ASSERT_EQ(seen.size(), static_cast<std::size_t>(st.iterations) + 1);
+  for (std::size_t i = 0; i < seen.size(); ++i) {
+    EXPECT_EQ(seen[i].iteration, static_cast<int>(i));
+    EXPECT_EQ(callers[i], leader) << "call " << i << " not on the leader";
+  }
+  EXPECT_EQ(seen.front().residual, st.initial_residual);
+  EXPECT_EQ(seen.back().residual, st.final_residual);
+  EXPECT_DOUBLE_EQ(seen.back().relative_residual, st.final_residual / st.initial_residual);
+  EXPECT_GT(seen.back().alpha, 0.0);
+  EXPECT_GT(seen.back().curvature, 0.0);
+  EXPECT_EQ(st.termination, PcgTermination::iteration_limit);
+  EXPECT_EQ(0, std::memcmp(c.data(), c_quiet.data(), c.size() * sizeof(float))) << GetParam();
+  EXPECT_EQ(0, std::memcmp(r.data(), r_quiet.data(), r.size() * sizeof(float))) << GetParam();
+  EXPECT_EQ(st.final_residual, quiet.final_residual);
 }
 
 // At a fixed thread count a variant is bitwise reproducible from run to run (no unordered

@@ -176,6 +176,10 @@ Runner register_op_command(CLI::App& app) {
           ->capture_default_str();
   CLI::Option* nodal = app.add_option("--nodal-out", a->nodal_out,
                                       "solve: also write the nodal layers W^-1 c (n_coeffs,)");
+  CLI::Option* monitor = app.add_flag(
+      "--monitor", a->solve.monitor,
+      "solve: print one line per PCG iteration to stderr (iteration, |r|, |r|/|b|; iteration 0 "
+      "is the start)");
   app.footer([a] { return shapes_footer(a->config); });
   CLI::Option* strict = app.add_flag(
       "--strict-health", a->strict_health,
@@ -183,7 +187,7 @@ Runner register_op_command(CLI::App& app) {
       "reach --tol (the health line on stderr says which)");
   a->threads.add_to(app);
 
-  return [a, wfs, layer, tol, max_iters, nodal, strict]() -> int {
+  return [a, wfs, layer, tol, max_iters, nodal, strict, monitor]() -> int {
     const OperatorSpec& spec = find_operator(a->name);
     // Options that the operator would ignore are refused: ignoring them would hide a mistake.
     if (wfs->count() && !spec.uses_wfs)
@@ -191,7 +195,7 @@ Runner register_op_command(CLI::App& app) {
     if (layer->count() && !spec.uses_layer)
       throw std::invalid_argument("--layer is not used by operator " + std::string(spec.name));
     if (spec.kind != OpKind::solve)
-      for (CLI::Option* o : {tol, max_iters, nodal, strict})
+      for (CLI::Option* o : {tol, max_iters, nodal, strict, monitor})
         if (o->count())
           throw std::invalid_argument(o->get_name() + " is only used by operator solve");
     const KernelTable<float>& variant_kernels = select_variant(a->variant);
