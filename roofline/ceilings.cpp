@@ -184,6 +184,18 @@ double triad_plain(float* a, const float* b, const float* c, long n) {
   for (long i = 0; i < n; ++i) a[i] = b[i] + 0.5f * c[i];
   return a[n / 2];
 }
+// y = y + q x in place (the access pattern of axpy and xpay): the store goes to a line that was
+// just read, so no write-allocate fill; q is tiny so that repeated passes keep y bounded.
+__attribute__((target("avx2,fma"))) double update_avx2(float* y, const float* x, long n) {
+  const __m256 q = _mm256_set1_ps(1e-7f);
+  for (long i = 0; i < n; i += 8)
+    _mm256_store_ps(y + i, _mm256_fmadd_ps(q, _mm256_load_ps(x + i), _mm256_load_ps(y + i)));
+  return y[n / 2];
+}
+double update_plain(float* y, const float* x, long n) {
+  for (long i = 0; i < n; ++i) y[i] += 1e-7f * x[i];
+  return y[n / 2];
+}
 
 bool have_avx2() {
   __builtin_cpu_init();
@@ -289,14 +301,31 @@ double peak_kernel(PeakIsa isa, bool dp, long iterations) {
   return 0;
 }
 
-const char* kernel_name(BandwidthKernel k) { return k == BandwidthKernel::read ? "read" : "triad"; }
+const char* kernel_name(BandwidthKernel k) {
+  return k == BandwidthKernel::read ? "read" : k == BandwidthKernel::triad ? "triad" : "update";
+}
 double bytes_per_element(BandwidthKernel k) { return k == BandwidthKernel::read ? 4 : 12; }
-int streams(BandwidthKernel k) { return k == BandwidthKernel::read ? 1 : 3; }
+int streams(BandwidthKernel k) {
+  return k == BandwidthKernel::read ? 1 : k == BandwidthKernel::triad ? 3 : 2;
+}
+
+std::vector<double> sweep_working_sets(double l1_share, double l2_share, double cap) {
+  // Powers of 2 from 4 KiB, plus the points 1.5 x 2^k up to twice the L2 share: the L1 and L2
+  // bands and the boundary between them, where FEWHA's vector operations live, get two points
+  // per octave.
+  std::vector<double> ws;
+  for (double w = 4096; w <= cap * 1.0001; w *= 2) {
+    ws.push_back(w);
+    if (1.5 * w <= cap * 1.0001 && 1.5 * w <= 2 * std::max(l1_share, l2_share)) ws.push_back(1.5 * w);
+  }
+  return ws;
+}
 
 double bandwidth_pass(BandwidthKernel k, float* a, const float* b, const float* c, long n) {
   if (n % 64 != 0) throw std::invalid_argument("bandwidth_pass: n must be a multiple of 64");
   static const bool avx2 = have_avx2();
   if (k == BandwidthKernel::read) return avx2 ? read_avx2(b, n) : read_plain(b, n);
+  if (k == BandwidthKernel::update) return avx2 ? update_avx2(a, b, n) : update_plain(a, b, n);
   return avx2 ? triad_avx2(a, b, c, n) : triad_plain(a, b, c, n);
 }
 
@@ -359,10 +388,13 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       {"read", "s += x[i]: 4 bytes per float32 element"},
       {"triad", "a[i] = b[i] + q c[i]: 12 bytes per element (3 streams x 4 B); the "
                 "write-allocate read of a[i] is not counted (16 B move beyond the caches)"},
+      {"update", "y[i] = y[i] + q x[i] in place (axpy's pattern): 12 bytes per element (two "
+                 "loads, one store) on a working set of 8 B per element; no write-allocate"},
       {"working_set", "per thread, each thread sweeps its own buffers; threads pinned to the "
                       "first T cores this process may use (hwloc)"},
-      {"level_roof", "highest median bandwidth at working sets inside the level's band "
-                     "(level_bands in roofline/ceilings.hpp)"},
+      {"level_roof", "per bandwidth kernel, the highest bandwidth at working sets inside the "
+                     "level's band (level_bands in roofline/ceilings.hpp); a kernel is held "
+                     "against the highest of them (roofline/roof_selection.hpp)"},
       {"bandwidth_isa", have_avx2() ? "avx2 (256-bit loads/stores)" : "plain loops (sse2)"},
       {"statistic", "median over repetitions (the roofs), wall clock (omp_get_wtime) around a "
                     "barrier; the best repetition is kept as *_best"}};
@@ -399,8 +431,10 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
   // Working-set sweep.
   for (int threads : thread_counts) {
     set_threads(threads);
-    for (BandwidthKernel k : {BandwidthKernel::read, BandwidthKernel::triad}) {
-      for (double ws = 4096; ws <= options.dram_cap_bytes * 1.0001; ws *= 2) {
+    const double l1 = caches.empty() ? 0 : per_thread_share(caches[0], threads, cores);
+    const double l2 = caches.size() < 2 ? 0 : per_thread_share(caches[1], threads, cores);
+    for (BandwidthKernel k : {BandwidthKernel::read, BandwidthKernel::triad, BandwidthKernel::update}) {
+      for (double ws : sweep_working_sets(l1, l2, options.dram_cap_bytes)) {
         const long n = std::max(64L, static_cast<long>(ws / (4.0 * streams(k))) / 64 * 64);
         std::vector<float*> buf(3 * threads, nullptr);
         std::vector<double> sink(threads);
@@ -445,7 +479,7 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
             {{"level", band.level},
              {"min_bytes_per_thread", band.min_bytes},
              {"max_bytes_per_thread", std::isinf(band.max_bytes) ? -1.0 : band.max_bytes}});
-        for (const char* kn : {"read", "triad"}) {
+        for (const char* kn : {"read", "triad", "update"}) {
           double best = 0, at = 0;
           for (const auto& p : entry["sweep"]) {
             const double ws = p["working_set_bytes_per_thread"];

@@ -8,6 +8,9 @@
 // - triad kernel a[i] = b[i] + q c[i] : 12 bytes per element (two loads, one store); the
 //   write-allocate read of a[i] that a cache line fill costs on a store miss is NOT counted, so
 //   beyond the caches the memory system moves 16 bytes per element for 12 counted.
+// - update kernel y[i] += q x[i]     : 12 bytes per element (two loads, one store) on a working
+//   set of 8 bytes per element: the pattern of axpy and xpay, which a triad understates in the
+//   caches (the triad's store misses and fills a line; the update's store hits the line it read).
 // - The working set is per thread (each thread sweeps its own buffers); a level's roof is the
 //   highest median bandwidth at working sets that fit the level's per-thread share but not the
 //   share of the level below (see level_bands).
@@ -34,11 +37,16 @@ double peak_kernel_flops(PeakIsa isa, bool double_precision, long iterations);
 double peak_kernel(PeakIsa isa, bool double_precision, long iterations);
 
 // ---- Bandwidth ------------------------------------------------------------------------------
-enum class BandwidthKernel { read, triad };
-const char* kernel_name(BandwidthKernel k);  // "read", "triad"
-double bytes_per_element(BandwidthKernel k);  // 4, 12 (convention above)
-int streams(BandwidthKernel k);               // arrays of the working set: 1, 3
-// One pass over n float32 elements of the buffers (triad: a = b + q c); returns a checksum.
+enum class BandwidthKernel { read, triad, update };
+const char* kernel_name(BandwidthKernel k);  // "read", "triad", "update"
+double bytes_per_element(BandwidthKernel k);  // 4, 12, 12 (convention above)
+int streams(BandwidthKernel k);               // arrays of the working set: 1, 3, 2
+// The per-thread working sets of the sweep: powers of 2 from 4 KiB to `cap`, and 1.5 x 2^k up
+// to twice the larger of the L1 and L2 shares (two points per octave over L1, the L1/L2 boundary
+// and L2).
+std::vector<double> sweep_working_sets(double l1_share, double l2_share, double cap);
+// One pass over n float32 elements of the buffers (triad: a = b + q c, update: a += q b);
+// returns a checksum.
 // Uses AVX2 when the CPU has it, else plain loops.
 double bandwidth_pass(BandwidthKernel k, float* a, const float* b, const float* c, long n);
 

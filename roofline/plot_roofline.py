@@ -1,6 +1,6 @@
 #!/usr/bin/python3
-"""Roofline plot of a fewha_roofline_report JSON (log-log): the float32 peaks and the triad
-bandwidth of each memory level (solid: 1 thread, dashed: all threads), and one point per kernel x
+"""Roofline plot of a fewha_roofline_report JSON (log-log): the float32 peaks and the bandwidth
+roof of each memory level (solid: 1 thread, dashed: all threads), and one point per kernel x
 variant (operators and the frame drawn larger, with a black edge), numbered per kernel with the
 key beside the plot.
 
@@ -64,7 +64,10 @@ def main(report_path, png_path):
             ax.plot(xs, [v[key]] * 2, style, color="black", lw=0.8, alpha=0.6)
         ax.text(xs[1], v["1"], " peak %s %.0f (%d thr: %.0f)" % (isa, v["1"], threads, v["all"]),
                 fontsize=7, va="center", ha="left")
-    levels = [(name[6:], v) for name, v in roofs.items() if name.startswith("triad ")]
+    # The level roofs the kernels are held against ("roof L1": highest bandwidth kernel), or the
+    # triad of reports written before them.
+    prefix = "roof " if any(k.startswith("roof ") for k in roofs) else "triad "
+    levels = [(name[len(prefix):], v) for name, v in roofs.items() if name.startswith(prefix)]
     order = {"L1": 0, "L1d": 0, "L2": 1, "L3": 2, "DRAM": 3}
     levels.sort(key=lambda lv: order.get(lv[0], 9))
     for i, (level, v) in enumerate(levels):

@@ -2,10 +2,12 @@
 // the bandwidth kernels, the cache bands, and the structure of the JSON document.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <vector>
 
+#include "core/threads.hpp"
 #include "roofline/ceilings.hpp"
 #include "roofline/machine_info.hpp"
 
@@ -58,6 +60,32 @@ TEST(RooflineCeilings, BandwidthKernelsComputeReadAndTriad) {
   std::free(pa), std::free(pb), std::free(pc);
 }
 
+TEST(RooflineCeilings, SweepHasTwoPointsPerOctaveOverL1AndL2) {
+  // 48 KiB L1, 1 MiB L2, 8 MiB cap: powers of 2 from 4 KiB, and 1.5 x 2^k up to 2 MiB.
+  const std::vector<double> ws = sweep_working_sets(48 << 10, 1 << 20, 8 << 20);
+  auto has = [&](double w) { return std::find(ws.begin(), ws.end(), w) != ws.end(); };
+  for (double w = 4096; w <= (8 << 20); w *= 2) EXPECT_TRUE(has(w)) << w;
+  EXPECT_TRUE(has(24576));   // L1 band end
+  EXPECT_TRUE(has(49152));   // the L1/L2 boundary
+  EXPECT_TRUE(has(98304));
+  EXPECT_TRUE(has(1572864));
+  EXPECT_FALSE(has(3145728));  // beyond twice the L2: powers of 2 only
+  EXPECT_EQ(ws.size(), 12u + 9u);
+}
+
+TEST(RooflineCeilings, UpdateKernelIsInPlace) {
+  const long n = 128;
+  float* y = static_cast<float*>(std::aligned_alloc(64, n * sizeof(float)));
+  float* x = static_cast<float*>(std::aligned_alloc(64, n * sizeof(float)));
+  for (long i = 0; i < n; ++i) y[i] = float(i), x[i] = 1e6f;
+  bandwidth_pass(BandwidthKernel::update, y, x, nullptr, n);
+  for (long i = 0; i < n; ++i) ASSERT_NEAR(y[i], float(i) + 0.1f, 1e-4f) << i;
+  EXPECT_EQ(streams(BandwidthKernel::update), 2);
+  EXPECT_DOUBLE_EQ(bytes_per_element(BandwidthKernel::update), 12.0);
+  EXPECT_STREQ(kernel_name(BandwidthKernel::update), "update");
+  std::free(y), std::free(x);
+}
+
 TEST(RooflineCeilings, CacheSharesAndBands) {
   // A 16-core, 2-socket Haswell node: 32 KiB L1d and 256 KiB L2 per core, 20 MiB L3 per socket.
   const std::vector<CacheLevel> haswell = {
@@ -96,8 +124,17 @@ TEST(RooflineCeilings, JsonDocumentKeyedByHost) {
   EXPECT_TRUE(e.at("machine").contains("commit"));
   EXPECT_TRUE(e.at("conventions").at("triad").get<std::string>().find("write-allocate") !=
               std::string::npos);
-  // 4 KiB .. 1 MiB in powers of 2, read and triad.
-  EXPECT_EQ(e.at("sweep").size(), 2u * 9u);
+  // Read, triad and update at the working sets of sweep_working_sets (4 KiB .. 1 MiB).
+  const auto caches = cache_levels();
+  const int cores = fewha::machine_topology().physical_cores;
+  const double share1 = caches.empty() ? 0 : per_thread_share(caches[0], 1, cores);
+  const double share2 = caches.size() < 2 ? 0 : per_thread_share(caches[1], 1, cores);
+  EXPECT_EQ(e.at("sweep").size(), 3u * sweep_working_sets(share1, share2, 1 << 20).size());
+  for (const char* k : {"read", "triad", "update"}) {
+    int n = 0;
+    for (const auto& p : e.at("sweep")) n += p.at("kernel") == k;
+    EXPECT_GE(n, 9) << k;
+  }
   for (const auto& p : e.at("sweep")) EXPECT_GT(p.at("GBps").get<double>(), 0.0);
   const double l1 = roof_bandwidth_GBps(e, "L1", "triad", 1);
   EXPECT_GT(l1, 0.0);

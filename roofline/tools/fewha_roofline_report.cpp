@@ -19,6 +19,7 @@
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
@@ -33,6 +34,7 @@
 #include "roofline/ceilings.hpp"
 #include "roofline/kernel_costs.hpp"
 #include "roofline/machine_info.hpp"
+#include "roofline/roof_selection.hpp"
 #include "roofline/timing.hpp"
 #include "sim/model_stream.hpp"
 #include "variants/registry.hpp"
@@ -69,27 +71,28 @@ double time_call(const std::function<void()>& f) {
          repeats;
 }
 
-// The machine model of one variant at one thread count.
+// The machine model of one variant at one thread count. The bandwidth roof of a kernel comes
+// from its per-thread working set (roofline/roof_selection.hpp).
 struct Roofline {
   const json* host = nullptr;
-  std::vector<roofline::CacheLevel> caches;
-  int cores = 1;
   std::string isa;
   int threads = 1;
   std::string set = "roofs";
 
   double peak() const { return roofline::roof_peak_GFLOPs(*host, isa, threads, set) * 1e9; }
-  std::string level(double bytes) const {
-    return roofline::level_of_working_set(caches, bytes / threads, threads, cores);
+  std::vector<roofline::LevelRoof> levels() const {
+    return roofline::level_roofs(*host, threads, set);
   }
-  double bandwidth(const std::string& lvl) const {
-    return roofline::roof_bandwidth_GBps(*host, lvl, "triad", threads, set) * 1e9;
+  // The roof of a working set (bytes of the whole call, split over the threads); with the
+  // achieved bandwidth (B/s), raised when the kernel beats it.
+  roofline::RoofChoice choice(double working_set, double achieved = 0) const {
+    return roofline::choose_roof(levels(), working_set / threads, achieved / 1e9);
   }
-  double attainable(const KernelCost& c) const {  // FLOP/s
-    return std::min(peak(), c.intensity() * bandwidth(level(c.bytes)));
+  double floor_seconds(const KernelCost& c, const roofline::RoofChoice& r) const {
+    return std::max(c.flops / peak(), c.bytes / (r.GBps * 1e9));
   }
-  double floor_seconds(const KernelCost& c) const {
-    return std::max(c.flops / peak(), c.bytes / bandwidth(level(c.bytes)));
+  double floor_seconds(const std::string& kernel, const KernelCost& c) const {
+    return floor_seconds(c, choice(roofline::working_set_bytes(kernel, c)));
   }
 };
 
@@ -102,6 +105,7 @@ struct KernelCase {
   std::string kernel, size;
   KernelCost cost;
   std::function<void(const KernelTable<float>&)> run;
+  double working_set = 0;  // distinct bytes per call (0: working_set_bytes of the cost)
 };
 
 std::vector<float> random_vector(std::size_t n, unsigned seed) {
@@ -135,14 +139,21 @@ std::vector<KernelCase> kernel_cases(const System& sys) {
          pupil = shared(random_vector(std::size_t(p.out_n) * p.out_n, 4));
     const std::string size = sys.wfs[0].label + " x layer " + std::to_string(l) + " (" +
                              std::to_string(p.in_n) + "^2 -> " + std::to_string(p.out_n) + "^2)";
+    // The accumulated output is read and written, counted once in the working set: P reads a
+    // footprint F of the layer into the pupil (bytes = F + 2 pupil), P^T the reverse
+    // (bytes = pupil + 2 F, so F = (bytes - pupil) / 2).
+    const double pupil_bytes = 4.0 * p.out_n * p.out_n;
+    const double adjoint_bytes = bilinear_adjoint_cost(p).bytes;
     cases.push_back({"bilinear_apply_add", size, bilinear_cost(p),
                      [=, &p](const KernelTable<float>& k) {
                        k.bilinear_apply_add(p, layer->data(), pupil->data());
-                     }});
+                     },
+                     std::max(0.0, bilinear_cost(p).bytes - pupil_bytes)});
     cases.push_back({"bilinear_adjoint_add", size, bilinear_adjoint_cost(p),
                      [=, &p](const KernelTable<float>& k) {
                        k.bilinear_adjoint_add(p, pupil->data(), layer->data());
-                     }});
+                     },
+                     std::min(adjoint_bytes, 0.5 * (adjoint_bytes + pupil_bytes))});
   }
   {
     const kernels::ShackHartmannPlan& p = sys.sh;
@@ -218,21 +229,28 @@ bool same_kernels(const KernelTable<float>& a, const KernelTable<float>& b) {
 }
 
 json point(const std::string& kernel, const std::string& size, const std::string& variant,
-           const Roofline& roof, const KernelCost& cost, double seconds) {
-  const std::string level = roof.level(cost.bytes);
-  const double achieved = cost.flops / seconds, attainable = roof.attainable(cost);
-  const bool memory_bound = cost.intensity() * roof.bandwidth(level) < roof.peak();
+           const Roofline& roof, const KernelCost& cost, double seconds, double working_set) {
+  const double achieved = cost.flops / seconds, achieved_Bps = cost.bytes / seconds;
+  const roofline::RoofChoice r = roof.choice(working_set, achieved_Bps);
+  const double bandwidth = r.GBps * 1e9;
+  const double attainable = std::min(roof.peak(), cost.intensity() * bandwidth);
+  const bool memory_bound = cost.intensity() * bandwidth < roof.peak();
+  const double floor = roof.floor_seconds(cost, r);
   return {{"kernel", kernel},           {"size", size},
           {"variant", variant},         {"threads", roof.threads},
           {"isa_roof", roof.isa},       {"flops", cost.flops},
           {"bytes", cost.bytes},        {"intensity", cost.intensity()},
+          {"working_set_bytes", working_set},
           {"seconds", seconds},         {"GFLOPs", achieved / 1e9},
-          {"GBps", cost.bytes / seconds / 1e9},
-          {"level", level},             {"bound", memory_bound ? "memory" : "compute"},
+          {"GBps", achieved_Bps / 1e9},
+          {"home_level", r.home},       {"level", r.level},
+          {"roof_GBps", r.GBps},        {"roof_raised", r.raised},
+          {"exceeds_roof", r.exceeds || floor > seconds * 1.0000001},
+          {"bound", memory_bound ? "memory" : "compute"},
           {"attainable_GFLOPs", attainable / 1e9},
-          {"floor_seconds", roof.floor_seconds(cost)},
+          {"floor_seconds", floor},
           // floor / time: achieved / attainable for FLOP-carrying kernels, bandwidth for copies
-          {"percent_of_roof", 100.0 * roof.floor_seconds(cost) / seconds}};
+          {"percent_of_roof", 100.0 * floor / seconds}};
 }
 
 std::string fmt(const char* f, double v) {
@@ -241,14 +259,54 @@ std::string fmt(const char* f, double v) {
   return buf;
 }
 
+// Which roof each kernel is held against and why (roofline/roof_selection.hpp), with the
+// points that beat their home level's roof (raised) or every roof (flagged).
+std::string roof_choice_markdown(const json& j) {
+  std::ostringstream md;
+  md << "## Which roof each kernel is held against\n\n"
+     << "A kernel is held against the bandwidth roof of the level that holds its **working set** "
+     << "(the distinct bytes one call touches, per thread; axpy and xpay touch x and y, 8 B per "
+     << "element, for 12 B of traffic). A level's roof is the highest bandwidth that any of the "
+     << "bandwidth kernels (read, triad, update `y += q x` in place) reached inside the level's "
+     << "band of working sets; a working set between two bands (`L1/L2`: partly in each) is held "
+     << "against the faster level, the upper bound. A kernel that beats its level's roof is held "
+     << "against the next faster roof it does not beat (`raised`); one above every roof is marked "
+     << "**above roof** (the ceilings then do not bound it: remeasure them).\n\n";
+  if (j.contains("level_roofs_1")) {
+    md << "| level | band of working sets per thread (1 thread) | roof GB/s | reached by |\n"
+       << "|---|---|---:|---|\n";
+    for (const auto& [lvl, l] : j["level_roofs_1"].items()) {
+      const double hi = l["max_bytes_per_thread"];
+      md << "| " << lvl << " | (" << fmt("%.3g", l["min_bytes_per_thread"]) << ", "
+         << (hi < 0 ? std::string("inf") : fmt("%.3g", hi)) << "] B | " << fmt("%.1f", l["GBps"])
+         << " | " << l["kernel"].get<std::string>() << " |\n";
+    }
+    md << "\n";
+  }
+  int raised = 0, above = 0;
+  for (const json& p : j["points"]) {
+    raised += p["roof_raised"].get<bool>();
+    above += p["exceeds_roof"].get<bool>();
+  }
+  md << raised << " point(s) raised to a faster level's roof, " << above
+     << " above every roof" << (above ? ":" : ".") << "\n";
+  for (const json& p : j["points"])
+    if (p["exceeds_roof"].get<bool>())
+      md << "- **" << p["kernel"].get<std::string>() << " / " << p["variant"].get<std::string>()
+         << "**: " << fmt("%.0f", p["percent_of_roof"]) << " % of the " << p["level"].get<std::string>()
+         << " roof\n";
+  md << "\n";
+  return md.str();
+}
+
 std::string markdown(const json& j) {
   std::ostringstream md;
   md << "# Roofline of the FEWHA kernels: " << j["config"].get<std::string>() << "\n\n"
      << "Machine: " << j["machine_markdown"].get<std::string>() << "\n\n"
      << "Ceilings: `" << j["ceilings_file"].get<std::string>() << "` (host `"
      << j["ceilings_host"].get<std::string>() << "`, measured "
-     << j["ceilings_date"].get<std::string>() << "). Roofs used: triad bandwidth of the level "
-     << "that holds the kernel's compulsory bytes per thread, and the float32 peak of the "
+     << j["ceilings_date"].get<std::string>() << "). Roofs used: the bandwidth roof of the level "
+     << "that holds the kernel's working set per thread (below), and the float32 peak of the "
      << "variant's ISA (scalar/openmp: sse2 multiply+add, as the default build compiles plain "
      << "C++; avx2/hybrid: avx2-fma). Times: median of 31 samples of >= 1 ms, warm caches; `% of roof` is the roofline floor max(FLOP / peak, bytes / bandwidth) over the measured time (for kernels with FLOPs: achieved / attainable GFLOP/s).\n\n";
   const bool medians = j["roofs_used"] == "roofs";
@@ -264,19 +322,24 @@ std::string markdown(const json& j) {
   if (j.contains("ceilings_load_average"))
     md << " -- the load average was " << fmt("%.1f", j["ceilings_load_average"][0])
        << " on " << j["machine"]["physical_cores"] << " cores while the ceilings were measured";
-  md << ".)\n\n## Kernels\n\n"
-     << "| kernel | size | variant | thr | FLOP | bytes | FLOP/B | us | GFLOP/s | GB/s | level | "
-        "bound | roof GFLOP/s | % of roof |\n"
-     << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|\n";
+  md << ".)\n\n";
+  md << roof_choice_markdown(j);
+  md << "## Kernels\n\n"
+     << "| kernel | size | variant | thr | FLOP | bytes | working set | FLOP/B | us | GFLOP/s | "
+        "GB/s | holds | roof | roof GB/s | bound | roof GFLOP/s | % of roof |\n"
+     << "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---|---:|---:|\n";
   for (const json& p : j["points"])
     md << "| " << p["kernel"].get<std::string>() << " | " << p["size"].get<std::string>() << " | "
        << p["variant"].get<std::string>() << " | " << p["threads"] << " | "
        << fmt("%.3g", p["flops"]) << " | " << fmt("%.3g", p["bytes"]) << " | "
+       << fmt("%.3g", p["working_set_bytes"]) << " | "
        << fmt("%.3f", p["intensity"]) << " | " << fmt("%.1f", 1e6 * p["seconds"].get<double>())
        << " | " << fmt("%.2f", p["GFLOPs"]) << " | " << fmt("%.1f", p["GBps"]) << " | "
-       << p["level"].get<std::string>() << " | " << p["bound"].get<std::string>() << " | "
+       << p["home_level"].get<std::string>() << " | " << p["level"].get<std::string>()
+       << (p["roof_raised"].get<bool>() ? " (raised)" : "") << " | "
+       << fmt("%.1f", p["roof_GBps"]) << " | " << p["bound"].get<std::string>() << " | "
        << fmt("%.2f", p["attainable_GFLOPs"]) << " | " << fmt("%.0f", p["percent_of_roof"])
-       << " |\n";
+       << (p["exceeds_roof"].get<bool>() ? " **above roof**" : "") << " |\n";
   md << "\n" << j["hybrid_note"].get<std::string>() << "\n\n## Operators and the whole frame\n\n"
      << "Time against the sum of the floors of the kernel calls the operator makes (each call's "
      << "floor: max(FLOP / peak, bytes / bandwidth of its level), calls recorded on the serial "
@@ -313,9 +376,7 @@ int run(const Options& o) {
 
   const Config cfg = load_config(o.config);
   const System sys = build_system(cfg);
-  const int cores = machine_topology().physical_cores;  // the caches' sharing
   const int threads = o.threads > 0 ? o.threads : machine_topology().allowed_cores;
-  const auto caches = roofline::cache_levels();
 
   json j;
   j["config"] = cfg.name;
@@ -339,12 +400,27 @@ int run(const Options& o) {
     r["other_1"] = entry[other]["1"]["peak_GFLOPs"].value(isa, 0.0);
     r["other_all"] = entry[other][all]["peak_GFLOPs"].value(isa, 0.0);
   }
-  for (const auto& [lvl, bw] : entry.at(o.roofs).at("1").at("bandwidth_GBps").items()) {
-    auto& r = j["roofs_summary"]["triad " + lvl];
-    r["1"] = bw.value("triad", 0.0);
-    r["all"] = entry[o.roofs][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
-    r["other_1"] = entry[other]["1"]["bandwidth_GBps"][lvl].value("triad", 0.0);
-    r["other_all"] = entry[other][all]["bandwidth_GBps"][lvl].value("triad", 0.0);
+  // Per bandwidth kernel ("read L1", "triad L1", "update L1", ...) and the level roofs that the
+  // kernels are held against ("roof L1": the highest of them, roofline/roof_selection.hpp).
+  for (const auto& [lvl, bw] : entry.at(o.roofs).at("1").at("bandwidth_GBps").items())
+    for (const auto& [kernel, value] : bw.items()) {
+      (void)value;
+      auto& r = j["roofs_summary"][kernel + " " + lvl];
+      r["1"] = bw.value(kernel, 0.0);
+      r["all"] = entry[o.roofs][all]["bandwidth_GBps"][lvl].value(kernel, 0.0);
+      r["other_1"] = entry[other]["1"]["bandwidth_GBps"][lvl].value(kernel, 0.0);
+      r["other_all"] = entry[other][all]["bandwidth_GBps"][lvl].value(kernel, 0.0);
+    }
+  for (const auto& [column, set, t] :
+       {std::tuple<const char*, std::string, int>{"1", o.roofs, 1}, {"all", o.roofs, threads},
+        {"other_1", other, 1}, {"other_all", other, threads}}) {
+    if (!entry.contains(set) || !entry[set].contains(std::to_string(t))) continue;
+    for (const roofline::LevelRoof& l : roofline::level_roofs(entry, t, set)) {
+      j["roofs_summary"]["roof " + l.level][column] = l.GBps;
+      if (std::string(column) == "1") j["level_roofs_1"][l.level] = {
+          {"GBps", l.GBps}, {"kernel", l.kernel}, {"min_bytes_per_thread", l.min_bytes},
+          {"max_bytes_per_thread", std::isinf(l.max_bytes) ? -1.0 : l.max_bytes}};
+    }
   }
   const json& cm = entry.at("machine");
   if (cm.contains("load_average_start") && !cm["load_average_start"].empty())
@@ -367,8 +443,7 @@ int run(const Options& o) {
     const KernelTable<float>& k = *v.kernels;
     const bool threaded_kernels = v.name == "openmp";
     const bool threaded_operators = threaded_kernels || k.strategy != ParallelStrategy::serial;
-    Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1,
-                  o.roofs};
+    Roofline roof{&entry, variant_isa(v.name), threaded_kernels ? threads : 1, o.roofs};
     set_threads(roof.threads);
     if (avx2_table && v.name != "avx2" && same_kernels(k, *avx2_table)) {
       j["hybrid_note"] = "Variant `" + v.name + "` calls the `avx2` kernels (single-threaded, "
@@ -377,7 +452,9 @@ int run(const Options& o) {
     } else {
       for (const KernelCase& c : cases) {
         const double s = time_call([&] { c.run(k); });
-        j["points"].push_back(point(c.kernel, c.size, v.name, roof, c.cost, s));
+        const double ws = c.working_set > 0 ? c.working_set
+                                            : roofline::working_set_bytes(c.kernel, c.cost);
+        j["points"].push_back(point(c.kernel, c.size, v.name, roof, c.cost, s, ws));
       }
     }
     // Operators and the frame at the variant's operator thread count.
@@ -393,7 +470,7 @@ int run(const Options& o) {
       double floor = 0;
       KernelCost recorded;
       for (const auto& call : calls) {
-        floor += op_roof.floor_seconds(call.cost);
+        floor += op_roof.floor_seconds(call.kernel, call.cost);
         recorded += call.cost;
       }
       j["composites"].push_back({{"operator", name},
@@ -406,7 +483,7 @@ int run(const Options& o) {
                                  {"model_flops", model.flops},
                                  {"model_bytes", model.bytes},
                                  {"GFLOPs", model.flops / seconds / 1e9}});
-      j["points"].push_back(point(name, "frame path", v.name, op_roof, model, seconds));
+      j["points"].push_back(point(name, "frame path", v.name, op_roof, model, seconds, model.bytes));
       j["points"].back()["composite"] = true;
     };
     roofline::CallRecorder recorder(reference_kernels<float>());
