@@ -275,9 +275,9 @@ std::string roof_choice_markdown(const json& j) {
   if (j.contains("level_roofs_1")) {
     md << "| level | band of working sets per thread (1 thread) | roof GB/s | reached by |\n"
        << "|---|---|---:|---|\n";
-    for (const auto& [lvl, l] : j["level_roofs_1"].items()) {
+    for (const json& l : j["level_roofs_1"]) {
       const double hi = l["max_bytes_per_thread"];
-      md << "| " << lvl << " | (" << fmt("%.3g", l["min_bytes_per_thread"]) << ", "
+      md << "| " << l["level"].get<std::string>() << " | (" << fmt("%.3g", l["min_bytes_per_thread"]) << ", "
          << (hi < 0 ? std::string("inf") : fmt("%.3g", hi)) << "] B | " << fmt("%.1f", l["GBps"])
          << " | " << l["kernel"].get<std::string>() << " |\n";
     }
@@ -417,9 +417,11 @@ int run(const Options& o) {
     if (!entry.contains(set) || !entry[set].contains(std::to_string(t))) continue;
     for (const roofline::LevelRoof& l : roofline::level_roofs(entry, t, set)) {
       j["roofs_summary"]["roof " + l.level][column] = l.GBps;
-      if (std::string(column) == "1") j["level_roofs_1"][l.level] = {
-          {"GBps", l.GBps}, {"kernel", l.kernel}, {"min_bytes_per_thread", l.min_bytes},
-          {"max_bytes_per_thread", std::isinf(l.max_bytes) ? -1.0 : l.max_bytes}};
+      if (std::string(column) == "1")  // fastest level first
+        j["level_roofs_1"].push_back(
+            {{"level", l.level}, {"GBps", l.GBps}, {"kernel", l.kernel},
+             {"min_bytes_per_thread", l.min_bytes},
+             {"max_bytes_per_thread", std::isinf(l.max_bytes) ? -1.0 : l.max_bytes}});
     }
   }
   const json& cm = entry.at("machine");
