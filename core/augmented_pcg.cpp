@@ -5,6 +5,8 @@
 #include <limits>
 #include <utility>
 
+#include "core/markers.hpp"
+
 namespace fewha {
 
 const char* to_string(DirectionDrop reason) {
@@ -114,6 +116,7 @@ PcgStats AugmentedPcg<T>::solve(const Operator& apply_M, const T* inv_jacobi, T*
 template <class T>
 PcgStats AugmentedPcg<T>::solve(Team& team, const Operator& apply_M, const T* inv_jacobi, T* c,
                                 T* r, int max_iterations, double rel_tol, bool augment) {
+  FEWHA_REGION(markers::kVectorOps);  // exclusive: M counts in its phase regions
   // Every thread runs this loop; the scalars (dots, alpha, beta, the stop rule) are the same on
   // all of them, so they take the same branches. Shared state (stored_, P_, Q_, chol_) is only
   // read until the leader updates it at the end, between barriers.

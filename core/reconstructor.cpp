@@ -4,6 +4,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "core/markers.hpp"
 #include "core/prior.hpp"
 
 namespace fewha {
@@ -248,6 +249,7 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
     // Line 4: pseudo-open-loop slopes with the DM shapes the measurement saw (two frames back).
     const float* s = slopes;
     if (opt_.loop == LoopMode::closed) {
+      FEWHA_REGION(markers::kPseudoOpenLoop);
       op_.dm_slopes(oldest().data(), dm_slopes_.data());
       team.copy(k, n_s, slopes, s_pol_.data());
       team.axpy(k, n_s, 1.f, dm_slopes_.data(), s_pol_.data());

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "core/markers.hpp"
 #include "roofline/kernel_costs.hpp"
 
 namespace fewha {
@@ -184,6 +185,7 @@ void Tomography<T>::run(Body&& body) {
 
 template <class T>
 void Tomography<T>::inverse_dwt(const Team& t, const OperatorSchedule& s, const T* c, T* f) {
+  FEWHA_REGION(markers::kWaveletInverse);
   // The finer levels' details wait in f until their level is synthesised.
   for (const Tile& tile : s.copy_in.tiles[t.thread()]) {
     const LayerGrid& g = sys_.layers[tile.item];
@@ -223,6 +225,7 @@ void Tomography<T>::inverse_dwt(const Team& t, const OperatorSchedule& s, const 
 
 template <class T>
 void Tomography<T>::forward_dwt(const Team& t, const OperatorSchedule& s, const T* f, T* out) {
+  FEWHA_REGION(markers::kWaveletTranspose);
   T* line = lines_[t.thread()].data();
   for (std::size_t level = s.fine_levels.size(); level-- > 0;) {
     const int m = s.fine_levels[level];
@@ -255,6 +258,7 @@ void Tomography<T>::forward_dwt(const Team& t, const OperatorSchedule& s, const 
 template <class T>
 void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s, const T* c,
                                         T* out) {
+  FEWHA_REGION(markers::kWaveletTranspose);
   // W^-T = W / delta_l, then + alpha D c (paper eq. 10), one pass over this thread's blocks.
   const T a = static_cast<T>(alpha_);
   for (const Tile& tile : s.coefficients.tiles[t.thread()]) {
@@ -275,6 +279,7 @@ void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s
 
 template <class T>
 void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms) {
+  FEWHA_REGION(markers::kPropagation);
   // The wavefront in each guide star's direction: the sum over layers of P_{g,l} f_l (paper
   // eqs. 3-4), or over the DMs of P_{g,m} a_m.
   const std::size_t stride = sys_.pupil_n;
@@ -296,6 +301,7 @@ void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T*
 
 template <class T>
 void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes) {
+  FEWHA_REGION(markers::kShackHartmann);
   for (const Tile& tile : s.slopes.tiles[t.thread()]) {
     const WavefrontSensor& g = sys_.wfs[tile.item];
     T* out = g.is_lgs() ? slopes + g.slope_offset : fine_slopes_[tile.item].data();
@@ -306,6 +312,7 @@ void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s,
 
 template <class T>
 void Tomography<T>::bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes) {
+  FEWHA_REGION(markers::kShackHartmann);
   for (const Tile& tile : s.binning.tiles[t.thread()])
     k_.ngs_bin(sys_.ngs_binning, fine_slopes_[tile.item].data(),
                slopes + sys_.wfs[tile.item].slope_offset);
@@ -315,6 +322,7 @@ void Tomography<T>::bin_ngs(const Team& t, const OperatorSchedule& s, T* slopes)
 template <class T>
 void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
                                   bool with_binning) {
+  FEWHA_REGION(markers::kNoiseWeight);
   for (const Tile& tile : s.weights.tiles[t.thread()]) {
     const int g = tile.item;
     const WavefrontSensor& wfs = sys_.wfs[g];
@@ -332,6 +340,7 @@ void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, cons
 
 template <class T>
 void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w) {
+  FEWHA_REGION(markers::kShackHartmannAdjoint);
   for (const Tile& tile : s.pupil_adjoints.tiles[t.thread()]) {
     const WavefrontSensor& g = sys_.wfs[tile.item];
     const T* in = g.is_lgs() ? w + g.slope_offset : fine_slopes_[tile.item].data();
@@ -342,6 +351,7 @@ void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, con
 
 template <class T>
 void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* f) {
+  FEWHA_REGION(markers::kPropagationAdjoint);
   // f_l = sum_g P_{g,l}^T pupil_g on this thread's rows of layer l, WFSs in ascending order.
   for (const Tile& tile : s.layer_adjoints.tiles[t.thread()]) {
     const LayerGrid& layer = sys_.layers[tile.item];
@@ -408,6 +418,7 @@ void Tomography<T>::tomography_adjoint(const T* s, T* f) {
 
 template <class T>
 void Tomography<T>::noise_weight(const T* s, T* w) {
+  FEWHA_REGION(markers::kNoiseWeight);
   for (const WavefrontSensor& g : sys_.wfs)
     k_.noise_weight(g.noise, s + g.slope_offset, w + g.slope_offset);
 }
@@ -416,6 +427,7 @@ template <class T>
 void Tomography<T>::fit_dms(const T* f, T* a) {
   run([&](Team& t, const OperatorSchedule& s) {
     t.barrier();
+    FEWHA_REGION(markers::kFitting);
     for (const Tile& tile : s.fitting.tiles[t.thread()]) {
       const DmGrid& dm = sys_.dms[tile.item];
       T* a_l = a + dm.offset;

@@ -9,6 +9,7 @@
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
 #include "core/finite_options.hpp"
+#include "core/markers.hpp"
 #include "roofline/machine_info.hpp"
 
 int main(int argc, char** argv) {
@@ -35,7 +36,12 @@ int main(int argc, char** argv) {
   }
   try {
     for (auto& [sub, run] : runners)
-      if (sub->parsed()) return run();
+      if (sub->parsed()) {
+        FEWHA_MARKER_INIT();  // likwid marker regions of the frame's phases (core/markers.hpp)
+        const int rc = run();
+        FEWHA_MARKER_CLOSE();
+        return rc;
+      }
   } catch (const fewha::ConfigError& e) {
     std::fprintf(stderr, "fewha: configuration error: %s\n", e.what());
     return 2;

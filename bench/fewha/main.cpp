@@ -24,6 +24,7 @@
 #include "core/atomic_file.hpp"
 #include "core/config.hpp"
 #include "core/finite_options.hpp"
+#include "core/markers.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "core/threads.hpp"
@@ -224,7 +225,10 @@ int main(int argc, char** argv) {
     fewha::set_pinning(!options.no_pin);
     const fewha::bench::ResolvedOptions resolved =
         fewha::bench::resolve_options(options, fewha::machine_topology());
-    return fewha::bench::run(resolved);
+    FEWHA_MARKER_INIT();  // likwid marker regions of the frame's phases (core/markers.hpp)
+    const int rc = fewha::bench::run(resolved);
+    FEWHA_MARKER_CLOSE();
+    return rc;
   } catch (const fewha::ConfigError& e) {
     std::fprintf(stderr, "bench_fewha: configuration error: %s\n", e.what());
     return 2;

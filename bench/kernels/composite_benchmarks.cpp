@@ -1,7 +1,7 @@
 // The composite operators on MAORY: M (one PCG iteration's operator), the right-hand side, and
 // the whole frame of Algorithm 1 (closed loop, 2 and 4 PCG iterations) on a model slope stream.
 #include "bench/kernels/maory_fixture.hpp"
-#include "bench/kernels/markers.hpp"
+#include "core/markers.hpp"
 #include "bench/kernels/registration.hpp"
 
 namespace fewha::bench {

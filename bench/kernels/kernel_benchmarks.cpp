@@ -2,7 +2,7 @@
 // the DWT of the 128 and 64 layers, P and P^T of an LGS and an NGS on every layer, Gamma and
 // Gamma^T, the NGS binning, the noise weight of an LGS, and the vector operations on n_coeffs.
 #include "bench/kernels/maory_fixture.hpp"
-#include "bench/kernels/markers.hpp"
+#include "core/markers.hpp"
 #include "bench/kernels/registration.hpp"
 
 namespace fewha::bench {

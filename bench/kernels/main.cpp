@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "bench/kernels/maory_fixture.hpp"
-#include "bench/kernels/markers.hpp"
+#include "core/markers.hpp"
 #include "bench/kernels/registration.hpp"
 #include "core/threads.hpp"
 #include "roofline/machine_info.hpp"
