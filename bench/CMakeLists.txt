@@ -28,3 +28,15 @@ if(FEWHA_SOAK_SOURCES)
   add_executable(fewha_soak ${FEWHA_SOAK_SOURCES})
   target_link_libraries(fewha_soak PRIVATE fewha)
 endif()
+
+# perf_gate_count: one frame and one apply_M per variant in callgrind regions, for perf_gate's
+# instruction-count checks (run under valgrind by perf_gate). Needs valgrind/callgrind.h.
+find_path(FEWHA_CALLGRIND_INCLUDE_DIR valgrind/callgrind.h)
+if(FEWHA_CALLGRIND_INCLUDE_DIR AND TARGET perf_gate)
+  add_executable(perf_gate_count ${CMAKE_CURRENT_SOURCE_DIR}/gate_count/main.cpp)
+  target_include_directories(perf_gate_count PRIVATE ${FEWHA_CALLGRIND_INCLUDE_DIR})
+  target_link_libraries(perf_gate_count PRIVATE fewha)
+  add_dependencies(perf_gate perf_gate_count)  # perf_gate runs it
+else()
+  message(STATUS "valgrind/callgrind.h not found: perf_gate_count (instruction-count checks) not built")
+endif()

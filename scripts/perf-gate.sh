@@ -2,12 +2,15 @@
 # The CI performance gate (docs/perf-gate.md). Usage: scripts/perf-gate.sh BUILD_DIR
 #
 # 1. Runs BUILD_DIR/bench/perf_gate --quick against results/baseline.json: fails if any check
-#    fails (a variant's speed-up over scalar significantly below its threshold, or a
-#    deterministic figure off its baseline value).
-# 2. Self-check: runs the DWT part again with FEWHA_GATE_SLOWDOWN=dwt:4 (the variants' DWT work
-#    done 4 times in the timed region) and fails if that run does NOT fail, so every CI run proves
-#    that the gate can catch a regression.
-# Measurements go to BUILD_DIR/perf-gate/{gate,self-check}.json.
+#    fails (a variant's speed-up over scalar significantly below its threshold, a deterministic
+#    figure off its baseline value, or a callgrind instruction count of a frame or apply_M more
+#    than 3 % above its baseline).
+# 2. Self-checks: runs the DWT part again with FEWHA_GATE_SLOWDOWN=dwt:4 (the variants' DWT work
+#    done 4 times in the timed region), and the instruction counts of the avx2 variant with
+#    FEWHA_GATE_INJECT_INSTRUCTIONS=5 (5 % of the baseline count added inside each counted
+#    region), and fails if either run does NOT fail, so every CI run proves that the gate can
+#    catch a regression.
+# Measurements go to BUILD_DIR/perf-gate/{gate,self-check,self-check-instructions}.json.
 set -uo pipefail
 if [ $# -ne 1 ]; then
   echo "usage: $0 BUILD_DIR   (the build directory that contains bench/perf_gate)" >&2
@@ -41,6 +44,18 @@ FEWHA_GATE_SLOWDOWN=dwt:4 "$gate" --quick --only dwt --baseline "$baseline" \
 case "$rc" in
   1) echo "perf-gate self-check: the gate caught the 4x DWT slowdown, as it must" ;;
   0) echo "perf-gate self-check FAILED: a 4x DWT slowdown passed the gate" >&2
+     exit 1 ;;
+  *) echo "perf-gate self-check FAILED: perf_gate exit status $rc (an error, not a failed check)" >&2
+     exit 1 ;;
+esac
+echo
+echo "=== perf-gate self-check: FEWHA_GATE_INJECT_INSTRUCTIONS=5 must fail the instruction counts"
+rc=0
+FEWHA_GATE_INJECT_INSTRUCTIONS=5 "$gate" --only instructions --instruction-variants avx2 \
+  --baseline "$baseline" --json "$out/self-check-instructions.json" || rc=$?
+case "$rc" in
+  1) echo "perf-gate self-check: the gate caught the +5 % instruction counts, as it must" ;;
+  0) echo "perf-gate self-check FAILED: +5 % instructions passed the gate" >&2
      exit 1 ;;
   *) echo "perf-gate self-check FAILED: perf_gate exit status $rc (an error, not a failed check)" >&2
      exit 1 ;;

@@ -31,6 +31,10 @@ foreach(src ${FEWHA_TEST_SOURCES})
       endif()
     endforeach()
   endif()
+  if(name STREQUAL "test_perf_gate_instructions" AND TARGET perf_gate_count)
+    add_dependencies(${name} perf_gate perf_gate_count)  # runs the real binaries
+    target_compile_definitions(${name} PRIVATE FEWHA_PERF_GATE="$<TARGET_FILE:perf_gate>")
+  endif()
   if(name STREQUAL "test_bench_fewha" AND TARGET bench_fewha)
     add_dependencies(${name} bench_fewha fewha_cli)  # runs the real binary
   endif()

@@ -34,6 +34,7 @@ Rules rules_of(const json& baseline) {
   r.residual_rel_tol = rules.value("residual_rel_tol", r.residual_rel_tol);
   r.memory_rel_tol = rules.value("memory_rel_tol", r.memory_rel_tol);
   r.cost_rel_tol = rules.value("cost_rel_tol", r.cost_rel_tol);
+  r.instructions_rel_tol = rules.value("instructions_rel_tol", r.instructions_rel_tol);
   return r;
 }
 
@@ -116,7 +117,40 @@ Check speedup_check(const SpeedupMeasurement& m, const SpeedupMeasurement* again
   return c;
 }
 
+// Instructions of one region: FAIL above baseline x (1 + tol); WARN below baseline x (1 - tol)
+// (cheaper code or another compiler: refresh the baseline so that the gate keeps its grip).
+Check instructions_check(const std::string& config, const InstructionCount& n, const json& baseline,
+                         double tol) {
+  Check c;
+  c.name = "instructions " + n.region + " " + config;
+  c.measured = format("%.0f", n.instructions);
+  const json* base = baseline.contains("instruction_counts") ? find(baseline["instruction_counts"], config, n.region)
+                                                             : nullptr;
+  if (!base || !base->is_number()) {
+    c.status = Status::no_baseline;
+    c.threshold = "(not in baseline)";
+    return c;
+  }
+  const double ref = base->get<double>();
+  const double rel = n.instructions / std::max(ref, 1.0) - 1;
+  c.threshold = format("<= %.0f (+%.0f%%)", ref * (1 + tol), 100 * tol);
+  c.margin = format("%+.2f%%", 100 * rel);
+  if (rel > tol) {
+    c.status = Status::fail;
+    c.failure = c.name + format(": %.0f instructions, %.2f%% above the baseline %.0f (limit +%.0f%%)",
+                                n.instructions, 100 * rel, ref, 100 * tol);
+  } else if (rel < -tol) {
+    c.status = Status::warn;
+    c.failure = c.name + format(": %.0f instructions, %.2f%% below the baseline %.0f: refresh the "
+                                "baseline's counts (--only instructions --write-baseline)",
+                                n.instructions, -100 * rel, ref);
+  }
+  return c;
+}
+
 }  // namespace
+
+Rules rules_of_baseline(const json& baseline) { return rules_of(baseline); }
 
 const char* status_text(Status s) {
   switch (s) {
@@ -204,6 +238,9 @@ std::vector<Check> evaluate(const Measurements& m, const json& baseline) {
     checks.push_back(closeness_check("bytes frame " + c.config, c.frame_bytes, field("frame_bytes"),
                                      rules.cost_rel_tol, true, "%.6g"));
   }
+  for (const InstructionRun& run : m.instructions)
+    for (const InstructionCount& n : run.counts)
+      checks.push_back(instructions_check(run.config, n, baseline, rules.instructions_rel_tol));
   return checks;
 }
 
@@ -275,7 +312,42 @@ json measurements_json(const Measurements& m) {
                             {"apply_M_bytes", c.apply_M_bytes},
                             {"frame_flops", c.frame_flops},
                             {"frame_bytes", c.frame_bytes}};
+  j["instruction_counts"] = json::object();
+  for (const InstructionRun& run : m.instructions) {
+    for (const InstructionCount& n : run.counts)
+      j["instruction_counts"][run.config][n.region] = n.instructions;
+    j["instruction_runs"][run.config] = {{"seconds", run.seconds}, {"notes", run.notes}};
+  }
   return j;
+}
+
+json merge_instruction_counts(json baseline, const Measurements& m, const Rules& rules) {
+  const json meas = measurements_json(m);
+  baseline["instruction_counts"] = meas["instruction_counts"];
+  baseline["rules"]["instructions_rel_tol"] = rules.instructions_rel_tol;
+  baseline["rules"]["instructions_meaning"] =
+      "instruction counts (callgrind Ir per region): FAIL above the baseline count x (1 + "
+      "instructions_rel_tol), WARN below baseline x (1 - instructions_rel_tol)";
+  const json machine = machine_description();
+  baseline["instruction_counts_provenance"] = {
+      {"compiler", machine.value("compiler", "?")},
+      {"flags", machine.value("flags", "?")},
+      {"commit", machine.value("commit", "?")},
+      {"date_utc", machine.value("date_utc", "?")},
+      {"cpu_model", machine.value("cpu_model", "?")},
+      {"note", "callgrind Ir of one closed-loop frame (after 3 warm-up frames) and one apply_M, "
+               "every variant on one thread; they depend on the compiler and its flags, hardly on "
+               "the machine (valgrind's CPU decides which variants run)"}};
+  return baseline;
+}
+
+std::map<std::string, long> injections_from_baseline(const json& baseline, const std::string& config,
+                                                     double fraction) {
+  std::map<std::string, long> out;
+  if (baseline.contains("instruction_counts") && baseline["instruction_counts"].contains(config))
+    for (const auto& [region, n] : baseline["instruction_counts"][config].items())
+      if (n.is_number()) out[region] = std::lround(fraction * n.get<double>());
+  return out;
 }
 
 json make_baseline(const Measurements& m, const Rules& rules, const json& run) {
@@ -320,7 +392,7 @@ json make_baseline(const Measurements& m, const Rules& rules, const json& run) {
                             {"iterations_to_tolerance", f["iterations_to_tolerance"]},
                             {"memory_bytes", f["memory_bytes"]}};
   b["costs"] = meas["costs"];
-  return b;
+  return merge_instruction_counts(std::move(b), m, rules);
 }
 
 }  // namespace fewha::gate

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/gate/gate_deterministic.hpp"
+#include "bench/gate/gate_instructions.hpp"
 #include "bench/gate/gate_timing.hpp"
 
 namespace fewha::gate {
@@ -25,6 +26,7 @@ struct Measurements {
   std::vector<SpeedupMeasurement> remeasured;  // second measurements of speed-ups that failed
   std::vector<StreamFigures> streams;
   std::vector<CostFigures> costs;
+  std::vector<InstructionRun> instructions;  // callgrind counts (one run per configuration)
 };
 
 // Tolerances, stored in the baseline so that a reader sees what the gate allows.
@@ -36,7 +38,11 @@ struct Rules {
   double residual_rel_tol = 1e-3;   // final residual of every frame
   double memory_rel_tol = 0.01;     // memory_report total
   double cost_rel_tol = 1e-9;       // FLOP and byte counts: exact (double round-off only)
+  double instructions_rel_tol = 0.03;  // callgrind counts: FAIL above baseline x (1 + tol)
 };
+
+// The rules stored in a baseline (defaults for the ones it lacks).
+Rules rules_of_baseline(const nlohmann::json& baseline);
 
 enum class Status { pass, warn, fail, no_baseline };
 const char* status_text(Status s);
@@ -64,5 +70,15 @@ nlohmann::json measurements_json(const Measurements& m);
 
 // A baseline from this run: thresholds = rules applied to the measured values.
 nlohmann::json make_baseline(const Measurements& m, const Rules& rules, const nlohmann::json& run);
+
+// `baseline` with its instruction counts (and their rule and provenance) replaced by this run's,
+// everything else as it was: refreshes the counts without touching the timing entries.
+nlohmann::json merge_instruction_counts(nlohmann::json baseline, const Measurements& m,
+                                        const Rules& rules);
+
+// The region an extra fraction of its baseline count is injected into, for the self-check:
+// region -> round(fraction x baseline count), for every region of `config` in the baseline.
+std::map<std::string, long> injections_from_baseline(const nlohmann::json& baseline,
+                                                     const std::string& config, double fraction);
 
 }  // namespace fewha::gate

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -43,7 +44,24 @@ struct Options {
   bool no_pin = false;
   int frames = 20;
   double fraction = 0.5;
+  std::string valgrind = "valgrind";
+  std::string count_driver = fewha::gate::default_count_driver();
+  std::string instruction_config = "maory";
+  std::string instruction_variants;  // empty: every available variant
 };
+
+// FEWHA_GATE_INJECT_INSTRUCTIONS=PERCENT: the self-check adds that share of each region's
+// baseline count inside the region (0 when unset).
+double injected_fraction() {
+  const char* v = std::getenv("FEWHA_GATE_INJECT_INSTRUCTIONS");
+  if (!v || !*v) return 0;
+  char* end = nullptr;
+  const double p = std::strtod(v, &end);
+  if (*end != 0 || !(p > 0 && p <= 100))
+    throw std::invalid_argument(std::string("FEWHA_GATE_INJECT_INSTRUCTIONS='") + v +
+                                "': expected a percentage in (0, 100], e.g. 5");
+  return p / 100;
+}
 
 // Rounds and sample lengths: the full run for baselines, --quick for CI.
 struct Plan {
@@ -69,6 +87,7 @@ std::set<std::string> parse_only(const std::string& text) {
   std::set<std::string> known;
   for (const std::string& f : timing_family_names()) known.insert(f);
   known.insert("deterministic");
+  known.insert("instructions");
   std::set<std::string> out;
   std::stringstream items(text);
   std::string item;
@@ -110,9 +129,13 @@ int run(const Options& o) {
     check_output_file(o.write_baseline, "--write-baseline");
     require_different_files(o.write_baseline, "--write-baseline", o.baseline, "--baseline");
   }
-  if (!o.write_baseline.empty() && (slowdown.active() || !o.only.empty()))
+  const double inject_fraction = injected_fraction();
+  const bool counts_only = parts == std::set<std::string>{"instructions"};
+  if (!o.write_baseline.empty() &&
+      (slowdown.active() || inject_fraction > 0 || (!o.only.empty() && !counts_only)))
     throw std::invalid_argument(
-        "--write-baseline needs a complete run without FEWHA_GATE_SLOWDOWN (and without --only)");
+        "--write-baseline needs a complete run (or --only instructions, which refreshes only the "
+        "instruction counts) without FEWHA_GATE_SLOWDOWN or FEWHA_GATE_INJECT_INSTRUCTIONS");
 
   json baseline = json::object();
   if (std::ifstream in(o.baseline); in) {
@@ -143,6 +166,9 @@ int run(const Options& o) {
       std::printf("NOTE: the baseline comes from another machine; its speed-up thresholds may "
                   "not apply here (refresh it: docs/perf-gate.md)\n");
   }
+  if (inject_fraction > 0)
+    std::printf("FEWHA_GATE_INJECT_INSTRUCTIONS active: %.1f%% of each region's baseline count "
+                "added inside the region\n", 100 * inject_fraction);
   if (slowdown.active())
     std::printf("FEWHA_GATE_SLOWDOWN active: %s (non-scalar work repeated in the timed region)\n",
                 slowdown.describe().c_str());
@@ -170,6 +196,30 @@ int run(const Options& o) {
       const KernelCost M = apply_M_cost(maory), frame = frame_cost(maory, iters, iters, true);
       m.costs.push_back({maory.config.name, M.flops, M.bytes, frame.flops, frame.bytes});
     }
+  }
+
+  // Instruction counts under callgrind (a child process; deterministic, no timing).
+  if (parts.count("instructions")) {
+    InstructionSettings is;
+    is.valgrind = o.valgrind;
+    is.driver = o.count_driver;
+    is.config = o.instruction_config;
+    is.variants = o.instruction_variants;
+    if (inject_fraction > 0) {
+      is.inject = injections_from_baseline(baseline, is.config, inject_fraction);
+      if (is.inject.empty())
+        throw std::invalid_argument("FEWHA_GATE_INJECT_INSTRUCTIONS: the baseline has no "
+                                    "instruction counts for " + is.config + " to inject into");
+    }
+    std::printf("[%5.1f s] instruction counts (callgrind, %s, one thread per variant)...\n",
+                elapsed(), is.config.c_str());
+    std::fflush(stdout);
+    InstructionRun run = run_instruction_counts(is);
+    for (const InstructionCount& n : run.counts)
+      std::printf("  %-22s %14.0f instructions\n", n.region.c_str(), n.instructions);
+    for (const std::string& note : run.notes) std::printf("  (%s)\n", note.c_str());
+    std::printf("[%5.1f s] instruction counts done in %.1f s\n", elapsed(), run.seconds);
+    m.instructions.push_back(std::move(run));
   }
 
   // The variants this CPU runs, scalar first.
@@ -280,7 +330,12 @@ int run(const Options& o) {
     write_file_atomically(o.json_out, j.dump(2) + "\n");
     std::printf("measurements written to %s\n", o.json_out.c_str());
   }
-  if (!o.write_baseline.empty()) {
+  if (!o.write_baseline.empty() && counts_only) {
+    write_file_atomically(o.write_baseline,
+                          merge_instruction_counts(baseline, m, rules_of_baseline(baseline)).dump(2) + "\n");
+    std::printf("baseline written to %s: %s with its instruction counts replaced by this run's; "
+                "inspect and commit it\n", o.write_baseline.c_str(), o.baseline.c_str());
+  } else if (!o.write_baseline.empty()) {
     Rules rules;
     rules.speedup_fraction = o.fraction;
     write_file_atomically(o.write_baseline, make_baseline(m, rules, run_info).dump(2) + "\n");
@@ -303,7 +358,11 @@ int main(int argc, char** argv) {
       "DWT, P, P^T, Gamma, Gamma^T, the noise weight, the operator M\n"
       "and a whole closed-loop frame on MAORY, and deterministic figures of a fixed input\n"
       "stream (PCG iterations and residuals on maory and elt-half, memory footprint, FLOP\n"
-      "counts), and compares each with the baseline. Exit status 1 when a check fails.\n"
+      "counts), and callgrind instruction counts of one frame and one apply_M per variant\n"
+      "(perf_gate_count under valgrind; FAIL above +3 %), and compares each with the\n"
+      "baseline. Exit status 1 when a check fails.\n"
+      "FEWHA_GATE_INJECT_INSTRUCTIONS=PERCENT adds that share of the baseline counts inside\n"
+      "the counted regions, to prove that the instruction checks fail.\n"
       "FEWHA_GATE_SLOWDOWN=FAMILY:FACTOR[,...] (e.g. dwt:4) slows the non-scalar variants of a\n"
       "family on purpose, to prove that the gate fails. See docs/perf-gate.md."};
   Options o;
@@ -311,14 +370,15 @@ int main(int argc, char** argv) {
   app.add_option("--baseline", o.baseline, "baseline to compare with")->capture_default_str();
   app.add_option("--json", o.json_out, "write the measurements and checks to this JSON file");
   app.add_option("--write-baseline", o.write_baseline,
-                 "write a new baseline from this run (a complete run, no slowdown)");
+                 "write a new baseline from this run (a complete run, no slowdown; with --only "
+                 "instructions: a copy of --baseline with only the instruction counts replaced)");
   app.add_option("--fraction", o.fraction,
                  "with --write-baseline: min speed-up = fraction x measured speed-up")
       ->capture_default_str()
       ->check(CLI::Range(0.05, 1.0));
   app.add_option("--only", o.only,
                  "comma-separated parts: dwt, bilinear, shack_hartmann, noise_weight, apply_M, "
-                 "frame, deterministic (default: all)");
+                 "frame, deterministic, instructions (default: all)");
   app.add_option("--threads", o.threads,
                  "threads of openmp and hybrid, pinned to the cores this process may use "
                  "(default: those cores)")
@@ -326,6 +386,15 @@ int main(int argc, char** argv) {
   app.add_flag("--no-pin", o.no_pin,
                "do not pin the threads (left to the OpenMP runtime anyway when OMP_PLACES or "
                "OMP_PROC_BIND is set)");
+  app.add_option("--valgrind", o.valgrind, "valgrind program for the instruction counts")
+      ->capture_default_str();
+  app.add_option("--count-driver", o.count_driver,
+                 "perf_gate_count program that valgrind runs (default: next to perf_gate)");
+  app.add_option("--instruction-config", o.instruction_config,
+                 "configuration of the counted frame and apply_M")
+      ->capture_default_str();
+  app.add_option("--instruction-variants", o.instruction_variants,
+                 "comma-separated variants to count (default: every variant valgrind's CPU runs)");
   app.add_option("--frames", o.frames, "frames of the fixed input stream")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
