@@ -114,8 +114,10 @@ int run(const Options& o) {
     const auto it = inject.find(region);
     return it == inject.end() ? 0L : it->second;
   };
+  // Set up once (the costly part under valgrind), copied into each variant's reconstructor.
+  const JacobiPreconditioner jacobi = make_reconstructor_preconditioner(sys);
   for (const VariantInfo& v : chosen) {
-    Reconstructor rec(sys, *v.kernels, opt);
+    Reconstructor rec(sys, *v.kernels, opt, jacobi);
     ModelStreamOptions so;
     so.seed = 1;
     so.noise = true;
