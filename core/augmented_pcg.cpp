@@ -5,6 +5,8 @@
 #include <limits>
 #include <utility>
 
+#include "core/markers.hpp"
+
 namespace fewha {
 
 const char* to_string(DirectionDrop reason) {
@@ -163,6 +165,7 @@ template <class T>
 PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& apply_M,
                               const T* inv_jacobi, T* c, T* r, const StopRule& stop,
                               const PcgMonitor& monitor) {
+  FEWHA_REGION(markers::kVectorOps);  // exclusive: M counts in its phase regions
   // Every thread runs this loop; the scalars (dots, alpha, beta, the stop rule) are the same on
   // all of them, so they take the same branches. Shared state (stored_, P_, Q_, chol_) is only
   // read until the leader updates it at the end, between barriers.

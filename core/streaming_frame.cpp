@@ -14,6 +14,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "core/markers.hpp"
 #include "core/reconstructor.hpp"
 
 namespace fewha {
@@ -90,6 +91,7 @@ void Reconstructor::add_wfs(int g, const float* slopes_g) {
       if (team.leader()) op_.tomography_wfs(g, nodal_.data(), s_g);
     } else if (opt_.loop == LoopMode::closed) {
       // Line 4 for WFS g: s_g += Gamma_g sum_m P_{g,m} a^(i+1-d)_m.
+      FEWHA_REGION(markers::kPseudoOpenLoop);
       op_.dm_slopes_wfs(g, oldest().data(), dm_slopes_.data());
       team.axpy(k, n_g, 1.f, dm_slopes_.data() + off, s_g);
     }
