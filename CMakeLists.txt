@@ -47,6 +47,12 @@ if(NOT CLI11_FOUND)
   target_include_directories(CLI11::CLI11 INTERFACE ${CLI11_INCLUDE_DIR})
 endif()
 find_package(xtensor REQUIRED)
+# Google Highway: the portable SIMD kernels of variants/highway/ (per-target code, no -m flags).
+find_package(hwy QUIET)
+if(NOT hwy_FOUND)
+  pkg_check_modules(HWY REQUIRED IMPORTED_TARGET libhwy)
+  add_library(hwy::hwy ALIAS PkgConfig::HWY)
+endif()
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
 file(GLOB FEWHA_SHIPPED_CONFIGS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/configs/*.toml)
@@ -76,13 +82,16 @@ file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar
 # any of their functions is called (variants/README.md lists the rules these files follow).
 file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)
 set_source_files_properties(${FEWHA_AVX2_SOURCES} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+# The Highway kernels compile every target Highway builds into per-target namespaces, each with
+# target attributes (variants/README.md): no per-file flags.
+file(GLOB FEWHA_HIGHWAY_SOURCES CONFIGURE_DEPENDS variants/highway/*.cpp)
 file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp roofline/*.cpp)
 # The source directory is compiled into one generated file (core/source_dir.hpp), not passed as a
 # definition to every file: identical sources then give identical objects in every checkout.
 set(FEWHA_SOURCE_DIR_CPP ${CMAKE_BINARY_DIR}/generated/source_dir.cpp)
 configure_file(${CMAKE_SOURCE_DIR}/cmake/source_dir.cpp.in ${FEWHA_SOURCE_DIR_CPP} @ONLY)
 add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
-                         ${FEWHA_AVX2_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP}
+                         ${FEWHA_AVX2_SOURCES} ${FEWHA_HIGHWAY_SOURCES} ${FEWHA_SIM_SOURCES} ${FEWHA_PRESETS_CPP}
                          ${FEWHA_SOURCE_DIR_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
@@ -92,7 +101,7 @@ target_compile_definitions(fewha PUBLIC
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
                                    PkgConfig::LAPACKE
                                    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
-                                   CLI11::CLI11 xtensor)
+                                   CLI11::CLI11 xtensor hwy::hwy)
 if(FEWHA_LIKWID)
   find_library(LIKWID_LIBRARY likwid REQUIRED)
   find_path(LIKWID_INCLUDE_DIR likwid-marker.h REQUIRED)

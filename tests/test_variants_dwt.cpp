@@ -178,7 +178,7 @@ TEST_P(VariantDwt, RejectsSizesThatAreNotPowersOfTwo) {
 INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantDwt,
                          ::testing::ValuesIn(testing_support::available_variants()),
                          [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
+                           return testing_support::test_name_of(info.param);
                          });
 
 // A variant whose registration forgot the DWT would silently test the reference above.

@@ -184,7 +184,7 @@ TEST_P(VariantNoiseWeight, BitwiseReproducibleAcrossRunsAndThreadCounts) {
 INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantNoiseWeight,
                          ::testing::ValuesIn(testing_support::available_variants()),
                          [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
+                           return testing_support::test_name_of(info.param);
                          });
 
 // The openmp and avx2 tables carry their own noise weighting, and hybrid carries avx2's.

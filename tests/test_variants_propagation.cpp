@@ -249,7 +249,7 @@ TEST_P(PropagationVariant, RegistersItsOwnKernels) {
 
 INSTANTIATE_TEST_SUITE_P(Variants, PropagationVariant,
                          ::testing::ValuesIn(ft::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+                         [](const ::testing::TestParamInfo<std::string>& info) { return ft::test_name_of(info.param); });
 
 TEST(PropagationVariants, ReportUnavailable) {
   ft::report_unavailable_variants();

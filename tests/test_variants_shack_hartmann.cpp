@@ -251,7 +251,7 @@ TEST_P(ShackHartmannVariant, RegistersItsOwnKernels) {
 
 INSTANTIATE_TEST_SUITE_P(Variants, ShackHartmannVariant,
                          ::testing::ValuesIn(ft::available_variants()),
-                         [](const ::testing::TestParamInfo<std::string>& info) { return info.param; });
+                         [](const ::testing::TestParamInfo<std::string>& info) { return ft::test_name_of(info.param); });
 
 TEST(ShackHartmannVariants, ReportUnavailable) {
   ft::report_unavailable_variants();

@@ -208,7 +208,7 @@ TEST_P(VariantVectorOps, BitwiseReproducibleAcrossRunsAndThreadCounts) {
 INSTANTIATE_TEST_SUITE_P(AllAvailable, VariantVectorOps,
                          ::testing::ValuesIn(testing_support::available_variants()),
                          [](const ::testing::TestParamInfo<std::string>& info) {
-                           return info.param;
+                           return testing_support::test_name_of(info.param);
                          });
 
 // The openmp and avx2 tables really carry their own vector operations (not the reference left

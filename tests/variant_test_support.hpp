@@ -23,6 +23,14 @@ inline std::vector<std::string> available_variants() {
   return names;
 }
 
+// A variant name as a GoogleTest parameter name, which allows only letters, digits and '_'
+// (highway-avx2 -> highway_avx2).
+inline std::string test_name_of(std::string variant) {
+  for (char& c : variant)
+    if (c == '-') c = '_';
+  return variant;
+}
+
 // Variants the CPU cannot run are reported, never silently dropped.
 inline void report_unavailable_variants() {
   for (const VariantInfo& v : variants())

@@ -3,6 +3,7 @@
 #include <stdexcept>
 
 #include "variants/avx2/avx2_kernels.hpp"
+#include "variants/highway/highway_kernels.hpp"
 #include "variants/openmp/openmp_kernels.hpp"
 
 namespace fewha {
@@ -54,6 +55,55 @@ const KernelTable<float>& hybrid_table() {
   return table;
 }
 
+// The Highway kernels of one target (variants/highway/), every family; built only after the CPU
+// check, like avx2's.
+KernelTable<float> highway_kernels(variant_highway::Target target, const char* name,
+                                   ParallelStrategy strategy) {
+  KernelTable<float> t = reference_kernels<float>();
+  t.name = name;
+  t.strategy = strategy;
+  variant_highway::register_dwt(target, t);
+  variant_highway::register_bilinear(target, t);
+  variant_highway::register_shack_hartmann(target, t);
+  variant_highway::register_noise_weight(target, t);
+  variant_highway::register_vector_ops(target, t);
+  return t;
+}
+
+// The same Highway source at its AVX2 target: portable SIMD against the hand-written avx2.
+const KernelTable<float>& highway_avx2_table() {
+  static const KernelTable<float> table =
+      highway_kernels(variant_highway::Target::avx2, "highway-avx2", ParallelStrategy::serial);
+  return table;
+}
+
+const KernelTable<float>& avx512_table() {
+  static const KernelTable<float> table =
+      highway_kernels(variant_highway::Target::avx512, "avx512", ParallelStrategy::serial);
+  return table;
+}
+
+// hybrid's decomposition over WFSs and layers with the AVX-512 kernels inside.
+const KernelTable<float>& hybrid_avx512_table() {
+  static const KernelTable<float> table =
+      highway_kernels(variant_highway::Target::avx512, "hybrid-avx512", ParallelStrategy::global);
+  return table;
+}
+
+// Availability of a Highway target, with the reason when it is missing.
+struct TargetCheck {
+  bool available;
+  std::string missing;
+};
+TargetCheck check_target(variant_highway::Target target) {
+  if (!variant_highway::target_compiled(target))
+    return {false, std::string("a build with Highway's code for ") +
+                       variant_highway::target_features(target)};
+  if (!variant_highway::target_supported(target))
+    return {false, variant_highway::target_features(target)};
+  return {true, ""};
+}
+
 }  // namespace
 
 std::vector<VariantInfo> variants() {
@@ -67,6 +117,14 @@ std::vector<VariantInfo> variants() {
                avx2 ? &avx2_table() : nullptr});
   v.push_back({"hybrid", "OpenMP over WFSs and layers, AVX2 kernels inside", avx2,
                avx2 ? "" : "avx2 and fma", avx2 ? &hybrid_table() : nullptr});
+  const TargetCheck hwy2 = check_target(variant_highway::Target::avx2);
+  v.push_back({"highway-avx2", "one thread, the Highway kernels at their AVX2 target",
+               hwy2.available, hwy2.missing, hwy2.available ? &highway_avx2_table() : nullptr});
+  const TargetCheck hwy3 = check_target(variant_highway::Target::avx512);
+  v.push_back({"avx512", "one thread, the Highway kernels at their AVX-512 target", hwy3.available,
+               hwy3.missing, hwy3.available ? &avx512_table() : nullptr});
+  v.push_back({"hybrid-avx512", "OpenMP over WFSs and layers, the AVX-512 Highway kernels inside",
+               hwy3.available, hwy3.missing, hwy3.available ? &hybrid_avx512_table() : nullptr});
   return v;
 }
 

@@ -1,0 +1,356 @@
+// Bilinear interpolation P and its adjoint P^T of the Highway variants (kernels/bilinear.hpp;
+// docs/mathematics.md, "Geometric propagation P"), written once for every Highway target.
+//
+// The map is separable, P = Wy (x) Wx, and both kernels run it as two 1-D passes, the x pass
+// first, vectorised over the samples of a row:
+// - x pass of P: X[r][j] = wx0[j] in[r][kx[j]] + wx1[j] in[r][kx[j] + 1]. On a window8 axis
+//   (kx ascending, at most one node per sample: every MAORY plan) the samples of one vector read
+//   a window of at most one vector of consecutive nodes: two unaligned loads and a lane
+//   permutation (TableLookupLanes) instead of gathers; otherwise gathers.
+//   P: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1]; consecutive output rows mostly read the
+//   same input rows, so the last two X rows are kept (rows up to kMaxOut samples; wider rows
+//   compute X block by block, with the same operations).
+// - x pass of P^T: X[i][c] = sum over the taps t of column c of wx_t out[i][sample_t] (the taps
+//   of Interp1D's transpose). The windows each tap reads are worked out once per call, so the
+//   pass over every output row is loads, permutations and fused multiply-adds.
+//   P^T: in[r] += sum over the taps t of row r of wy_t X[sample_t], contiguous over the columns;
+//   the X rows live in a small direct-mapped cache (rows of one input row never collide: their
+//   samples span fewer than kCacheRows rows, checked).
+// A plan that only shifts (the ground layer on its own grid) is a block copy-add. Every element
+// is written by the same vector formula, partial vectors included (tail-inl.h). Plans without
+// the derived data of finalize_interp_1d, and P^T beyond the stack scratch, go to the reference.
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "variants/highway/bilinear_highway.cpp"
+#include "hwy/foreach_target.h"  // IWYU pragma: keep
+
+#include <cstdint>
+
+#include "hwy/highway.h"
+#include "variants/highway/tail-inl.h"
+#include "kernels/kernel_table.hpp"
+
+HWY_BEFORE_NAMESPACE();
+namespace fewha::variant_highway::HWY_NAMESPACE {
+namespace {
+
+namespace hn = hwy::HWY_NAMESPACE;
+using kernels::BilinearPlan;
+using kernels::Interp1D;
+using DF = hn::ScalableTag<float>;
+using DI = hn::RebindToSigned<DF>;
+using VF = hn::VFromD<DF>;
+
+constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
+constexpr int kMaxOut = 1024;    // P: widest output row whose X rows are cached
+constexpr int kMaxIn = 512;      // P^T: widest input row (layer nodes across)
+constexpr int kMaxXTaps = 8;     // P^T: samples reading one input column
+constexpr int kCacheRows = 8;    // P^T: X rows kept; also the widest sample span of one row
+constexpr int kMinLanes = 4;     // P^T: its window table assumes at least this vector width
+constexpr int kMaxBlocks = kMaxIn / kMinLanes + 1;
+
+bool AxisReady(const Interp1D& axis, int out_n, int in_n) {
+  return axis.derived_for_size == out_n && axis.in_n == in_n;
+}
+bool PlanReady(const BilinearPlan& plan) {
+  return AxisReady(plan.x, plan.out_n, plan.in_n) && AxisReady(plan.y, plan.out_n, plan.in_n);
+}
+
+HWY_INLINE VF Load(const float* p, std::size_t count) {
+  const DF d;
+  return count == hn::Lanes(d) ? hn::LoadU(d, p) : LoadFirst(d, p, count);
+}
+HWY_INLINE hn::VFromD<DI> LoadInt(const int32_t* p, std::size_t count) {
+  const DI di;
+  return count == hn::Lanes(di) ? hn::LoadU(di, p) : LoadFirst(di, p, count);
+}
+HWY_INLINE void Store(VF v, float* p, std::size_t count) {
+  const DF d;
+  if (count == hn::Lanes(d))
+    hn::StoreU(v, d, p);
+  else
+    StoreFirst(v, d, p, count);
+}
+
+// Calls f(j, count) for the blocks of N lanes covering [0, n): count == N except the last.
+template <class F>
+HWY_INLINE void ForBlocks(int n, F f) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  int j = 0;
+  for (; j + N <= n; j += N) f(j, static_cast<std::size_t>(N));
+  if (j < n) f(j, static_cast<std::size_t>(n - j));
+}
+
+// Lanes [0, N) of row[base ..], only elements below n read (0 beyond).
+HWY_INLINE VF LoadWindow(const float* row, int base, int n) {
+  const DF d;
+  const int N = static_cast<int>(hn::Lanes(d));
+  return base + N <= n ? hn::LoadU(d, row + base) : LoadFirst(d, row + base, n - base);
+}
+
+// dst[i][j] += src[i][j] for rows [i0, i1) of an n-column block: P and P^T of a plan that is a
+// unit shift on both axes (w0 = 1, w1 = 0), exactly what the general path gives.
+void AddBlock(int n, int i0, int i1, const float* src, std::size_t src_stride, float* dst,
+              std::size_t dst_stride) {
+  for (int i = i0; i < i1; ++i) {
+    const float* s = src + i * src_stride;
+    float* t = dst + i * dst_stride;
+    ForBlocks(n, [&](int j, std::size_t count) {
+      Store(hn::Add(Load(t + j, count), Load(s + j, count)), t + j, count);
+    });
+  }
+}
+
+// ---- P ---------------------------------------------------------------------------------------
+
+// Samples [j, j + count) of one input row interpolated along x (the x pass of P).
+HWY_INLINE VF XBlock(const float* row, int n_in, const Interp1D& ax, int j, std::size_t count) {
+  const DF d;
+  const DI di;
+  const int N = static_cast<int>(hn::Lanes(d));
+  const int* kx = ax.k_padded.data();
+  const auto k = LoadInt(kx + j, count);  // 0 beyond count: a valid node, read with weight 0
+  VF t0, t1;
+  const int base = kx[j];
+  if (ax.window8 && kx[j + count - 1] - base < N) {
+    const auto idx = hn::IndicesFromVec(d, hn::Max(hn::Sub(k, hn::Set(di, base)), hn::Zero(di)));
+    t0 = hn::TableLookupLanes(LoadWindow(row, base, n_in), idx);
+    t1 = hn::TableLookupLanes(LoadWindow(row, base + 1, n_in), idx);
+  } else {  // samples further apart than the nodes
+    t0 = hn::GatherIndex(d, row, k);
+    t1 = hn::GatherIndex(d, row + 1, k);
+  }
+  return hn::MulAdd(Load(ax.w1f.data() + j, count), t1,
+                    hn::Mul(Load(ax.w0f.data() + j, count), t0));
+}
+
+// One output row: out += wy0 X0 + wy1 X1, X0 / X1 giving the x-interpolated blocks of its two
+// input rows (a null-weight row is not read: 0 * x adds exactly nothing).
+template <class X0, class X1>
+HWY_INLINE void BlendRow(float wy0, float wy1, int n_out, float* out_row, X0 x0, X1 x1) {
+  const DF d;
+  const auto a = hn::Set(d, wy0), b = hn::Set(d, wy1);
+  ForBlocks(n_out, [&](int j, std::size_t count) {
+    VF v = wy0 != 0.0f ? hn::Mul(a, x0(j, count)) : hn::Zero(d);
+    if (wy1 != 0.0f) v = hn::MulAdd(b, x1(j, count), v);
+    Store(hn::Add(Load(out_row + j, count), v), out_row + j, count);
+  });
+}
+
+// The last two input rows interpolated along x.
+struct XRowCache {
+  HWY_ALIGN float rows[2][kMaxOut + kMaxLanes];
+  int tag[2] = {-1, -1};
+  // Row r interpolated, computed unless cached; never evicts row `keep`.
+  const float* Get(int r, int keep, const BilinearPlan& plan, const float* in) {
+    if (tag[0] == r) return rows[0];
+    if (tag[1] == r) return rows[1];
+    const int slot = tag[0] == keep ? 1 : 0;
+    const float* row = in + static_cast<std::size_t>(r) * plan.in_n;
+    float* xr = rows[slot];
+    ForBlocks(plan.out_n, [&](int j, std::size_t count) {
+      hn::Store(XBlock(row, plan.in_n, plan.x, j, count), DF(), xr + j);
+    });
+    tag[slot] = r;
+    return xr;
+  }
+};
+
+// out += P in, output rows [i0, i1)
+void ApplyAddRows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  if (!PlanReady(plan)) {
+    kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
+    return;
+  }
+  const DF d;
+  const int n_in = plan.in_n, n_out = plan.out_n;
+  const Interp1D& ax = plan.x;
+  const Interp1D& ay = plan.y;
+  const int* ky = ay.k.data();
+  const float* wy0 = ay.w0f.data();
+  const float* wy1 = ay.w1f.data();
+  if (ax.unit_shift && ay.unit_shift) {
+    AddBlock(n_out, i0, i1, in + static_cast<std::size_t>(ky[0]) * n_in + ax.k[0], n_in, out,
+             n_out);
+    return;
+  }
+  if (n_out <= kMaxOut) {
+    XRowCache cache;
+    for (int i = i0; i < i1; ++i) {
+      if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;  // a row off the input grid adds nothing
+      const float* x0 = wy0[i] != 0.0f ? cache.Get(ky[i], ky[i] + 1, plan, in) : nullptr;
+      const float* x1 = wy1[i] != 0.0f ? cache.Get(ky[i] + 1, ky[i], plan, in) : nullptr;
+      BlendRow(wy0[i], wy1[i], n_out, out + static_cast<std::size_t>(i) * n_out,
+               [&](int j, std::size_t) { return hn::LoadU(d, x0 + j); },
+               [&](int j, std::size_t) { return hn::LoadU(d, x1 + j); });
+    }
+    return;
+  }
+  for (int i = i0; i < i1; ++i) {  // rows too wide for the cache: the same blocks, on the fly
+    if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;
+    const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in;
+    const float* row1 = row0 + n_in;
+    BlendRow(wy0[i], wy1[i], n_out, out + static_cast<std::size_t>(i) * n_out,
+             [&](int j, std::size_t count) { return XBlock(row0, n_in, ax, j, count); },
+             [&](int j, std::size_t count) { return XBlock(row1, n_in, ax, j, count); });
+  }
+}
+
+// ---- P^T -------------------------------------------------------------------------------------
+
+// The x pass of P^T, planned once per call: tap t of column block b (columns xb + b N ..) reads
+// output samples base[t][b] + idx[t][b N + q] (a window of one vector) when base >= 0, gathers
+// samples idx[t][..] when base == kGather, and nothing when kUnused (all its weights are 0).
+constexpr int kGather = -1, kUnused = -2;
+struct XTapPlan {
+  HWY_ALIGN int32_t idx[kMaxXTaps][kMaxIn + kMaxLanes];
+  int base[kMaxXTaps][kMaxBlocks];
+  int taps = 0, blocks = 0, xb = 0, width = 0;
+
+  void Build(const Interp1D& ax, int N) {
+    taps = ax.adj_taps;
+    xb = ax.adj_begin;
+    width = ax.adj_end - ax.adj_begin;
+    blocks = (width + N - 1) / N;
+    const std::size_t stride = static_cast<std::size_t>(ax.adj_stride);
+    for (int t = 0; t < taps; ++t) {
+      for (int b = 0; b < blocks; ++b) {
+        const int count = width - b * N < N ? width - b * N : N;
+        int lo = -1, hi = -1;
+        for (int q = 0; q < count; ++q) {
+          const std::size_t at = t * stride + xb + b * N + q;
+          if (ax.adj_weight[at] == 0.0f) continue;
+          const int s = ax.adj_sample[at];
+          if (lo < 0 || s < lo) lo = s;
+          if (s > hi) hi = s;
+        }
+        base[t][b] = lo < 0 ? kUnused : hi - lo < N ? lo : kGather;
+        const int shift = base[t][b] >= 0 ? lo : 0;
+        for (int q = 0; q < N; ++q) {
+          const std::size_t at = t * stride + xb + b * N + q;
+          const bool used = q < count && ax.adj_weight[at] != 0.0f;
+          idx[t][b * N + q] = used ? ax.adj_sample[at] - shift : 0;
+        }
+      }
+    }
+  }
+
+  // xrow[c - xb] = X[c] of one output row (n_out samples), c in [xb, xb + width), whole vectors.
+  void Row(const Interp1D& ax, const float* out_row, int n_out, float* xrow) const {
+    const DF d;
+    const DI di;
+    const int N = static_cast<int>(hn::Lanes(d));
+    const std::size_t stride = static_cast<std::size_t>(ax.adj_stride);
+    for (int b = 0; b < blocks; ++b) {
+      const std::size_t count = static_cast<std::size_t>(width - b * N < N ? width - b * N : N);
+      VF acc = hn::Zero(d);
+      for (int t = 0; t < taps; ++t) {
+        const int at = base[t][b];
+        if (at == kUnused) continue;
+        const auto k = hn::Load(di, idx[t] + b * N);
+        const VF v = at >= 0 ? hn::TableLookupLanes(LoadWindow(out_row, at, n_out),
+                                                    hn::IndicesFromVec(d, k))
+                             : hn::GatherIndex(d, out_row, k);
+        acc = hn::MulAdd(Load(ax.adj_weight.data() + t * stride + xb + b * N, count), v, acc);
+      }
+      hn::Store(acc, d, xrow + b * N);
+    }
+  }
+};
+
+// Every input row of [r0, r1) reads output rows spanning fewer than kCacheRows.
+bool YSpansFit(const Interp1D& ay, int r0, int r1) {
+  if (ay.adj_taps > kCacheRows) return false;
+  const std::size_t stride = static_cast<std::size_t>(ay.adj_stride);
+  for (int r = r0; r < r1; ++r) {
+    const int n = ay.adj_count[r];
+    if (n > 1 && ay.adj_sample[(n - 1) * stride + r] - ay.adj_sample[r] >= kCacheRows)
+      return false;
+  }
+  return true;
+}
+
+// in += P^T out, input rows [row_begin, row_end)
+void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                    int row_end) {
+  const DF d;
+  const int N = static_cast<int>(hn::Lanes(d));
+  const Interp1D& ax = plan.x;
+  const Interp1D& ay = plan.y;
+  const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
+  const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
+  if (!PlanReady(plan) || plan.in_n > kMaxIn || ax.adj_taps > kMaxXTaps || N < kMinLanes ||
+      !YSpansFit(ay, first, end)) {
+    kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
+    return;
+  }
+  const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
+  const int n_out = plan.out_n;
+  if (ax.unit_shift && ay.unit_shift) {  // output row i adds onto input row k[0] + i
+    const int i0 = row_begin - ay.k[0] > 0 ? row_begin - ay.k[0] : 0;
+    const int i1 = row_end - ay.k[0] < n_out ? row_end - ay.k[0] : n_out;
+    if (i0 < i1) AddBlock(n_out, i0, i1, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
+    return;
+  }
+  if (first >= end || ax.adj_end <= ax.adj_begin) return;
+  XTapPlan xplan;
+  xplan.Build(ax, N);
+  HWY_ALIGN float xrows[kCacheRows][kMaxIn + kMaxLanes];
+  int tag[kCacheRows];
+  for (int& t : tag) t = -1;
+  const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
+  for (int r = first; r < end; ++r) {
+    const int taps = ay.adj_count[r];
+    if (taps == 0) continue;
+    const float* xr[kCacheRows];
+    VF wy[kCacheRows];
+    for (int t = 0; t < taps; ++t) {
+      const std::size_t at = t * y_stride + r;
+      const int s = ay.adj_sample[at];
+      const int slot = s % kCacheRows;  // distinct for the taps of one row (YSpansFit)
+      if (tag[slot] != s) {
+        xplan.Row(ax, out + static_cast<std::size_t>(s) * n_out, n_out, xrows[slot]);
+        tag[slot] = s;
+      }
+      xr[t] = xrows[slot];
+      wy[t] = hn::Set(d, ay.adj_weight[at]);
+    }
+    float* in_row = in + r * n_in + xplan.xb;
+    ForBlocks(xplan.width, [&](int c, std::size_t count) {
+      VF acc = hn::Mul(wy[0], hn::Load(d, xr[0] + c));
+      for (int t = 1; t < taps; ++t) acc = hn::MulAdd(wy[t], hn::Load(d, xr[t] + c), acc);
+      Store(hn::Add(Load(in_row + c, count), acc), in_row + c, count);
+    });
+  }
+}
+
+void ApplyAdd(const BilinearPlan& plan, const float* in, float* out) {
+  ApplyAddRows(plan, in, out, 0, plan.out_n);
+}
+
+void AdjointAdd(const BilinearPlan& plan, const float* out, float* in) {
+  AdjointAddRows(plan, out, in, 0, plan.in_n);
+}
+
+}  // namespace
+
+void RegisterBilinear(KernelTable<float>& t) {
+  t.bilinear_apply_add = &ApplyAdd;
+  t.bilinear_adjoint_add = &AdjointAdd;
+  t.bilinear_apply_add_rows = &ApplyAddRows;
+  t.bilinear_adjoint_add_rows = &AdjointAddRows;
+}
+
+}  // namespace fewha::variant_highway::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "variants/highway/dispatch.hpp"
+
+namespace fewha::variant_highway {
+
+bool register_bilinear(Target target, KernelTable<float>& table) {
+  return FEWHA_HWY_REGISTER(target, RegisterBilinear, table);
+}
+
+}  // namespace fewha::variant_highway
+#endif  // HWY_ONCE

@@ -1,0 +1,306 @@
+// 2-D periodic db3 DWT of the Highway variants (kernels/dwt.hpp; docs/mathematics.md, "Wavelets
+// W and the prior D"), written once for every Highway target. Same mathematics and Mallat layout
+// as the reference; only the order of the float additions differs. The algorithm is the avx2
+// variant's (variants/avx2/dwt_avx2.cpp), in width-agnostic form:
+// - Column passes combine whole rows (6 for analysis, 3 + 3 for synthesis), vectorised over x.
+// - Analysis row pass: a row's periodic extension e[j] = x[(j - 2) mod m] is split into its even
+//   and odd samples (LoadInterleaved2), then
+//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
+//   is 6 unaligned loads and 6 fused multiply-adds per vector of outputs.
+// - Synthesis row pass (the exact adjoint, gather form): sample 2p + s gets taps 1 - s, 3 - s,
+//   5 - s of the coefficients p - 1, p, p + 1 (mod m/2), from extensions A[q] = a[(q - 1) mod m/2]
+//   (and D); even and odd samples are interleaved on the store (StoreInterleaved2).
+// Every output element is written exactly once. Rows shorter than a vector and the last partial
+// vector of a row go through the same formulas (tail-inl.h; the interleaving steps of a partial
+// vector pass through a stack copy). Scratch: the m x m intermediate in `work`, the extended
+// line in the caller's `line` (dwt_line_size(m)); nothing is allocated. Invalid sizes are handed
+// to the reference, which throws.
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "variants/highway/dwt_highway.cpp"
+#include "hwy/foreach_target.h"  // IWYU pragma: keep
+
+#include <cstring>
+
+#include "hwy/highway.h"
+#include "variants/highway/tail-inl.h"
+#include "kernels/dwt.hpp"
+#include "kernels/kernel_table.hpp"
+
+HWY_BEFORE_NAMESPACE();
+namespace fewha::variant_highway::HWY_NAMESPACE {
+namespace {
+
+namespace hn = hwy::HWY_NAMESPACE;
+using DF = hn::ScalableTag<float>;
+using VF = hn::VFromD<DF>;
+constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
+
+// db3 filters in float: lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
+constexpr float kLo[6] = {
+    static_cast<float>(kernels::kDb3DecLo[0]), static_cast<float>(kernels::kDb3DecLo[1]),
+    static_cast<float>(kernels::kDb3DecLo[2]), static_cast<float>(kernels::kDb3DecLo[3]),
+    static_cast<float>(kernels::kDb3DecLo[4]), static_cast<float>(kernels::kDb3DecLo[5])};
+constexpr float kHi[6] = {-kLo[5], kLo[4], -kLo[3], kLo[2], -kLo[1], kLo[0]};
+
+int Wrap(int idx, int m) { return (idx + m) % m; }  // for idx >= -m, outside inner loops
+bool ValidSize(int n, int levels) { return levels >= 0 && levels <= 30 && n == (1 << levels); }
+
+HWY_INLINE VF Load(const float* p, std::size_t count) {
+  const DF d;
+  return count == hn::Lanes(d) ? hn::LoadU(d, p) : LoadFirst(d, p, count);
+}
+HWY_INLINE void Store(VF v, float* p, std::size_t count) {
+  const DF d;
+  if (count == hn::Lanes(d))
+    hn::StoreU(v, d, p);
+  else
+    StoreFirst(v, d, p, count);
+}
+
+// Calls f(i, count) for the blocks of N lanes covering [0, n): count == N except the last.
+template <class F>
+HWY_INLINE void ForBlocks(int n, F f) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  int i = 0;
+  for (; i + N <= n; i += N) f(i, static_cast<std::size_t>(N));
+  if (i < n) f(i, static_cast<std::size_t>(n - i));
+}
+
+// ---- analysis --------------------------------------------------------------------------------
+
+// even[p] = x[(2p - 2) mod m], odd[p] = x[(2p - 1) mod m] for p in [0, m/2 + 2).
+void SplitPeriodicExtension(int m, const float* x, float* even, float* odd) {
+  const DF d;
+  const int half = m / 2;
+  even[0] = x[m - 2];
+  odd[0] = x[m - 1];
+  ForBlocks(half, [&](int p, std::size_t count) {
+    VF ev, od;
+    if (count == hn::Lanes(d)) {
+      hn::LoadInterleaved2(d, x + 2 * p, ev, od);
+    } else {  // the 2 count samples left, through a stack copy
+      HWY_ALIGN float pairs[2 * kMaxLanes] = {};
+      std::memcpy(pairs, x + 2 * p, 2 * count * sizeof(float));
+      hn::LoadInterleaved2(d, pairs, ev, od);
+    }
+    Store(ev, even + 1 + p, count);
+    Store(od, odd + 1 + p, count);
+  });
+  even[half + 1] = x[0];
+  odd[half + 1] = x[1];
+}
+
+// Row pass: rows [r0, r1) of src (stride src_stride) -> the same rows of dst (stride m), low-pass
+// half first. `line` holds m + 4 floats.
+void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+                 float* line) {
+  const DF d;
+  const int half = m / 2;
+  float* even = line;
+  float* odd = line + half + 2;
+  VF lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = hn::Set(d, kLo[k]);
+    hi[k] = hn::Set(d, kHi[k]);
+  }
+  for (int y = r0; y < r1; ++y) {
+    SplitPeriodicExtension(m, src + static_cast<std::size_t>(y) * src_stride, even, odd);
+    float* a = dst + static_cast<std::size_t>(y) * m;
+    float* dd = a + half;
+    ForBlocks(half, [&](int i, std::size_t count) {
+      const VF e0 = Load(even + i, count), o0 = Load(odd + i, count);
+      const VF e1 = Load(even + i + 1, count), o1 = Load(odd + i + 1, count);
+      const VF e2 = Load(even + i + 2, count), o2 = Load(odd + i + 2, count);
+      VF va = hn::Mul(lo[5], e0), vd = hn::Mul(hi[5], e0);
+      va = hn::MulAdd(lo[4], o0, va);
+      vd = hn::MulAdd(hi[4], o0, vd);
+      va = hn::MulAdd(lo[3], e1, va);
+      vd = hn::MulAdd(hi[3], e1, vd);
+      va = hn::MulAdd(lo[2], o1, va);
+      vd = hn::MulAdd(hi[2], o1, vd);
+      va = hn::MulAdd(lo[1], e2, va);
+      vd = hn::MulAdd(hi[1], e2, vd);
+      va = hn::MulAdd(lo[0], o2, va);
+      vd = hn::MulAdd(hi[0], o2, vd);
+      Store(va, a + i, count);
+      Store(vd, dd + i, count);
+    });
+  }
+}
+
+// Column pass: output row i = sum_k h[k] src row (2i + 3 - k) mod m (src stride m), written to
+// dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride; i in [i0, i1).
+void AnalyseColumns(int m, const float* src, float* dst, int dst_stride, int i0, int i1) {
+  const DF d;
+  const int half = m / 2;
+  VF lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = hn::Set(d, kLo[k]);
+    hi[k] = hn::Set(d, kHi[k]);
+  }
+  for (int i = i0; i < i1; ++i) {
+    const float* r[6];
+    for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(Wrap(2 * i + 3 - k, m)) * m;
+    float* a = dst + static_cast<std::size_t>(i) * dst_stride;
+    float* dd = dst + static_cast<std::size_t>(half + i) * dst_stride;
+    ForBlocks(m, [&](int x, std::size_t count) {
+      VF v = Load(r[0] + x, count);
+      VF va = hn::Mul(lo[0], v), vd = hn::Mul(hi[0], v);
+      for (int k = 1; k < 6; ++k) {
+        v = Load(r[k] + x, count);
+        va = hn::MulAdd(lo[k], v, va);
+        vd = hn::MulAdd(hi[k], v, vd);
+      }
+      Store(va, a + x, count);
+      Store(vd, dd + x, count);
+    });
+  }
+}
+
+// ---- synthesis (the adjoint, gather form) ----------------------------------------------------
+
+// Column synthesis: row y = 2p + s of dst (stride m), y in [y0, y1), = sum over j = 0, 1, 2 of
+// lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows
+// are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride).
+void SynthesiseColumns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+  const DF d;
+  const int half = m / 2;
+  for (int y = y0; y < y1; ++y) {
+    const int p = y / 2, s = y % 2;
+    const float* ar[3];
+    const float* dr[3];
+    VF cl[3], ch[3];
+    for (int j = 0; j < 3; ++j) {
+      const int i = Wrap(p - 1 + j, half);
+      ar[j] = src + static_cast<std::size_t>(i) * src_stride;
+      dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+      cl[j] = hn::Set(d, kLo[1 - s + 2 * j]);
+      ch[j] = hn::Set(d, kHi[1 - s + 2 * j]);
+    }
+    float* out = dst + static_cast<std::size_t>(y) * m;
+    ForBlocks(m, [&](int x, std::size_t count) {
+      VF v = hn::Mul(cl[0], Load(ar[0] + x, count));
+      v = hn::MulAdd(ch[0], Load(dr[0] + x, count), v);
+      v = hn::MulAdd(cl[1], Load(ar[1] + x, count), v);
+      v = hn::MulAdd(ch[1], Load(dr[1] + x, count), v);
+      v = hn::MulAdd(cl[2], Load(ar[2] + x, count), v);
+      v = hn::MulAdd(ch[2], Load(dr[2] + x, count), v);
+      Store(v, out + x, count);
+    });
+  }
+}
+
+// Row synthesis: rows [y0, y1) of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same rows
+// of dst (stride dst_stride). `line` holds m + 4 floats for the extensions A and D.
+void SynthesiseRows(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
+                    float* line) {
+  const DF d;
+  const int half = m / 2;
+  float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
+  float* ext_d = line + half + 2;  // likewise for d
+  VF lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = hn::Set(d, kLo[k]);
+    hi[k] = hn::Set(d, kHi[k]);
+  }
+  const std::size_t half_bytes = static_cast<std::size_t>(half) * sizeof(float);
+  for (int y = y0; y < y1; ++y) {
+    const float* a = src + static_cast<std::size_t>(y) * m;
+    const float* dc = a + half;
+    std::memcpy(ext_a + 1, a, half_bytes);
+    std::memcpy(ext_d + 1, dc, half_bytes);
+    ext_a[0] = a[half - 1];
+    ext_d[0] = dc[half - 1];
+    ext_a[half + 1] = a[0];
+    ext_d[half + 1] = dc[0];
+    float* out = dst + static_cast<std::size_t>(y) * dst_stride;
+    ForBlocks(half, [&](int p, std::size_t count) {
+      const VF a0 = Load(ext_a + p, count), d0 = Load(ext_d + p, count);
+      const VF a1 = Load(ext_a + p + 1, count), d1 = Load(ext_d + p + 1, count);
+      const VF a2 = Load(ext_a + p + 2, count), d2 = Load(ext_d + p + 2, count);
+      // even samples 2p: taps 1, 3, 5; odd samples 2p + 1: taps 0, 2, 4.
+      VF ev = hn::Mul(lo[1], a0), od = hn::Mul(lo[0], a0);
+      ev = hn::MulAdd(hi[1], d0, ev);
+      od = hn::MulAdd(hi[0], d0, od);
+      ev = hn::MulAdd(lo[3], a1, ev);
+      od = hn::MulAdd(lo[2], a1, od);
+      ev = hn::MulAdd(hi[3], d1, ev);
+      od = hn::MulAdd(hi[2], d1, od);
+      ev = hn::MulAdd(lo[5], a2, ev);
+      od = hn::MulAdd(lo[4], a2, od);
+      ev = hn::MulAdd(hi[5], d2, ev);
+      od = hn::MulAdd(hi[4], d2, od);
+      if (count == hn::Lanes(d)) {
+        hn::StoreInterleaved2(ev, od, d, out + 2 * p);
+      } else {  // the 2 count samples, through a stack copy
+        HWY_ALIGN float pairs[2 * kMaxLanes];
+        hn::StoreInterleaved2(ev, od, d, pairs);
+        std::memcpy(out + 2 * p, pairs, 2 * count * sizeof(float));
+      }
+    });
+  }
+}
+
+// The extended line lives after the m x m intermediate in work: m*m + m + 4 <= n*n + 2n holds
+// for every level except m = n = 2, which uses the stack.
+float* LineScratch(int m, float* work, float* small_line) {
+  return m >= 4 ? work + static_cast<std::size_t>(m) * m : small_line;
+}
+
+void Dwt2Forward(int n, int levels, const float* in, float* out, float* work) {
+  if (!ValidSize(n, levels)) {
+    kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
+    return;
+  }
+  if (n == 1) {
+    out[0] = in[0];
+    return;
+  }
+  float small_line[6];
+  const float* src = in;
+  for (int m = n; m >= 2; m /= 2) {
+    AnalyseRows(m, src, n, work, 0, m, LineScratch(m, work, small_line));
+    AnalyseColumns(m, work, out, n, 0, m / 2);
+    src = out;
+  }
+}
+
+void Dwt2Inverse(int n, int levels, const float* in, float* out, float* work) {
+  if (!ValidSize(n, levels)) {
+    kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
+    return;
+  }
+  // The finer levels' details wait in out until their level is synthesised.
+  std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
+  float small_line[6];
+  for (int m = 2; m <= n; m *= 2) {
+    SynthesiseColumns(m, out, n, work, 0, m);
+    SynthesiseRows(m, work, out, n, 0, m, LineScratch(m, work, small_line));
+  }
+}
+
+}  // namespace
+
+void RegisterDwt(KernelTable<float>& t) {
+  t.dwt2_forward = &Dwt2Forward;
+  t.dwt2_inverse = &Dwt2Inverse;
+  t.dwt_analyse_rows = &AnalyseRows;
+  t.dwt_analyse_columns = &AnalyseColumns;
+  t.dwt_synthesise_columns = &SynthesiseColumns;
+  t.dwt_synthesise_rows = &SynthesiseRows;
+}
+
+}  // namespace fewha::variant_highway::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "variants/highway/dispatch.hpp"
+
+namespace fewha::variant_highway {
+
+bool register_dwt(Target target, KernelTable<float>& table) {
+  return FEWHA_HWY_REGISTER(target, RegisterDwt, table);
+}
+
+}  // namespace fewha::variant_highway
+#endif  // HWY_ONCE

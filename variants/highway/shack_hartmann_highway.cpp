@@ -1,0 +1,277 @@
+// Shack-Hartmann Gamma, Gamma^T and the NGS binning of the Highway variants (kernels/
+// shack_hartmann.hpp; docs/mathematics.md, "Shack-Hartmann Gamma"), written once for every
+// Highway target.
+//
+// Gamma runs over the runs of consecutive active subapertures (finalize_plan): a run reads two
+// adjacent phase rows contiguously and writes contiguous pieces of s^x and s^y, with the
+// reference's operations in the reference's order (equal to the reference in float). Gamma^T
+// gathers instead of scattering: corner (i, j) receives from subapertures (i-1, j-1), (i-1, j),
+// (i, j-1) and (i, j), added in the reference's order from rows of half-slopes expanded onto the
+// full n_sub grid (0 where inactive). Partial vectors run through the same formulas (tail-inl.h).
+// Plans without runs, or wider than kMaxSub, go to the reference.
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "variants/highway/shack_hartmann_highway.cpp"
+#include "hwy/foreach_target.h"  // IWYU pragma: keep
+
+#include <cstdint>
+
+#include "hwy/highway.h"
+#include "variants/highway/tail-inl.h"
+#include "kernels/kernel_table.hpp"
+
+HWY_BEFORE_NAMESPACE();
+namespace fewha::variant_highway::HWY_NAMESPACE {
+namespace {
+
+namespace hn = hwy::HWY_NAMESPACE;
+using kernels::ActiveRun;
+using kernels::NgsBinningPlan;
+using kernels::ShackHartmannPlan;
+using DF = hn::ScalableTag<float>;
+using DI = hn::RebindToSigned<DF>;
+using DD = hn::ScalableTag<double>;
+using DFHalf = hn::Rebind<float, DD>;  // as many floats as DD has doubles
+using DIHalf = hn::Rebind<int32_t, DD>;
+
+constexpr int kMaxSub = 2048;  // widest subaperture grid the stack rows of Gamma^T hold
+constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
+
+bool PlanReady(const ShackHartmannPlan& plan) {
+  return plan.runs_for_n_active == plan.n_active() &&
+         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 && plan.n_sub <= kMaxSub;
+}
+
+// count lanes of p (all when count == Lanes: a plain load).
+HWY_INLINE hn::VFromD<DF> Load(const float* p, std::size_t count) {
+  const DF d;
+  return count == hn::Lanes(d) ? hn::LoadU(d, p) : LoadFirst(d, p, count);
+}
+HWY_INLINE void Store(hn::VFromD<DF> v, float* p, std::size_t count) {
+  const DF d;
+  if (count == hn::Lanes(d))
+    hn::StoreU(v, d, p);
+  else
+    StoreFirst(v, d, p, count);
+}
+
+// Calls f(q, count) for the blocks of N lanes covering [0, n): count == N except the last.
+template <class F>
+HWY_INLINE void ForBlocks(int n, F f) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  int q = 0;
+  for (; q + N <= n; q += N) f(q, static_cast<std::size_t>(N));
+  if (q < n) f(q, static_cast<std::size_t>(n - q));
+}
+
+// slopes = Gamma phase on subaperture rows [row_begin, row_end)
+void ShackHartmannRows(const ShackHartmannPlan& plan, const float* phase, float* slopes,
+                       int row_begin, int row_end) {
+  if (!PlanReady(plan)) {
+    kernels::shack_hartmann_rows<float>(plan, phase, slopes, row_begin, row_end);
+    return;
+  }
+  const std::size_t stride = static_cast<std::size_t>(plan.n_sub) + 1;
+  float* sx = slopes;
+  float* sy = slopes + plan.n_active();
+  const auto half = hn::Set(DF(), 0.5f);
+  for (int r = plan.row_runs[row_begin]; r < plan.row_runs[row_end]; ++r) {
+    const ActiveRun run = plan.runs[r];
+    const float* top = phase + run.row * stride + run.col;  // phi_{i,j}, phi_{i,j+1}
+    const float* bottom = top + stride;                     // phi_{i+1,j}, phi_{i+1,j+1}
+    ForBlocks(run.length, [&](int q, std::size_t count) {
+      const auto t0 = Load(top + q, count), t1 = Load(top + q + 1, count);
+      const auto b0 = Load(bottom + q, count), b1 = Load(bottom + q + 1, count);
+      Store(hn::Mul(half, hn::Add(hn::Sub(t1, t0), hn::Sub(b1, b0))), sx + run.first + q, count);
+      Store(hn::Mul(half, hn::Add(hn::Sub(b0, t0), hn::Sub(b1, t1))), sy + run.first + q, count);
+    });
+  }
+}
+
+void ZeroRow(int padded, float* a) {
+  const DF d;
+  for (int j = 0; j < padded; j += static_cast<int>(hn::Lanes(d))) hn::Store(hn::Zero(d), d, a + j);
+}
+
+// Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
+// column j; 0 where inactive), likewise b; `padded` entries are written.
+void ExpandRow(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy,
+               int padded, float* a, float* b) {
+  ZeroRow(padded, a);
+  ZeroRow(padded, b);
+  const auto half = hn::Set(DF(), 0.5f);
+  for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
+    const ActiveRun run = plan.runs[r];
+    ForBlocks(run.length, [&](int q, std::size_t count) {
+      Store(hn::Mul(half, Load(sx + run.first + q, count)), a + run.col + 1 + q, count);
+      Store(hn::Mul(half, Load(sy + run.first + q, count)), b + run.col + 1 + q, count);
+    });
+  }
+}
+
+// phase = Gamma^T slopes on corner rows [row_begin, row_end)
+void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes, float* phase,
+                              int row_begin, int row_end) {
+  if (!PlanReady(plan)) {
+    kernels::shack_hartmann_adjoint_rows<float>(plan, slopes, phase, row_begin, row_end);
+    return;
+  }
+  const DF d;
+  const int N = static_cast<int>(hn::Lanes(d));
+  const int n_sub = plan.n_sub;
+  const int n_corner = n_sub + 1;
+  const std::size_t stride = static_cast<std::size_t>(n_corner);
+  const float* sx = slopes;
+  const float* sy = slopes + plan.n_active();
+  // Corner blocks read expanded entries up to N * ceil(n_corner / N) (+1 unaligned); the rows are
+  // zero beyond n_sub + 1.
+  const int padded = (n_corner + N - 1) / N * N + N;
+  HWY_ALIGN float rows[4][kMaxSub + 3 * kMaxLanes];
+  float* prev_a = rows[0];  // subaperture row i - 1
+  float* prev_b = rows[1];
+  float* cur_a = rows[2];   // subaperture row i
+  float* cur_b = rows[3];
+  if (row_begin > 0) {  // corner row i also receives from subaperture row i - 1
+    ExpandRow(plan, row_begin - 1, sx, sy, padded, prev_a, prev_b);
+  } else {
+    ZeroRow(padded, prev_a);
+    ZeroRow(padded, prev_b);
+  }
+  for (int i = row_begin; i < row_end; ++i) {
+    if (i < n_sub) {
+      ExpandRow(plan, i, sx, sy, padded, cur_a, cur_b);
+    } else {
+      ZeroRow(padded, cur_a);
+      ZeroRow(padded, cur_b);
+    }
+    float* out_row = phase + i * stride;
+    ForBlocks(n_corner, [&](int j, std::size_t count) {
+      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
+      const auto pa0 = hn::Load(d, prev_a + j), pb0 = hn::Load(d, prev_b + j);
+      const auto pa1 = hn::LoadU(d, prev_a + j + 1), pb1 = hn::LoadU(d, prev_b + j + 1);
+      const auto ca0 = hn::Load(d, cur_a + j), cb0 = hn::Load(d, cur_b + j);
+      const auto ca1 = hn::LoadU(d, cur_a + j + 1), cb1 = hn::LoadU(d, cur_b + j + 1);
+      const auto from_up_left = hn::Add(pa0, pb0);         // a + b
+      const auto from_up = hn::Add(hn::Neg(pa1), pb1);     // -a + b
+      const auto from_left = hn::Sub(ca0, cb0);            // a - b
+      const auto from_here = hn::Sub(hn::Neg(ca1), cb1);  // -a - b
+      Store(hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here), out_row + j,
+            count);
+    });
+    float* t = prev_a;
+    prev_a = cur_a;
+    cur_a = t;
+    t = prev_b;
+    prev_b = cur_b;
+    cur_b = t;
+  }
+}
+
+void ShackHartmann(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
+  ShackHartmannRows(plan, phase, slopes, 0, plan.n_sub);
+}
+
+void ShackHartmannAdjoint(const ShackHartmannPlan& plan, const float* slopes, float* phase) {
+  ShackHartmannAdjointRows(plan, slopes, phase, 0, plan.n_sub + 1);
+}
+
+// Members of one fine row (the common case in a big subaperture) are consecutive active
+// indices: then a plain load replaces the gather. `lanes` are the lanes in use.
+template <class D, class M>
+HWY_INLINE bool Consecutive(D di, hn::VFromD<D> index, int first, M lanes) {
+  return hn::AllTrue(di, hn::Or(hn::Not(lanes), hn::Eq(index, hn::Iota(di, first))));
+}
+
+// Sum of v[index[0 .. n)], accumulated in double lanes (a big subaperture has ~1000 members: a
+// float sum would lose digits to their count), lanes added in a fixed order at the end.
+double MemberSum(const float* v, const int* index, int n) {
+  const DD dd;
+  const DFHalf df;
+  const DIHalf di;
+  const int N = static_cast<int>(hn::Lanes(dd));
+  auto acc = hn::Zero(dd);
+  for (int q = 0; q < n; q += N) {
+    const std::size_t count = static_cast<std::size_t>(n - q < N ? n - q : N);
+    const auto lanes = hn::FirstN(di, count);
+    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
+                                           : LoadFirst(di, index + q, count);  // 0 beyond: valid
+    const auto block =
+        Consecutive(di, at, index[q], lanes)
+            ? (count == hn::Lanes(df) ? hn::LoadU(df, v + index[q])
+                                      : LoadFirst(df, v + index[q], count))
+            : hn::IfThenElseZero(hn::RebindMask(df, lanes), hn::GatherIndex(df, v, at));
+    acc = hn::Add(acc, hn::PromoteTo(dd, block));
+  }
+  return hn::GetLane(hn::SumOfLanes(dd, acc));
+}
+
+// coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
+void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  const int n_big = plan.n_big_active();
+  const float* fine_y = fine + plan.n_fine_active;
+  for (int b = 0; b < n_big; ++b) {
+    const int n = static_cast<int>(plan.members[b].size());
+    const int* members = plan.members[b].data();
+    const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
+    coarse[b] = static_cast<float>(MemberSum(fine, members, n)) * inv;
+    coarse[n_big + b] = static_cast<float>(MemberSum(fine_y, members, n)) * inv;
+  }
+}
+
+// v[index[0 .. n)] += value. An index may in principle repeat, so a block that is not a
+// consecutive run adds lane by lane (a scatter would lose repeated additions).
+void MemberAdd(float* v, const int* index, int n, float value) {
+  const DI di;
+  const auto add = hn::Set(DF(), value);
+  ForBlocks(n, [&](int q, std::size_t count) {
+    const auto lanes = hn::FirstN(di, count);
+    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
+                                           : LoadFirst(di, index + q, count);
+    if (Consecutive(di, at, index[q], lanes)) {
+      float* run = v + index[q];
+      Store(hn::Add(Load(run, count), add), run, count);
+    } else {
+      for (std::size_t p = 0; p < count; ++p) v[index[q + p]] += value;
+    }
+  });
+}
+
+// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count.
+void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine) {
+  const int n_big = plan.n_big_active();
+  const int n_fine = plan.n_fine_active;
+  ForBlocks(2 * n_fine, [&](int q, std::size_t count) { Store(hn::Zero(DF()), fine + q, count); });
+  for (int b = 0; b < n_big; ++b) {
+    const int n = static_cast<int>(plan.members[b].size());
+    if (n == 0) continue;
+    const int* members = plan.members[b].data();
+    const float inv = 1.0f / static_cast<float>(n);
+    MemberAdd(fine, members, n, coarse[b] * inv);
+    MemberAdd(fine + n_fine, members, n, coarse[n_big + b] * inv);
+  }
+}
+
+}  // namespace
+
+void RegisterShackHartmann(KernelTable<float>& t) {
+  t.shack_hartmann = &ShackHartmann;
+  t.shack_hartmann_adjoint = &ShackHartmannAdjoint;
+  t.shack_hartmann_rows = &ShackHartmannRows;
+  t.shack_hartmann_adjoint_rows = &ShackHartmannAdjointRows;
+  t.ngs_bin = &NgsBin;
+  t.ngs_bin_adjoint = &NgsBinAdjoint;
+}
+
+}  // namespace fewha::variant_highway::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "variants/highway/dispatch.hpp"
+
+namespace fewha::variant_highway {
+
+bool register_shack_hartmann(Target target, KernelTable<float>& table) {
+  return FEWHA_HWY_REGISTER(target, RegisterShackHartmann, table);
+}
+
+}  // namespace fewha::variant_highway
+#endif  // HWY_ONCE

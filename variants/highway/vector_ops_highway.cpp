@@ -1,0 +1,117 @@
+// PCG vector operations of the Highway variants (kernels/vector_ops.hpp), written once for every
+// Highway target. Each loop runs whole vectors, then one partial vector through the same formula
+// (tail-inl.h), so there is no scalar copy of any formula.
+//
+// Rounding against the reference: dot widens to double and accumulates there (a float product is
+// exact in double, so each fused multiply-add rounds only the running sum, like the reference),
+// in a fixed order per target, so it is bitwise reproducible; axpy and xpay use one fused
+// multiply-add (one rounding where the reference has two); pointwise_mult and copy are exact.
+#undef HWY_TARGET_INCLUDE
+#define HWY_TARGET_INCLUDE "variants/highway/vector_ops_highway.cpp"
+#include "hwy/foreach_target.h"  // IWYU pragma: keep
+
+#include "hwy/highway.h"
+#include "variants/highway/tail-inl.h"
+#include "kernels/kernel_table.hpp"
+
+HWY_BEFORE_NAMESPACE();
+namespace fewha::variant_highway::HWY_NAMESPACE {
+namespace {
+
+namespace hn = hwy::HWY_NAMESPACE;
+using DF = hn::ScalableTag<float>;
+using DD = hn::ScalableTag<double>;
+using DFHalf = hn::Rebind<float, DD>;  // as many floats as DD has doubles
+
+// x^T y in double lanes: four accumulators (latency), summed in a fixed order at the end.
+double Dot(std::size_t n, const float* x, const float* y) {
+  const DD dd;
+  const DFHalf df;
+  const std::size_t N = hn::Lanes(dd);
+  const auto term = [&](std::size_t i, auto acc) {
+    return hn::MulAdd(hn::PromoteTo(dd, hn::LoadU(df, x + i)),
+                      hn::PromoteTo(dd, hn::LoadU(df, y + i)), acc);
+  };
+  auto acc0 = hn::Zero(dd), acc1 = hn::Zero(dd), acc2 = hn::Zero(dd), acc3 = hn::Zero(dd);
+  std::size_t i = 0;
+  for (; i + 4 * N <= n; i += 4 * N) {
+    acc0 = term(i, acc0);
+    acc1 = term(i + N, acc1);
+    acc2 = term(i + 2 * N, acc2);
+    acc3 = term(i + 3 * N, acc3);
+  }
+  for (; i + N <= n; i += N) acc0 = term(i, acc0);
+  if (i < n) {  // zero lanes add exactly nothing
+    acc0 = hn::MulAdd(hn::PromoteTo(dd, LoadFirst(df, x + i, n - i)),
+                      hn::PromoteTo(dd, LoadFirst(df, y + i, n - i)), acc0);
+  }
+  const auto sum = hn::Add(hn::Add(acc0, acc1), hn::Add(acc2, acc3));
+  return hn::GetLane(hn::SumOfLanes(dd, sum));
+}
+
+// out[i] = f(a[i], b[i]) over whole vectors, then the partial one.
+template <class F>
+HWY_INLINE void Map2(std::size_t n, const float* a, const float* b, float* out, F f) {
+  const DF d;
+  const std::size_t N = hn::Lanes(d);
+  std::size_t i = 0;
+  for (; i + N <= n; i += N) hn::StoreU(f(hn::LoadU(d, a + i), hn::LoadU(d, b + i)), d, out + i);
+  if (i < n)
+    StoreFirst(f(LoadFirst(d, a + i, n - i), LoadFirst(d, b + i, n - i)), d, out + i, n - i);
+}
+
+void Axpy(std::size_t n, float a, const float* x, float* y) {  // y += a x
+  const auto va = hn::Set(DF(), a);
+  Map2(n, x, y, y, [va](auto vx, auto vy) { return hn::MulAdd(va, vx, vy); });
+}
+
+void Xpay(std::size_t n, const float* x, float a, float* y) {  // y = x + a y
+  const auto va = hn::Set(DF(), a);
+  Map2(n, x, y, y, [va](auto vx, auto vy) { return hn::MulAdd(va, vy, vx); });
+}
+
+void PointwiseMult(std::size_t n, const float* d, const float* x, float* y) {  // y = d .* x
+  Map2(n, d, x, y, [](auto vd, auto vx) { return hn::Mul(vd, vx); });
+}
+
+// y = x, four vectors per step (x and y must not overlap, as for the reference).
+void Copy(std::size_t n, const float* x, float* y) {
+  const DF d;
+  const std::size_t N = hn::Lanes(d);
+  std::size_t i = 0;
+  for (; i + 4 * N <= n; i += 4 * N) {
+    const auto v0 = hn::LoadU(d, x + i), v1 = hn::LoadU(d, x + i + N);
+    const auto v2 = hn::LoadU(d, x + i + 2 * N), v3 = hn::LoadU(d, x + i + 3 * N);
+    hn::StoreU(v0, d, y + i);
+    hn::StoreU(v1, d, y + i + N);
+    hn::StoreU(v2, d, y + i + 2 * N);
+    hn::StoreU(v3, d, y + i + 3 * N);
+  }
+  for (; i + N <= n; i += N) hn::StoreU(hn::LoadU(d, x + i), d, y + i);
+  if (i < n) StoreFirst(LoadFirst(d, x + i, n - i), d, y + i, n - i);
+}
+
+}  // namespace
+
+void RegisterVectorOps(KernelTable<float>& t) {
+  t.dot = &Dot;
+  t.axpy = &Axpy;
+  t.xpay = &Xpay;
+  t.pointwise_mult = &PointwiseMult;
+  t.copy = &Copy;
+}
+
+}  // namespace fewha::variant_highway::HWY_NAMESPACE
+HWY_AFTER_NAMESPACE();
+
+#if HWY_ONCE
+#include "variants/highway/dispatch.hpp"
+
+namespace fewha::variant_highway {
+
+bool register_vector_ops(Target target, KernelTable<float>& table) {
+  return FEWHA_HWY_REGISTER(target, RegisterVectorOps, table);
+}
+
+}  // namespace fewha::variant_highway
+#endif  // HWY_ONCE
