@@ -48,10 +48,14 @@ if(NOT CLI11_FOUND)
 endif()
 find_package(xtensor REQUIRED)
 # Google Highway: the portable SIMD kernels of variants/highway/ (per-target code, no -m flags).
-find_package(hwy QUIET)
-if(NOT hwy_FOUND)
-  pkg_check_modules(HWY REQUIRED IMPORTED_TARGET libhwy)
-  add_library(hwy::hwy ALIAS PkgConfig::HWY)
+# Header-only use on purpose: libhwy's own start-up code (its timer set-up) executes an
+# instruction valgrind cannot run, which would end every callgrind measurement of the project;
+# the CPU check is the registry's own (variants/highway/targets_highway.cpp).
+find_path(HWY_INCLUDE_DIR hwy/highway.h
+          DOC "Google Highway headers (Debian: libhwy-dev, scripts/install-deps.sh)")
+if(NOT HWY_INCLUDE_DIR)
+  message(FATAL_ERROR "Google Highway (hwy/highway.h) not found: install libhwy-dev "
+                      "(scripts/install-deps.sh) or set HWY_INCLUDE_DIR")
 endif()
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
@@ -95,13 +99,14 @@ add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_V
                          ${FEWHA_SOURCE_DIR_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
+target_include_directories(fewha SYSTEM PRIVATE ${HWY_INCLUDE_DIR})
 add_dependencies(fewha fewha_build_info)
 target_compile_definitions(fewha PUBLIC
   FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}")
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX Eigen3::Eigen PkgConfig::HWLOC PkgConfig::FFTW
                                    PkgConfig::LAPACKE
                                    tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json
-                                   CLI11::CLI11 xtensor hwy::hwy)
+                                   CLI11::CLI11 xtensor)
 if(FEWHA_LIKWID)
   find_library(LIKWID_LIBRARY likwid REQUIRED)
   find_path(LIKWID_INCLUDE_DIR likwid-marker.h REQUIRED)

@@ -54,7 +54,8 @@ def dodge(xs, index, count):
 # One fixed colour per variant, the same as in roofline/plot_roofline.py, so that a variant looks
 # the same in every plot of the project; an unknown variant gets the next colour of the cycle.
 VARIANT_COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red",
-                  "hybrid": "tab:purple"}
+                  "hybrid": "tab:purple", "highway-avx2": "tab:pink", "avx512": "tab:green",
+                  "hybrid-avx512": "tab:olive"}
 
 
 def variant_color(variant, index):

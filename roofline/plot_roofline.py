@@ -33,8 +33,10 @@ SHORT = {
     "rhs": "b",
     "frame": "frame",
 }
-MARKERS = {"scalar": "o", "openmp": "s", "avx2": "^", "hybrid": "D"}
-COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red", "hybrid": "tab:purple"}
+MARKERS = {"scalar": "o", "openmp": "s", "avx2": "^", "hybrid": "D", "highway-avx2": "v",
+           "avx512": "P", "hybrid-avx512": "X"}
+COLORS = {"scalar": "tab:gray", "openmp": "tab:blue", "avx2": "tab:red", "hybrid": "tab:purple",
+          "highway-avx2": "tab:pink", "avx512": "tab:green", "hybrid-avx512": "tab:olive"}
 LEVEL_COLORS = {"L1": "tab:green", "L1d": "tab:green", "L2": "tab:olive", "L3": "tab:orange",
                 "DRAM": "tab:brown"}
 

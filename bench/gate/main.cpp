@@ -130,7 +130,7 @@ int run(const Options& o) {
   const int threads = o.threads > 0 ? o.threads : machine_topology().allowed_cores;
   set_pinning(!o.no_pin);
   set_threads(threads);
-  std::printf("perf_gate%s: %s, %d cores, %d threads for openmp/hybrid; commit %s\n",
+  std::printf("perf_gate%s: %s, %d cores, %d threads for the threaded variants; commit %s\n",
               o.quick ? " --quick" : "", machine["cpu_model"].get<std::string>().c_str(),
               machine_topology().physical_cores, threads, build_commit().c_str());
   if (baseline.contains("machine")) {
@@ -176,7 +176,8 @@ int run(const Options& o) {
   std::vector<GateVariant> variants;
   for (const VariantInfo& v : fewha::variants()) {
     if (v.available)
-      variants.push_back({v.name, v.kernels, v.name == "openmp" || v.name == "hybrid" ? threads : 1});
+      variants.push_back({v.name, v.kernels,
+                          v.kernels->strategy != ParallelStrategy::serial ? threads : 1});
     else
       std::printf("variant %s skipped: this CPU lacks %s\n", v.name.c_str(), v.missing_feature.c_str());
   }

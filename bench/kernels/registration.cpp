@@ -64,7 +64,11 @@ void register_for_variants(const BenchmarkSpec& spec) {
   for (std::size_t i = 0; i < all.size(); ++i) {
     const VariantInfo& v = all[i];
     const std::string label = shared_function_label(spec, all, i);
-    const bool threaded = (v.name == "openmp" && label.empty()) || (v.name == "hybrid" && composite);
+    // The thread sweep where the strategy uses threads: local (openmp) splits every kernel call,
+    // global (hybrid, hybrid-avx512) only the composite operators.
+    const ParallelStrategy strategy = v.kernels ? v.kernels->strategy : ParallelStrategy::serial;
+    const bool threaded = (strategy == ParallelStrategy::local && label.empty()) ||
+                          (strategy == ParallelStrategy::global && composite);
     for (int t : threaded ? thread_counts() : std::vector<int>{1}) register_one(spec, v, t, label);
   }
 }

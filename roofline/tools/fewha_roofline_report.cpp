@@ -93,9 +93,11 @@ struct Roofline {
   }
 };
 
-// The variants' ISA as compiled: the default build auto-vectorises plain C++ to SSE2.
+// The variants' ISA as compiled: the default build auto-vectorises plain C++ to SSE2; the
+// Highway variants run their AVX2 or AVX-512 target.
 std::string variant_isa(const std::string& name) {
-  return name == "avx2" || name == "hybrid" ? "avx2-fma" : "sse2";
+  if (name == "avx512" || name == "hybrid-avx512") return "avx512-fma";
+  return name == "avx2" || name == "hybrid" || name == "highway-avx2" ? "avx2-fma" : "sse2";
 }
 
 struct KernelCase {
@@ -250,7 +252,7 @@ std::string markdown(const json& j) {
      << j["ceilings_date"].get<std::string>() << "). Roofs used: triad bandwidth of the level "
      << "that holds the kernel's compulsory bytes per thread, and the float32 peak of the "
      << "variant's ISA (scalar/openmp: sse2 multiply+add, as the default build compiles plain "
-     << "C++; avx2/hybrid: avx2-fma). Times: median of 31 samples of >= 1 ms, warm caches; `% of roof` is the roofline floor max(FLOP / peak, bytes / bandwidth) over the measured time (for kernels with FLOPs: achieved / attainable GFLOP/s).\n\n";
+     << "C++; avx2/hybrid/highway-avx2: avx2-fma; avx512/hybrid-avx512: avx512-fma). Times: median of 31 samples of >= 1 ms, warm caches; `% of roof` is the roofline floor max(FLOP / peak, bytes / bandwidth) over the measured time (for kernels with FLOPs: achieved / attainable GFLOP/s).\n\n";
   const bool medians = j["roofs_used"] == "roofs";
   const std::string used = medians ? "median" : "best", other = medians ? "best" : "median";
   md << "| roof | 1 thread (" << used << ") | " << j["threads"] << " threads (" << used
@@ -354,9 +356,9 @@ int run(const Options& o) {
 
   const auto cases = kernel_cases(sys);
   const auto variants = fewha::variants();
-  const KernelTable<float>* avx2_table = nullptr;
-  for (const auto& v : variants)
-    if (v.name == "avx2" && v.available) avx2_table = v.kernels;
+  // Variants measured so far: one whose kernels equal an earlier one's (hybrid: avx2's,
+  // hybrid-avx512: avx512's) gets a note instead of repeated kernel rows.
+  std::vector<const VariantInfo*> measured;
   j["hybrid_note"] = "";
   for (const auto& v : variants) {
     if (!v.available) {
@@ -370,10 +372,17 @@ int run(const Options& o) {
     Roofline roof{&entry, caches, cores, variant_isa(v.name), threaded_kernels ? threads : 1,
                   o.roofs};
     set_threads(roof.threads);
-    if (avx2_table && v.name != "avx2" && same_kernels(k, *avx2_table)) {
-      j["hybrid_note"] = "Variant `" + v.name + "` calls the `avx2` kernels (single-threaded, "
-                         "inside its OpenMP tasks over WFSs and layers): its kernel rows are the "
-                         "`avx2` rows; it differs in the operators below.";
+    const VariantInfo* same = nullptr;
+    for (const VariantInfo* e : measured)
+      if (!same && same_kernels(k, *e->kernels)) same = e;
+    measured.push_back(&v);
+    if (same) {
+      std::string note = j["hybrid_note"].get<std::string>();
+      note += std::string(note.empty() ? "" : " ") + "Variant `" + v.name + "` calls the `" +
+              same->name + "` kernels (single-threaded, inside its OpenMP tasks over WFSs and "
+              "layers): its kernel rows are the `" + same->name + "` rows; it differs in the "
+              "operators below.";
+      j["hybrid_note"] = note;
     } else {
       for (const KernelCase& c : cases) {
         const double s = time_call([&] { c.run(k); });

@@ -10,12 +10,9 @@
 //   P: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1]; consecutive output rows mostly read the
 //   same input rows, so the last two X rows are kept (rows up to kMaxOut samples; wider rows
 //   compute X block by block, with the same operations).
-// - x pass of P^T: X[i][c] = sum over the taps t of column c of wx_t out[i][sample_t] (the taps
-//   of Interp1D's transpose). The windows each tap reads are worked out once per call, so the
-//   pass over every output row is loads, permutations and fused multiply-adds.
-//   P^T: in[r] += sum over the taps t of row r of wy_t X[sample_t], contiguous over the columns;
-//   the X rows live in a small direct-mapped cache (rows of one input row never collide: their
-//   samples span fewer than kCacheRows rows, checked).
+// - P^T (the transpose of both passes): four input rows at a time, the y pass over the samples
+//   of a row, then the x pass with the four rows in the lanes (contiguous loads and broadcast
+//   weights; the transposes between the two by StoreInterleaved4 / LoadInterleaved4).
 // A plan that only shifts (the ground layer on its own grid) is a block copy-add. Every element
 // is written by the same vector formula, partial vectors included (tail-inl.h). Plans without
 // the derived data of finalize_interp_1d, and P^T beyond the stack scratch, go to the reference.
@@ -41,12 +38,8 @@ using DI = hn::RebindToSigned<DF>;
 using VF = hn::VFromD<DF>;
 
 constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
-constexpr int kMaxOut = 1024;    // P: widest output row whose X rows are cached
-constexpr int kMaxIn = 512;      // P^T: widest input row (layer nodes across)
-constexpr int kMaxXTaps = 8;     // P^T: samples reading one input column
-constexpr int kCacheRows = 8;    // P^T: X rows kept; also the widest sample span of one row
-constexpr int kMinLanes = 4;     // P^T: its window table assumes at least this vector width
-constexpr int kMaxBlocks = kMaxIn / kMinLanes + 1;
+constexpr int kMaxOut = 1024;    // P: widest output row whose X rows are cached; P^T: widest
+constexpr int kMaxIn = 1024;     // P^T: widest input row (layer nodes across)
 
 bool AxisReady(const Interp1D& axis, int out_n, int in_n) {
   return axis.derived_for_size == out_n && axis.in_n == in_n;
@@ -197,89 +190,21 @@ void ApplyAddRows(const BilinearPlan& plan, const float* in, float* out, int i0,
 
 // ---- P^T -------------------------------------------------------------------------------------
 
-// The x pass of P^T, planned once per call: tap t of column block b (columns xb + b N ..) reads
-// output samples base[t][b] + idx[t][b N + q] (a window of one vector) when base >= 0, gathers
-// samples idx[t][..] when base == kGather, and nothing when kUnused (all its weights are 0).
-constexpr int kGather = -1, kUnused = -2;
-struct XTapPlan {
-  HWY_ALIGN int32_t idx[kMaxXTaps][kMaxIn + kMaxLanes];
-  int base[kMaxXTaps][kMaxBlocks];
-  int taps = 0, blocks = 0, xb = 0, width = 0;
-
-  void Build(const Interp1D& ax, int N) {
-    taps = ax.adj_taps;
-    xb = ax.adj_begin;
-    width = ax.adj_end - ax.adj_begin;
-    blocks = (width + N - 1) / N;
-    const std::size_t stride = static_cast<std::size_t>(ax.adj_stride);
-    for (int t = 0; t < taps; ++t) {
-      for (int b = 0; b < blocks; ++b) {
-        const int count = width - b * N < N ? width - b * N : N;
-        int lo = -1, hi = -1;
-        for (int q = 0; q < count; ++q) {
-          const std::size_t at = t * stride + xb + b * N + q;
-          if (ax.adj_weight[at] == 0.0f) continue;
-          const int s = ax.adj_sample[at];
-          if (lo < 0 || s < lo) lo = s;
-          if (s > hi) hi = s;
-        }
-        base[t][b] = lo < 0 ? kUnused : hi - lo < N ? lo : kGather;
-        const int shift = base[t][b] >= 0 ? lo : 0;
-        for (int q = 0; q < N; ++q) {
-          const std::size_t at = t * stride + xb + b * N + q;
-          const bool used = q < count && ax.adj_weight[at] != 0.0f;
-          idx[t][b * N + q] = used ? ax.adj_sample[at] - shift : 0;
-        }
-      }
-    }
-  }
-
-  // xrow[c - xb] = X[c] of one output row (n_out samples), c in [xb, xb + width), whole vectors.
-  void Row(const Interp1D& ax, const float* out_row, int n_out, float* xrow) const {
-    const DF d;
-    const DI di;
-    const int N = static_cast<int>(hn::Lanes(d));
-    const std::size_t stride = static_cast<std::size_t>(ax.adj_stride);
-    for (int b = 0; b < blocks; ++b) {
-      const std::size_t count = static_cast<std::size_t>(width - b * N < N ? width - b * N : N);
-      VF acc = hn::Zero(d);
-      for (int t = 0; t < taps; ++t) {
-        const int at = base[t][b];
-        if (at == kUnused) continue;
-        const auto k = hn::Load(di, idx[t] + b * N);
-        const VF v = at >= 0 ? hn::TableLookupLanes(LoadWindow(out_row, at, n_out),
-                                                    hn::IndicesFromVec(d, k))
-                             : hn::GatherIndex(d, out_row, k);
-        acc = hn::MulAdd(Load(ax.adj_weight.data() + t * stride + xb + b * N, count), v, acc);
-      }
-      hn::Store(acc, d, xrow + b * N);
-    }
-  }
-};
-
-// Every input row of [r0, r1) reads output rows spanning fewer than kCacheRows.
-bool YSpansFit(const Interp1D& ay, int r0, int r1) {
-  if (ay.adj_taps > kCacheRows) return false;
-  const std::size_t stride = static_cast<std::size_t>(ay.adj_stride);
-  for (int r = r0; r < r1; ++r) {
-    const int n = ay.adj_count[r];
-    if (n > 1 && ay.adj_sample[(n - 1) * stride + r] - ay.adj_sample[r] >= kCacheRows)
-      return false;
-  }
-  return true;
-}
-
-// in += P^T out, input rows [row_begin, row_end)
+// in += P^T out, input rows [row_begin, row_end). Four input rows r0 .. r0 + 3 at a time:
+// - y pass, vectorised over the samples j: V[p][j] = sum over the taps t of row r0 + p of
+//   wy_t out[sample_t][j], stored transposed, V^T[j][p], by StoreInterleaved4;
+// - x pass with the 4 rows in the lanes of a 4-lane vector, contiguous loads and broadcast
+//   weights only: U^T[c][p] = sum over the taps t of column c of wx_t V^T[sample_t][p];
+// - back to rows by LoadInterleaved4, vectorised over the columns: in[r0 + p][c] += U[p][c].
+// Every input element gets one vector formula; no gathers, no scatter. A row's lane does the same
+// operations in every group, so the result does not depend on the row range.
 void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
                     int row_end) {
   const DF d;
-  const int N = static_cast<int>(hn::Lanes(d));
+  const hn::CappedTag<float, 4> d4;
   const Interp1D& ax = plan.x;
   const Interp1D& ay = plan.y;
-  const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
-  const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
-  if (!PlanReady(plan) || plan.in_n > kMaxIn || ax.adj_taps > kMaxXTaps || N < kMinLanes ||
-      !YSpansFit(ay, first, end)) {
+  if (!PlanReady(plan) || plan.in_n > kMaxIn || plan.out_n > kMaxOut || hn::Lanes(d4) != 4) {
     kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
     return;
   }
@@ -291,34 +216,48 @@ void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int r
     if (i0 < i1) AddBlock(n_out, i0, i1, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
     return;
   }
-  if (first >= end || ax.adj_end <= ax.adj_begin) return;
-  XTapPlan xplan;
-  xplan.Build(ax, N);
-  HWY_ALIGN float xrows[kCacheRows][kMaxIn + kMaxLanes];
-  int tag[kCacheRows];
-  for (int& t : tag) t = -1;
+  const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
+  const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
+  const int xb = ax.adj_begin, width = ax.adj_end - ax.adj_begin;
+  if (first >= end || width <= 0) return;
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
-  for (int r = first; r < end; ++r) {
-    const int taps = ay.adj_count[r];
-    if (taps == 0) continue;
-    const float* xr[kCacheRows];
-    VF wy[kCacheRows];
-    for (int t = 0; t < taps; ++t) {
-      const std::size_t at = t * y_stride + r;
-      const int s = ay.adj_sample[at];
-      const int slot = s % kCacheRows;  // distinct for the taps of one row (YSpansFit)
-      if (tag[slot] != s) {
-        xplan.Row(ax, out + static_cast<std::size_t>(s) * n_out, n_out, xrows[slot]);
-        tag[slot] = s;
+  const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
+  const int x_taps = ax.adj_taps;  // unused taps have weight 0: a fixed trip count
+  HWY_ALIGN float vt[4 * (kMaxOut + kMaxLanes)];  // vt[4 j + p] = V[r0 + p][j]
+  HWY_ALIGN float ut[4 * (kMaxIn + kMaxLanes)];   // ut[4 (c - xb) + p] = U[r0 + p][c]
+  // The last column block reads up to a vector past the width: zeros, never stored.
+  for (int q = 4 * width; q < 4 * (width + kMaxLanes); ++q) ut[q] = 0.0f;
+  for (int r0 = first; r0 < end; r0 += 4) {
+    const int rows = end - r0 < 4 ? end - r0 : 4;
+    ForBlocks(n_out, [&](int j, std::size_t count) {
+      VF v[4];
+      for (int p = 0; p < 4; ++p) {
+        v[p] = hn::Zero(d);
+        if (p >= rows) continue;
+        for (int t = 0; t < ay.adj_count[r0 + p]; ++t) {
+          const std::size_t at = t * y_stride + r0 + p;
+          const float* src = out + static_cast<std::size_t>(ay.adj_sample[at]) * n_out + j;
+          v[p] = hn::MulAdd(hn::Set(d, ay.adj_weight[at]), Load(src, count), v[p]);
+        }
       }
-      xr[t] = xrows[slot];
-      wy[t] = hn::Set(d, ay.adj_weight[at]);
+      hn::StoreInterleaved4(v[0], v[1], v[2], v[3], d, vt + 4 * j);
+    });
+    for (int c = xb; c < xb + width; ++c) {
+      auto acc = hn::Zero(d4);
+      for (int t = 0; t < x_taps; ++t) {
+        const std::size_t at = t * x_stride + c;
+        acc = hn::MulAdd(hn::Set(d4, ax.adj_weight[at]), hn::Load(d4, vt + 4 * ax.adj_sample[at]),
+                         acc);
+      }
+      hn::Store(acc, d4, ut + 4 * (c - xb));
     }
-    float* in_row = in + r * n_in + xplan.xb;
-    ForBlocks(xplan.width, [&](int c, std::size_t count) {
-      VF acc = hn::Mul(wy[0], hn::Load(d, xr[0] + c));
-      for (int t = 1; t < taps; ++t) acc = hn::MulAdd(wy[t], hn::Load(d, xr[t] + c), acc);
-      Store(hn::Add(Load(in_row + c, count), acc), in_row + c, count);
+    ForBlocks(width, [&](int c, std::size_t count) {
+      VF u[4];
+      hn::LoadInterleaved4(d, ut + 4 * c, u[0], u[1], u[2], u[3]);
+      for (int p = 0; p < rows; ++p) {
+        float* dst = in + (r0 + p) * n_in + xb + c;
+        Store(hn::Add(Load(dst, count), u[p]), dst, count);
+      }
     });
   }
 }

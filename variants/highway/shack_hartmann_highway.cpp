@@ -30,8 +30,7 @@ using kernels::ShackHartmannPlan;
 using DF = hn::ScalableTag<float>;
 using DI = hn::RebindToSigned<DF>;
 using DD = hn::ScalableTag<double>;
-using DFHalf = hn::Rebind<float, DD>;  // as many floats as DD has doubles
-using DIHalf = hn::Rebind<int32_t, DD>;
+using DFHalf = hn::Half<DF>;  // as many floats as DD has doubles
 
 constexpr int kMaxSub = 2048;  // widest subaperture grid the stack rows of Gamma^T hold
 constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
@@ -174,79 +173,77 @@ void ShackHartmannAdjoint(const ShackHartmannPlan& plan, const float* slopes, fl
   ShackHartmannAdjointRows(plan, slopes, phase, 0, plan.n_sub + 1);
 }
 
-// Members of one fine row (the common case in a big subaperture) are consecutive active
-// indices: then a plain load replaces the gather. `lanes` are the lanes in use.
-template <class D, class M>
-HWY_INLINE bool Consecutive(D di, hn::VFromD<D> index, int first, M lanes) {
-  return hn::AllTrue(di, hn::Or(hn::Not(lanes), hn::Eq(index, hn::Iota(di, first))));
+// The members of a big subaperture are ascending fine indices, in runs of consecutive ones (one
+// run per fine row inside it). Calls f(first, length) for pieces of those runs of at most one
+// vector: the lanes of a block up to the first break of consecutiveness (found with a vector
+// compare), so every piece is a contiguous load and no gather is needed.
+// Pieces are at most Lanes(di) long.
+template <class DIdx, class F>
+HWY_INLINE void ForRunPieces(DIdx di, const int* index, int n, F f) {
+  const int N = static_cast<int>(hn::Lanes(di));
+  int q = 0;
+  while (q < n) {
+    const std::size_t count = static_cast<std::size_t>(n - q < N ? n - q : N);
+    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
+                                           : LoadFirst(di, index + q, count);
+    const auto breaks =
+        hn::And(hn::FirstN(di, count), hn::Ne(at, hn::Iota(di, index[q])));
+    const intptr_t first_break = hn::FindFirstTrue(di, breaks);
+    const std::size_t length = first_break < 0 ? count : static_cast<std::size_t>(first_break);
+    f(index[q], length);
+    q += static_cast<int>(length);
+  }
 }
 
-// Sum of v[index[0 .. n)], accumulated in double lanes (a big subaperture has ~1000 members: a
-// float sum would lose digits to their count), lanes added in a fixed order at the end.
-double MemberSum(const float* v, const int* index, int n) {
-  const DD dd;
-  const DFHalf df;
-  const DIHalf di;
-  const int N = static_cast<int>(hn::Lanes(dd));
-  auto acc = hn::Zero(dd);
-  for (int q = 0; q < n; q += N) {
-    const std::size_t count = static_cast<std::size_t>(n - q < N ? n - q : N);
-    const auto lanes = hn::FirstN(di, count);
-    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
-                                           : LoadFirst(di, index + q, count);  // 0 beyond: valid
-    const auto block =
-        Consecutive(di, at, index[q], lanes)
-            ? (count == hn::Lanes(df) ? hn::LoadU(df, v + index[q])
-                                      : LoadFirst(df, v + index[q], count))
-            : hn::IfThenElseZero(hn::RebindMask(df, lanes), hn::GatherIndex(df, v, at));
-    acc = hn::Add(acc, hn::PromoteTo(dd, block));
-  }
-  return hn::GetLane(hn::SumOfLanes(dd, acc));
+// sum += v[first, first + length) in double lanes (both halves of a float vector widened).
+HWY_INLINE void AddPiece(const float* v, int first, std::size_t length, hn::VFromD<DD>& sum) {
+  const auto f = Load(v + first, length);
+#if HWY_TARGET == HWY_SCALAR  // one lane: nothing to halve
+  sum = hn::Add(sum, hn::PromoteTo(DD(), f));
+#else
+  const DFHalf dh;
+  sum = hn::Add(sum, hn::Add(hn::PromoteTo(DD(), hn::LowerHalf(dh, f)),
+                             hn::PromoteTo(DD(), hn::UpperHalf(dh, f))));
+#endif
 }
 
 // coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
+// A big subaperture has ~1000 members: the sums run in double lanes (a float sum would lose
+// digits to their count), the lanes added in a fixed order at the end.
 void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  const DD dd;
   const int n_big = plan.n_big_active();
   const float* fine_y = fine + plan.n_fine_active;
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
-    const int* members = plan.members[b].data();
+    auto sum_x = hn::Zero(dd), sum_y = hn::Zero(dd);
+    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+      AddPiece(fine, first, length, sum_x);
+      AddPiece(fine_y, first, length, sum_y);
+    });
     const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
-    coarse[b] = static_cast<float>(MemberSum(fine, members, n)) * inv;
-    coarse[n_big + b] = static_cast<float>(MemberSum(fine_y, members, n)) * inv;
+    coarse[b] = static_cast<float>(hn::GetLane(hn::SumOfLanes(dd, sum_x))) * inv;
+    coarse[n_big + b] = static_cast<float>(hn::GetLane(hn::SumOfLanes(dd, sum_y))) * inv;
   }
 }
 
-// v[index[0 .. n)] += value. An index may in principle repeat, so a block that is not a
-// consecutive run adds lane by lane (a scatter would lose repeated additions).
-void MemberAdd(float* v, const int* index, int n, float value) {
-  const DI di;
-  const auto add = hn::Set(DF(), value);
-  ForBlocks(n, [&](int q, std::size_t count) {
-    const auto lanes = hn::FirstN(di, count);
-    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
-                                           : LoadFirst(di, index + q, count);
-    if (Consecutive(di, at, index[q], lanes)) {
-      float* run = v + index[q];
-      Store(hn::Add(Load(run, count), add), run, count);
-    } else {
-      for (std::size_t p = 0; p < count; ++p) v[index[q + p]] += value;
-    }
-  });
-}
-
-// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count.
+// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count
+// (added, not stored, as the reference does; a run holds distinct indices).
 void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine) {
+  const DF d;
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
-  ForBlocks(2 * n_fine, [&](int q, std::size_t count) { Store(hn::Zero(DF()), fine + q, count); });
+  float* fine_y = fine + n_fine;
+  ForBlocks(2 * n_fine, [&](int q, std::size_t count) { Store(hn::Zero(d), fine + q, count); });
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
     if (n == 0) continue;
-    const int* members = plan.members[b].data();
     const float inv = 1.0f / static_cast<float>(n);
-    MemberAdd(fine, members, n, coarse[b] * inv);
-    MemberAdd(fine + n_fine, members, n, coarse[n_big + b] * inv);
+    const auto cx = hn::Set(d, coarse[b] * inv), cy = hn::Set(d, coarse[n_big + b] * inv);
+    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+      Store(hn::Add(Load(fine + first, length), cx), fine + first, length);
+      Store(hn::Add(Load(fine_y + first, length), cy), fine_y + first, length);
+    });
   }
 }
 

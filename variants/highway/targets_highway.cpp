@@ -1,7 +1,8 @@
-// Which Highway targets this build compiled and this CPU runs (Highway's own detection, the one
-// its dispatch trusts), for the registry's availability check.
+// Which Highway targets this build compiled and this CPU runs. The CPU check is the features
+// each target's code is compiled for (Highway's target attributes), read from CPUID through the
+// compiler's builtins: the project uses Highway header-only (CMakeLists.txt says why), so
+// hwy::SupportedTargets() from libhwy is not linked.
 #include "hwy/highway.h"
-#include "hwy/targets.h"
 #include "variants/highway/highway_kernels.hpp"
 
 namespace fewha::variant_highway {
@@ -13,12 +14,21 @@ int64_t bit_of(Target target) { return target == Target::avx2 ? HWY_AVX2 : HWY_A
 bool target_compiled(Target target) { return (HWY_TARGETS & bit_of(target)) != 0; }
 
 bool target_supported(Target target) {
-  return target_compiled(target) && (hwy::SupportedTargets() & bit_of(target)) != 0;
+  if (!target_compiled(target)) return false;
+  __builtin_cpu_init();
+  const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
+                    __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
+                    __builtin_cpu_supports("f16c");
+  if (target == Target::avx2) return avx2;
+  return avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+         __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
 }
 
 const char* target_features(Target target) {
-  return target == Target::avx2 ? "avx2, fma, bmi2 and f16c (Highway's AVX2 target)"
-                                : "avx512f, avx512vl, avx512dq and avx512bw (Highway's AVX3 target)";
+  return target == Target::avx2
+             ? "avx2, fma, bmi, bmi2 and f16c (Highway's AVX2 target)"
+             : "avx2, fma, bmi, bmi2, f16c, avx512f, avx512vl, avx512dq and avx512bw (Highway's "
+               "AVX3 target)";
 }
 
 }  // namespace fewha::variant_highway
