@@ -58,6 +58,16 @@ if(NOT CLI11_FOUND)
   target_include_directories(CLI11::CLI11 INTERFACE ${CLI11_INCLUDE_DIR})
 endif()
 find_package(xtensor REQUIRED)
+# Google Highway: the portable SIMD kernels of variants/highway/ (per-target code, no -m flags).
+# Header-only use on purpose: libhwy's own start-up code (its timer set-up) executes an
+# instruction valgrind cannot run, which would end every callgrind measurement of the project;
+# the CPU check is the registry's own (variants/highway/targets_highway.cpp).
+find_path(HWY_INCLUDE_DIR hwy/highway.h
+          DOC "Google Highway headers (Debian: libhwy-dev, scripts/install-deps.sh)")
+if(NOT HWY_INCLUDE_DIR)
+  message(FATAL_ERROR "Google Highway (hwy/highway.h) not found: install libhwy-dev "
+                      "(scripts/install-deps.sh) or set HWY_INCLUDE_DIR")
+endif()
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
 # Paths are this project's own (PROJECT_/CMAKE_CURRENT_ dirs), so that a consumer can
@@ -93,8 +103,12 @@ file(GLOB FEWHA_VARIANT_SOURCES CONFIGURE_DEPENDS variants/*.cpp variants/scalar
 # any of their functions is called (variants/README.md lists the rules these files follow).
 file(GLOB FEWHA_AVX2_SOURCES CONFIGURE_DEPENDS variants/avx2/*.cpp)
 set_source_files_properties(${FEWHA_AVX2_SOURCES} PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+# The Highway kernels compile every target Highway builds into per-target namespaces, each with
+# target attributes (variants/README.md): no per-file flags.
+file(GLOB FEWHA_HIGHWAY_SOURCES CONFIGURE_DEPENDS variants/highway/*.cpp)
 add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_VARIANT_SOURCES}
-                         ${FEWHA_AVX2_SOURCES} roofline/kernel_costs.cpp ${FEWHA_PRESETS_CPP})
+                         ${FEWHA_AVX2_SOURCES} ${FEWHA_HIGHWAY_SOURCES}
+                         roofline/kernel_costs.cpp ${FEWHA_PRESETS_CPP})
 add_library(fewha::fewha ALIAS fewha)
 # Position-independent so that the Python module (a shared object) can link it.
 set_target_properties(fewha PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -103,6 +117,7 @@ target_include_directories(fewha PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
 target_link_libraries(fewha PUBLIC OpenMP::OpenMP_CXX CLI11::CLI11
                             PRIVATE PkgConfig::HWLOC PkgConfig::FFTW PkgConfig::CFITSIO
                                     tomlplusplus::tomlplusplus $<BUILD_INTERFACE:xtensor>)
+target_include_directories(fewha SYSTEM PRIVATE ${HWY_INCLUDE_DIR})
 if(FEWHA_LIKWID)
   find_library(LIKWID_LIBRARY likwid REQUIRED)
   find_path(LIKWID_INCLUDE_DIR likwid-marker.h REQUIRED)

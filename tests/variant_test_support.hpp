@@ -28,6 +28,14 @@ inline std::vector<std::string> available_variants() {
   return names;
 }
 
+// A variant name as a GoogleTest parameter name, which allows only letters, digits and '_'
+// (highway-avx2 -> highway_avx2).
+inline std::string test_name_of(std::string variant) {
+  for (char& c : variant)
+    if (c == '-') c = '_';
+  return variant;
+}
+
 // Variants the CPU cannot run are reported, never silently dropped (once per test program).
 inline void report_unavailable_variants() {
   static const bool reported = [] {
@@ -117,10 +125,10 @@ class VariantTest : public ::testing::TestWithParam<std::string> {
   ThreadCountGuard thread_count_guard_;  // every test leaves the thread count as it found it
 };
 
-// Test names "<variant>" (gtest's default would be the index).
+// Test names "<variant>" (gtest's default would be the index), '-' as '_' (hybrid_avx512).
 struct VariantParamName {
   std::string operator()(const ::testing::TestParamInfo<std::string>& info) const {
-    return info.param;
+    return test_name_of(info.param);
   }
 };
 
