@@ -35,7 +35,7 @@ file(GLOB FEWHA_LATENCY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/la
 if(FEWHA_LATENCY_SOURCES)
   add_executable(bench_latency ${FEWHA_LATENCY_SOURCES}
                                ${CMAKE_CURRENT_SOURCE_DIR}/soak/replay_stream.cpp)
-  target_link_libraries(bench_latency PRIVATE fewha)
+  target_link_libraries(bench_latency PRIVATE fewha_sim)
 endif()
 
 # perf_gate_count: one frame and one apply_M per variant in callgrind regions, for perf_gate's
@@ -44,7 +44,7 @@ find_path(FEWHA_CALLGRIND_INCLUDE_DIR valgrind/callgrind.h)
 if(FEWHA_CALLGRIND_INCLUDE_DIR AND TARGET perf_gate)
   add_executable(perf_gate_count ${CMAKE_CURRENT_SOURCE_DIR}/gate_count/main.cpp)
   target_include_directories(perf_gate_count PRIVATE ${FEWHA_CALLGRIND_INCLUDE_DIR})
-  target_link_libraries(perf_gate_count PRIVATE fewha)
+  target_link_libraries(perf_gate_count PRIVATE fewha_sim)
   add_dependencies(perf_gate perf_gate_count)  # perf_gate runs it
 else()
   message(STATUS "valgrind/callgrind.h not found: perf_gate_count (instruction-count checks) not built")
