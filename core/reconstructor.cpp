@@ -94,6 +94,11 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   a_fit_.assign(sys.n_actuators, 0.f);
   history_.assign(opt_.delay_frames, a_fit_);
   team_shared_.reserve(std::max(sys.n_coeffs, sys.n_slopes));
+  // The operator's partitions (FLOP model, schedule) for the current thread count, here rather
+  // than in the first frame; a frame at another thread count still builds its own, once.
+  const int threads = team_threads(kernels.strategy);
+  op_.prepare(threads);
+  pcg_.prepare(threads);
 }
 
 void Reconstructor::reset() {

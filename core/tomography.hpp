@@ -75,6 +75,12 @@ class Tomography {
   const OperatorSchedule& schedule(int threads);
   // Builds the schedule for the next team (outside a region, before run_team).
   void prepare(int threads) { schedule(threads); }
+  // True once the partitions for `threads` threads are built (a frame then builds nothing).
+  bool has_schedule(int threads) const {
+    for (const OperatorSchedule& s : schedules_)
+      if (s.threads == threads) return true;
+    return false;
+  }
 
   // f = W^-1 c and c = W^-T f, layer by layer.
   void wavelet_to_nodal(const T* c, T* f);

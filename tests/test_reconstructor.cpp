@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "core/config.hpp"
+#include "core/execution.hpp"
 #include "core/reconstructor.hpp"
 #include "core/system.hpp"
 #include "sim/model_stream.hpp"
@@ -45,6 +46,15 @@ TEST(Reconstructor, RecursiveResidualEqualsTrueResidual) {
 }
 
 // Open loop with gain 1 outputs the fitted reconstruction a~ = F W^-1 c itself.
+// The operator's partitions (a FLOP model over every row of every phase) are set-up work: the
+// constructor builds them for the thread count the frames will use, so no frame pays for them.
+TEST(Reconstructor, BuildsTheScheduleBeforeTheFirstFrame) {
+  const System sys = build_system(load_config("tiny"));
+  Reconstructor rec(sys, reference_kernels<float>(), ReconstructorOptions{});
+  EXPECT_TRUE(rec.tomography().has_schedule(team_threads(reference_kernels<float>().strategy)));
+  EXPECT_FALSE(rec.tomography().has_schedule(team_threads(reference_kernels<float>().strategy) + 7));
+}
+
 TEST(Reconstructor, OpenLoopGainOneIsTheFit) {
   const System sys = build_system(load_config("tiny"));
   ReconstructorOptions opt;
