@@ -276,19 +276,18 @@ void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s
 template <class T>
 void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms) {
   // The wavefront in each guide star's direction: the sum over layers of P_{g,l} f_l (paper
-  // eqs. 3-4), or over the DMs of P_{g,m} a_m.
-  const std::size_t stride = sys_.pupil_n;
+  // eqs. 3-4), or over the DMs of P_{g,m} a_m. The first term overwrites: no zero pass.
   for (const Tile& tile : p.tiles[t.thread()]) {
     T* pupil = pupil_[tile.item].data();
-    std::fill(pupil + tile.begin * stride, pupil + tile.end * stride, T(0));
     if (from_dms) {
       for (std::size_t m = 0; m < sys_.dms.size(); ++m)
-        k_.bilinear_apply_add_rows(sys_.dm_to_pupil[tile.item][m], x + sys_.dms[m].offset, pupil,
-                                   tile.begin, tile.end);
+        (m == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
+            sys_.dm_to_pupil[tile.item][m], x + sys_.dms[m].offset, pupil, tile.begin, tile.end);
     } else {
       for (std::size_t l = 0; l < sys_.layers.size(); ++l)
-        k_.bilinear_apply_add_rows(sys_.layer_to_pupil[tile.item][l], x + sys_.layers[l].offset,
-                                   pupil, tile.begin, tile.end);
+        (l == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
+            sys_.layer_to_pupil[tile.item][l], x + sys_.layers[l].offset, pupil, tile.begin,
+            tile.end);
     }
   }
   t.barrier();
@@ -418,10 +417,8 @@ void Tomography<T>::fit_dms(const T* f, T* a) {
     t.barrier();
     for (const Tile& tile : s.fitting.tiles[t.thread()]) {
       const DmGrid& dm = sys_.dms[tile.item];
-      T* a_l = a + dm.offset;
-      std::fill(a_l + tile.begin * dm.n_act, a_l + tile.end * dm.n_act, T(0));
-      k_.bilinear_apply_add_rows(sys_.layer_to_dm[tile.item], f + sys_.layers[tile.item].offset,
-                                 a_l, tile.begin, tile.end);
+      k_.bilinear_apply_rows(sys_.layer_to_dm[tile.item], f + sys_.layers[tile.item].offset,
+                             a + dm.offset, tile.begin, tile.end);
     }
     t.barrier();
   });

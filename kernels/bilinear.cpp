@@ -153,6 +153,13 @@ void bilinear_apply_add_rows(const BilinearPlan& plan, const T* in, T* out, int 
 }
 
 template <class T>
+void bilinear_apply_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1) {
+  const std::size_t n_out = static_cast<std::size_t>(plan.out_n);
+  for (std::size_t e = i0 * n_out; e < i1 * n_out; ++e) out[e] = T(0);
+  bilinear_apply_add_rows(plan, in, out, i0, i1);
+}
+
+template <class T>
 void bilinear_apply_add(const BilinearPlan& plan, const T* in, T* out) {
   bilinear_apply_add_rows(plan, in, out, 0, plan.out_n);
 }
@@ -200,6 +207,8 @@ void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
   bilinear_adjoint_add_rows(plan, out, in, 0, plan.in_n);
 }
 
+template void bilinear_apply_rows<float>(const BilinearPlan&, const float*, float*, int, int);
+template void bilinear_apply_rows<double>(const BilinearPlan&, const double*, double*, int, int);
 template void bilinear_apply_add_rows<float>(const BilinearPlan&, const float*, float*, int, int);
 template void bilinear_apply_add_rows<double>(const BilinearPlan&, const double*, double*, int,
                                               int);

@@ -69,5 +69,8 @@ template <class T>
 void bilinear_apply_add_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1);
 template <class T>
 void bilinear_adjoint_add_rows(const BilinearPlan& plan, const T* out, T* in, int r0, int r1);
+// out = P in on output rows [i0, i1) (overwritten): the rows set to 0, then P added.
+template <class T>
+void bilinear_apply_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1);
 
 }  // namespace fewha::kernels

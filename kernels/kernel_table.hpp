@@ -67,6 +67,10 @@ struct KernelTable {
                                   int i1) = nullptr;
   void (*bilinear_adjoint_add_rows)(const kernels::BilinearPlan&, const T* out, T* in, int r0,
                                     int r1) = nullptr;
+  // out = P in on output rows [i0, i1), overwritten: the first term of a sum over layers or
+  // DMs, so the rows need no zero pass before it.
+  void (*bilinear_apply_rows)(const kernels::BilinearPlan&, const T* in, T* out, int i0,
+                              int i1) = nullptr;
   // Gamma on subaperture rows [r0, r1); Gamma^T on corner rows [r0, r1) (of n_sub + 1).
   void (*shack_hartmann_rows)(const kernels::ShackHartmannPlan&, const T* phase, T* slopes,
                               int r0, int r1) = nullptr;

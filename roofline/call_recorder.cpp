@@ -109,6 +109,11 @@ void rec_bilinear_rows(const kernels::BilinearPlan& p, const float* in, float* o
   record("bilinear_apply_add", rows_cost(bilinear_cost(p), bilinear_row_flops(p), b, e));
   g_inner->bilinear_apply_add_rows(p, in, out, b, e);
 }
+void rec_bilinear_set_rows(const kernels::BilinearPlan& p, const float* in, float* out, int b,
+                           int e) {  // the same P, recorded under the same name
+  record("bilinear_apply_add", rows_cost(bilinear_cost(p), bilinear_row_flops(p), b, e));
+  g_inner->bilinear_apply_rows(p, in, out, b, e);
+}
 void rec_bilinear_adjoint_rows(const kernels::BilinearPlan& p, const float* out, float* in, int b,
                                int e) {
   record("bilinear_adjoint_add",
@@ -151,6 +156,7 @@ KernelTable<float> make_recording_table() {
   t.dwt_synthesise_rows = rec_dwt_synthesise_rows;
   t.bilinear_apply_add_rows = rec_bilinear_rows;
   t.bilinear_adjoint_add_rows = rec_bilinear_adjoint_rows;
+  t.bilinear_apply_rows = rec_bilinear_set_rows;
   t.shack_hartmann_rows = rec_sh_rows;
   t.shack_hartmann_adjoint_rows = rec_sh_adjoint_rows;
   return t;

@@ -116,6 +116,12 @@ const KernelTable<float>& tallying_kernels() {
       tally += bilinear_cost(p);
       ref().bilinear_apply_add_rows(p, in, out, b, e);
     };
+    k.bilinear_apply_rows = [](const kernels::BilinearPlan& p, const float* in, float* out,
+                               int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.out_n) << "one thread: whole rows";
+      tally += bilinear_cost(p);
+      ref().bilinear_apply_rows(p, in, out, b, e);
+    };
     k.bilinear_adjoint_add_rows = [](const kernels::BilinearPlan& p, const float* out, float* in,
                                      int b, int e) {
       EXPECT_TRUE(b == 0 && e == p.in_n) << "one thread: whole rows";

@@ -4,6 +4,7 @@
 // without changing a single bit of the result.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <functional>
 #include <memory>
@@ -64,6 +65,14 @@ TEST_P(VariantTiles, BilinearTilesEqualTheWholeKernel) {
       expect_tiles_equal_whole(
           name, plan.out_n, out, [&](float* o) { k.bilinear_apply_add(plan, in.data(), o); },
           [&](float* o, int b, int e) { k.bilinear_apply_add_rows(plan, in.data(), o, b, e); });
+      // The overwriting P: every row written (poisoned start), as P added onto zeros.
+      expect_tiles_equal_whole(
+          name + " overwriting", plan.out_n, testing::poisoned(out.size()),
+          [&](float* o) {
+            std::fill(o, o + out.size(), 0.f);
+            k.bilinear_apply_add(plan, in.data(), o);
+          },
+          [&](float* o, int b, int e) { k.bilinear_apply_rows(plan, in.data(), o, b, e); });
       const auto layer = testing::random_values<float>(in.size(), 3);
       expect_tiles_equal_whole(
           name + "^T", plan.in_n, layer,
@@ -77,6 +86,13 @@ TEST_P(VariantTiles, BilinearTilesEqualTheWholeKernel) {
       "F_0", fit.out_n, std::vector<float>(static_cast<std::size_t>(fit.out_n) * fit.out_n, 0.f),
       [&](float* a) { k.bilinear_apply_add(fit, f.data(), a); },
       [&](float* a, int b, int e) { k.bilinear_apply_add_rows(fit, f.data(), a, b, e); });
+  expect_tiles_equal_whole(
+      "F_0 overwriting", fit.out_n, testing::poisoned(static_cast<std::size_t>(fit.out_n) * fit.out_n),
+      [&](float* a) {
+        std::fill(a, a + static_cast<std::size_t>(fit.out_n) * fit.out_n, 0.f);
+        k.bilinear_apply_add(fit, f.data(), a);
+      },
+      [&](float* a, int b, int e) { k.bilinear_apply_rows(fit, f.data(), a, b, e); });
 }
 
 TEST_P(VariantTiles, ShackHartmannTilesEqualTheWholeKernel) {

@@ -48,6 +48,32 @@ inline __m256 keep_lanes(__m256 v, __m256i lanes) {
   return _mm256_and_ps(v, _mm256_castsi256_ps(lanes));
 }
 
+// Output stores of P: dst += v, or dst = v for the overwriting entry (kOverwrite).
+template <bool kOverwrite>
+inline void put(float* dst, __m256 v) {
+  _mm256_storeu_ps(dst, kOverwrite ? v : _mm256_add_ps(_mm256_loadu_ps(dst), v));
+}
+// The last block of a row, overlapping the previous one: only the lanes in `fresh` take v.
+template <bool kOverwrite>
+inline void put_fresh(float* dst, __m256 v, __m256i fresh) {
+  const __m256 old = _mm256_loadu_ps(dst);
+  _mm256_storeu_ps(dst, kOverwrite ? _mm256_blendv_ps(old, v, _mm256_castsi256_ps(fresh))
+                                   : _mm256_add_ps(old, keep_lanes(v, fresh)));
+}
+// A row shorter than 8: lanes in `lanes` only.
+template <bool kOverwrite>
+inline void put_masked(float* dst, __m256 v, __m256i lanes) {
+  _mm256_maskstore_ps(dst, lanes, kOverwrite ? v : _mm256_add_ps(_mm256_maskload_ps(dst, lanes), v));
+}
+
+// Output row i of P set to 0 (overwriting entry, a row off the input grid).
+inline void zero_row(float* row, int n) {
+  const __m256 zero = _mm256_setzero_ps();
+  int j = 0;
+  for (; j + 8 <= n; j += 8) _mm256_storeu_ps(row + j, zero);
+  if (j < n) _mm256_maskstore_ps(row + j, lane_range(0, n - j), zero);
+}
+
 // r[q] lane p  <-  r[p] lane q
 inline void transpose8x8(__m256 r[8]) {
   const __m256 t0 = _mm256_unpacklo_ps(r[0], r[1]), t1 = _mm256_unpackhi_ps(r[0], r[1]);
@@ -112,9 +138,10 @@ inline __m256 output_block(const float* row0, const float* row1, __m256 wy0, __m
   return _mm256_fmadd_ps(_mm256_loadu_ps(wx1 + j), t1, _mm256_mul_ps(_mm256_loadu_ps(wx0 + j), t0));
 }
 
-// dst[i][j] += src[i][j] for rows i in [i0, i1) of an n-column block (rows dst_stride and
-// src_stride apart): P and P^T of a plan that is a unit shift on both axes (w0 = 1, w1 = 0),
-// exactly what the general path gives.
+// dst[i][j] += src[i][j] (or =, kOverwrite) for rows i in [i0, i1) of an n-column block (rows
+// dst_stride and src_stride apart): P and P^T of a plan that is a unit shift on both axes
+// (w0 = 1, w1 = 0), exactly what the general path gives.
+template <bool kOverwrite = false>
 void add_block(int n, int i0, int i1, const float* src, std::size_t src_stride, float* dst,
                std::size_t dst_stride) {
   const int full_end = n / 8 * 8;
@@ -124,16 +151,12 @@ void add_block(int n, int i0, int i1, const float* src, std::size_t src_stride, 
   for (int i = i0; i < i1; ++i) {
     const float* s = src + i * src_stride;
     float* d = dst + i * dst_stride;
-    for (int j = 0; j < full_end; j += 8)
-      _mm256_storeu_ps(d + j, _mm256_add_ps(_mm256_loadu_ps(d + j), _mm256_loadu_ps(s + j)));
+    for (int j = 0; j < full_end; j += 8) put<kOverwrite>(d + j, _mm256_loadu_ps(s + j));
     if (full_end == n) continue;
     if (last_block >= 0)
-      _mm256_storeu_ps(d + last_block,
-                       _mm256_add_ps(_mm256_loadu_ps(d + last_block),
-                                     keep_lanes(_mm256_loadu_ps(s + last_block), last_new_lanes)));
+      put_fresh<kOverwrite>(d + last_block, _mm256_loadu_ps(s + last_block), last_new_lanes);
     else
-      _mm256_maskstore_ps(d + full_end, tail, _mm256_add_ps(_mm256_maskload_ps(d + full_end, tail),
-                                                            _mm256_maskload_ps(s + full_end, tail)));
+      put_masked<kOverwrite>(d + full_end, _mm256_maskload_ps(s + full_end, tail), tail);
   }
 }
 
@@ -177,8 +200,9 @@ struct XRowCache {
   }
 };
 
-// out += P in for a window8 x axis: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1], X the input
-// rows interpolated along x (XRowCache).
+// out += P in (or =, kOverwrite) for a window8 x axis: out[i] += wy0[i] X[ky[i]] + wy1[i]
+// X[ky[i] + 1], X the input rows interpolated along x (XRowCache).
+template <bool kOverwrite>
 void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   const int n_in = plan.in_n;
   const int n_out = plan.out_n;
@@ -196,7 +220,10 @@ void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out, in
   XRowCache cache;
   const __m256 zero = _mm256_setzero_ps();
   for (int i = i0; i < i1; ++i) {
-    if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;
+    if (wy0[i] == 0.0f && wy1[i] == 0.0f) {
+      if (kOverwrite) zero_row(out + static_cast<std::size_t>(i) * n_out, n_out);
+      continue;
+    }
     // A zero weight's row is not needed: 0 * x adds exactly nothing.
     const float* x0 = wy0[i] != 0.0f ? cache.get(ky[i], ky[i] + 1, in, n_in, kx, wx0, wx1, n_padded)
                                      : nullptr;
@@ -209,27 +236,27 @@ void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out, in
       const __m256 v0 = x0 ? _mm256_mul_ps(a, _mm256_load_ps(x0 + j)) : zero;
       return x1 ? _mm256_fmadd_ps(b, _mm256_load_ps(x1 + j), v0) : v0;
     };
-    for (int j = 0; j < full_end; j += 8)
-      _mm256_storeu_ps(out_row + j, _mm256_add_ps(_mm256_loadu_ps(out_row + j), blend(j)));
+    for (int j = 0; j < full_end; j += 8) put<kOverwrite>(out_row + j, blend(j));
     if (full_end == n_out) continue;
     if (last_block >= 0) {
       // x rows are 8-aligned: the overlapping block reads them unaligned.
       const __m256 v0 = x0 ? _mm256_mul_ps(a, _mm256_loadu_ps(x0 + last_block)) : zero;
       const __m256 v = x1 ? _mm256_fmadd_ps(b, _mm256_loadu_ps(x1 + last_block), v0) : v0;
-      _mm256_storeu_ps(out_row + last_block, _mm256_add_ps(_mm256_loadu_ps(out_row + last_block),
-                                                           keep_lanes(v, last_new_lanes)));
+      put_fresh<kOverwrite>(out_row + last_block, v, last_new_lanes);
     } else {
-      _mm256_maskstore_ps(out_row + full_end, tail,
-                          _mm256_add_ps(_mm256_maskload_ps(out_row + full_end, tail), blend(full_end)));
+      put_masked<kOverwrite>(out_row + full_end, blend(full_end), tail);
     }
   }
 }
 
-// out += P in, output rows [i0, i1)
-void bilinear_apply_add_rows_avx2(const BilinearPlan& plan, const float* in, float* out, int i0,
-                                  int i1) {
+// out += P in (or out = P in, kOverwrite), output rows [i0, i1)
+template <bool kOverwrite>
+void apply_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   if (!plan_ready(plan)) {
-    kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
+    if (kOverwrite)
+      kernels::bilinear_apply_rows<float>(plan, in, out, i0, i1);
+    else
+      kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
     return;
   }
   const int n_in = plan.in_n;
@@ -243,12 +270,12 @@ void bilinear_apply_add_rows_avx2(const BilinearPlan& plan, const float* in, flo
   const float* wy0 = ay.w0f.data();
   const float* wy1 = ay.w1f.data();
   if (ax.unit_shift && ay.unit_shift) {
-    add_block(n_out, i0, i1, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0], n_in, out,
-              n_out);
+    add_block<kOverwrite>(n_out, i0, i1, in + static_cast<std::size_t>(ky[0]) * n_in + kx[0],
+                          n_in, out, n_out);
     return;
   }
   if (ax.window8 && n_out <= kMaxOut) {
-    apply_add_x_first(plan, in, out, i0, i1);
+    apply_add_x_first<kOverwrite>(plan, in, out, i0, i1);
     return;
   }
   const bool window8 = ax.window8;
@@ -258,29 +285,38 @@ void bilinear_apply_add_rows_avx2(const BilinearPlan& plan, const float* in, flo
   const __m256i last_new_lanes = lane_range(full_end - last_block, 8);
 
   for (int i = i0; i < i1; ++i) {
-    if (wy0[i] == 0.0f && wy1[i] == 0.0f) continue;  // a row off the input grid adds nothing
+    if (wy0[i] == 0.0f && wy1[i] == 0.0f) {  // a row off the input grid adds nothing
+      if (kOverwrite) zero_row(out + static_cast<std::size_t>(i) * n_out, n_out);
+      continue;
+    }
     const __m256 a = _mm256_set1_ps(wy0[i]);
     const __m256 b = _mm256_set1_ps(wy1[i]);
     const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in;
     const float* row1 = row0 + n_in;
     float* out_row = out + static_cast<std::size_t>(i) * n_out;
-    for (int j = 0; j < full_end; j += 8) {
-      const __m256 sum = output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, j);
-      _mm256_storeu_ps(out_row + j, _mm256_add_ps(_mm256_loadu_ps(out_row + j), sum));
-    }
+    for (int j = 0; j < full_end; j += 8)
+      put<kOverwrite>(out_row + j, output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, j));
     if (full_end == n_out) continue;
     if (last_block >= 0) {
-      const __m256 sum = keep_lanes(
-          output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, last_block), last_new_lanes);
-      _mm256_storeu_ps(out_row + last_block,
-                       _mm256_add_ps(_mm256_loadu_ps(out_row + last_block), sum));
+      put_fresh<kOverwrite>(out_row + last_block,
+                            output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, last_block),
+                            last_new_lanes);
     } else {
-      const __m256 sum = output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, full_end);
-      const __m256i tail = lane_range(0, n_out - full_end);
-      _mm256_maskstore_ps(out_row + full_end, tail,
-                          _mm256_add_ps(_mm256_maskload_ps(out_row + full_end, tail), sum));
+      put_masked<kOverwrite>(out_row + full_end,
+                             output_block(row0, row1, a, b, kx, wx0, wx1, window8, n_in, full_end),
+                             lane_range(0, n_out - full_end));
     }
   }
+}
+
+void bilinear_apply_add_rows_avx2(const BilinearPlan& plan, const float* in, float* out, int i0,
+                                  int i1) {
+  apply_rows<false>(plan, in, out, i0, i1);
+}
+
+void bilinear_apply_rows_avx2(const BilinearPlan& plan, const float* in, float* out, int i0,
+                              int i1) {
+  apply_rows<true>(plan, in, out, i0, i1);
 }
 
 // Adds the 8 x 8 block tile[q] (lane p: row r0 + p, column c + q) of U^T to in[r0 + p][c + q]
@@ -400,6 +436,7 @@ void register_bilinear(KernelTable<float>& table) {
   table.bilinear_adjoint_add = &bilinear_adjoint_add_avx2;
   table.bilinear_apply_add_rows = &bilinear_apply_add_rows_avx2;
   table.bilinear_adjoint_add_rows = &bilinear_adjoint_add_rows_avx2;
+  table.bilinear_apply_rows = &bilinear_apply_rows_avx2;
 }
 
 }  // namespace fewha::variant_avx2

@@ -8,6 +8,7 @@
 // Every element is written by one thread in a fixed order: the results do not depend on the
 // thread count. Rows wider than the buffer, or plans without the derived data of
 // finalize_interp_1d, go to the reference.
+#include <algorithm>
 #include <cstddef>
 
 #include "variants/openmp/openmp_kernels.hpp"
@@ -28,10 +29,14 @@ bool plan_ready(const BilinearPlan& plan) {
   return ready(plan.x) && ready(plan.y) && plan.in_n <= kMaxRow && plan.out_n <= kMaxRow;
 }
 
-// out += P in on output rows [i0, i1), one row per iteration.
-void apply_add_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+// out += P in (or out = P in, kOverwrite) on output rows [i0, i1), one row per iteration.
+template <bool kOverwrite>
+void apply_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   if (!plan_ready(plan)) {
-    kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
+    if (kOverwrite)
+      kernels::bilinear_apply_rows<float>(plan, in, out, i0, i1);
+    else
+      kernels::bilinear_apply_add_rows<float>(plan, in, out, i0, i1);
     return;
   }
   const int n_in = plan.in_n;
@@ -46,7 +51,11 @@ void apply_add_rows(const BilinearPlan& plan, const float* in, float* out, int i
   const int width = plan.x.k_max + 2 - c_lo;
   for (int i = i0; i < i1; ++i) {
     const float a = wy0[i], b = wy1[i];
-    if (a == 0.0f && b == 0.0f) continue;  // row outside the input grid
+    if (a == 0.0f && b == 0.0f) {  // row outside the input grid
+      if (kOverwrite) std::fill(out + static_cast<std::size_t>(i) * n_out,
+                                out + static_cast<std::size_t>(i + 1) * n_out, 0.0f);
+      continue;
+    }
     const float* row0 = in + static_cast<std::size_t>(ky[i]) * n_in + c_lo;
     const float* row1 = row0 + n_in;
     float t[kMaxRow];  // t[c - c_lo] = a in[ky][c] + b in[ky + 1][c]
@@ -54,9 +63,18 @@ void apply_add_rows(const BilinearPlan& plan, const float* in, float* out, int i
     float* out_row = out + static_cast<std::size_t>(i) * n_out;
     for (int j = 0; j < n_out; ++j) {
       const int k = kx[j] - c_lo;
-      out_row[j] += wx0[j] * t[k] + wx1[j] * t[k + 1];
+      const float v = wx0[j] * t[k] + wx1[j] * t[k + 1];
+      out_row[j] = kOverwrite ? v : out_row[j] + v;
     }
   }
+}
+
+void apply_add_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  apply_rows<false>(plan, in, out, i0, i1);
+}
+
+void apply_set_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  apply_rows<true>(plan, in, out, i0, i1);
 }
 
 // in += P^T out on input rows [r0, r1), one row per iteration.
@@ -112,6 +130,7 @@ void register_bilinear(KernelTable<float>& table) {
   table.bilinear_adjoint_add = &bilinear_adjoint_add_openmp;
   table.bilinear_apply_add_rows = &apply_add_rows;
   table.bilinear_adjoint_add_rows = &adjoint_add_rows;
+  table.bilinear_apply_rows = &apply_set_rows;
 }
 
 }  // namespace fewha::variant_openmp

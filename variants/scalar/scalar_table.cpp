@@ -37,6 +37,7 @@ const KernelTable<T>& reference_kernels() {
     t.dwt_synthesise_rows = &kernels::dwt_synthesise_rows<T>;
     t.bilinear_apply_add_rows = &kernels::bilinear_apply_add_rows<T>;
     t.bilinear_adjoint_add_rows = &kernels::bilinear_adjoint_add_rows<T>;
+    t.bilinear_apply_rows = &kernels::bilinear_apply_rows<T>;
     t.shack_hartmann_rows = &kernels::shack_hartmann_rows<T>;
     t.shack_hartmann_adjoint_rows = &kernels::shack_hartmann_adjoint_rows<T>;
     return t;
