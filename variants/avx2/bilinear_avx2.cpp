@@ -361,6 +361,9 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
   const __m256i out_tail = lane_range(0, n_out % 8);
 
   alignas(32) float vt[kMaxOut * 8];            // V^T: vt[8 j + p] = V[r0 + p][j]
+  alignas(32) float v[kMaxOut * 8];             // V: v[p v_stride + j] = V[r0 + p][j]
+  const int n_blocks = (n_out + 7) / 8 * 8;     // V's row length, whole blocks
+  const std::size_t v_stride = static_cast<std::size_t>(n_blocks);
   alignas(32) float ut[(kColumnChunk + 8) * 8];  // U^T: ut[8 (c - c0) + p] = U[r0 + p][c]
 
   // Rows are independent: blocks of 8 from the first row of the range give the same sums.
@@ -368,22 +371,33 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
   const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
   for (int r0 = first; r0 < end; r0 += 8) {
     const int rows = end - r0 < 8 ? end - r0 : 8;
-    // y pass transposed, then V^T by 8 x 8 blocks
-    for (int j = 0; j < n_out; j += 8) {
-      const bool tail = j + 8 > n_out;
-      __m256 v[8];
-      for (int p = 0; p < 8; ++p) {
-        v[p] = _mm256_setzero_ps();
-        if (p >= rows) continue;
-        for (int t = 0; t < y_count[r0 + p]; ++t) {
-          const std::size_t at = t * y_stride + r0 + p;
-          const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out + j;
-          const __m256 o = tail ? _mm256_maskload_ps(src, out_tail) : _mm256_loadu_ps(src);
-          v[p] = _mm256_fmadd_ps(_mm256_set1_ps(y_weight[at]), o, v[p]);
+    // y pass transposed, one input row at a time over whole output rows (a streaming run per
+    // tap: the first tap sets V, the others add, the same sums as fma from 0), then V^T by
+    // 8 x 8 blocks
+    for (int p = 0; p < 8; ++p) {
+      float* v_row = v + p * v_stride;
+      const int taps = p < rows ? y_count[r0 + p] : 0;
+      if (taps == 0) {
+        for (int j = 0; j < n_blocks; j += 8) _mm256_store_ps(v_row + j, _mm256_setzero_ps());
+        continue;
+      }
+      for (int t = 0; t < taps; ++t) {
+        const std::size_t at = t * y_stride + r0 + p;
+        const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out;
+        const __m256 w = _mm256_set1_ps(y_weight[at]);
+        for (int j = 0; j < n_blocks; j += 8) {
+          const __m256 o =
+              j + 8 > n_out ? _mm256_maskload_ps(src + j, out_tail) : _mm256_loadu_ps(src + j);
+          _mm256_store_ps(v_row + j, t == 0 ? _mm256_mul_ps(w, o)
+                                            : _mm256_fmadd_ps(w, o, _mm256_load_ps(v_row + j)));
         }
       }
-      transpose8x8(v);
-      for (int q = 0; q < 8; ++q) _mm256_store_ps(vt + 8 * (j + q), v[q]);
+    }
+    for (int j = 0; j < n_out; j += 8) {
+      __m256 block[8];
+      for (int p = 0; p < 8; ++p) block[p] = _mm256_load_ps(v + p * v_stride + j);
+      transpose8x8(block);
+      for (int q = 0; q < 8; ++q) _mm256_store_ps(vt + 8 * (j + q), block[q]);
     }
     // x pass transposed, 8 rows per column, then back into `in` by 8 x 8 blocks
     for (int c0 = ax.adj_begin; c0 < ax.adj_end; c0 += kColumnChunk) {
