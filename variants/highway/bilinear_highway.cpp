@@ -188,6 +188,17 @@ void ApplyAddRows(const BilinearPlan& plan, const float* in, float* out, int i0,
   }
 }
 
+// out = P in, output rows [i0, i1): the rows zeroed with vector stores, then P added. The same
+// result as the reference's zero + add (0 + x is exact); rows off the input grid stay 0.
+void ApplyRows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  const DF d;
+  for (int i = i0; i < i1; ++i) {
+    float* row = out + static_cast<std::size_t>(i) * plan.out_n;
+    ForBlocks(plan.out_n, [&](int j, std::size_t count) { Store(hn::Zero(d), row + j, count); });
+  }
+  ApplyAddRows(plan, in, out, i0, i1);
+}
+
 // ---- P^T -------------------------------------------------------------------------------------
 
 // in += P^T out, input rows [row_begin, row_end). Four input rows r0 .. r0 + 3 at a time:
@@ -276,6 +287,7 @@ void RegisterBilinear(KernelTable<float>& t) {
   t.bilinear_apply_add = &ApplyAdd;
   t.bilinear_adjoint_add = &AdjointAdd;
   t.bilinear_apply_add_rows = &ApplyAddRows;
+  t.bilinear_apply_rows = &ApplyRows;
   t.bilinear_adjoint_add_rows = &AdjointAddRows;
 }
 
