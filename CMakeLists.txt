@@ -47,6 +47,11 @@ if(NOT CLI11_FOUND)
   target_include_directories(CLI11::CLI11 INTERFACE ${CLI11_INCLUDE_DIR})
 endif()
 find_package(xtensor REQUIRED)
+# Boost.Math's Student t quantile (header only) for the simulator's confidence intervals.
+find_path(FEWHA_BOOST_MATH_INCLUDE boost/math/distributions/students_t.hpp)
+if(NOT FEWHA_BOOST_MATH_INCLUDE)
+  message(FATAL_ERROR "Boost.Math headers not found (Debian: libboost-dev; scripts/install-deps.sh)")
+endif()
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
 file(GLOB FEWHA_SHIPPED_CONFIGS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/configs/*.toml)
@@ -86,6 +91,9 @@ add_library(fewha STATIC ${FEWHA_KERNEL_SOURCES} ${FEWHA_CORE_SOURCES} ${FEWHA_V
                          ${FEWHA_SOURCE_DIR_CPP})
 target_include_directories(fewha PUBLIC ${CMAKE_SOURCE_DIR})
 target_include_directories(fewha PRIVATE ${CMAKE_BINARY_DIR}/generated)
+if(NOT FEWHA_BOOST_MATH_INCLUDE STREQUAL "/usr/include")  # never -I a system directory
+  target_include_directories(fewha PRIVATE ${FEWHA_BOOST_MATH_INCLUDE})
+endif()
 add_dependencies(fewha fewha_build_info)
 target_compile_definitions(fewha PUBLIC
   FEWHA_CXX_FLAGS="${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_RELEASE}")

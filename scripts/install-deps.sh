@@ -5,7 +5,7 @@ set -euo pipefail
 packages=(
   build-essential cmake pkg-config git
   libgtest-dev libgmock-dev libbenchmark-dev
-  libeigen3-dev libhwloc-dev hwloc libfftw3-dev likwid
+  libeigen3-dev libboost-dev libhwloc-dev hwloc libfftw3-dev likwid
   libopenblas-dev liblapacke-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   xtensor-dev xtl-dev

@@ -73,10 +73,18 @@ std::string default_cache_dir() {
   return ".fewha-cache";
 }
 
+Config seeded_config(const Config& cfg, int seed) {
+  if (seed < 0) throw std::invalid_argument("seed index " + std::to_string(seed) + ", must be >= 0");
+  Config c = cfg;
+  c.atmosphere.seed = cfg.atmosphere.seed + kSeedStride * static_cast<unsigned>(seed);
+  c.sim.noise_seed = cfg.sim.noise_seed + kSeedStride * static_cast<unsigned>(seed);
+  return c;
+}
+
 SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>& specs,
                          const SimOptions& opt) {
   const auto t_start = clock_type::now();
-  Config cfg = cfg_in;
+  Config cfg = seeded_config(cfg_in, opt.seed);
   if (!std::isnan(opt.r0)) cfg.atmosphere.r0 = opt.r0;
   if (!std::isnan(opt.photons)) cfg.lgs.photons = cfg.ngs.photons = opt.photons;
   validate(cfg);
@@ -103,6 +111,9 @@ SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>
   result.frames = opt.frames;
   result.warmup_frames = cfg.sim.warmup_frames;
   result.samples_per_subap = cfg.sim.samples_per_subap;
+  result.seed = opt.seed;
+  result.atmosphere_seed = cfg.atmosphere.seed;
+  result.noise_seed = cfg.sim.noise_seed;
   result.offsets_arcsec = cfg.science.offsets_arcsec;
 
   // Lines of sight: the WFSs first, then the science directions (along +x).

@@ -25,10 +25,20 @@ struct SimOptions {
   std::string variant = "hybrid";   // kernel variant of the FEWHA/MAP controllers
   std::string ls_cache_dir;         // empty: $XDG_CACHE_HOME/fewha-bench or ~/.cache/fewha-bench
   bool progress = true;             // progress with time left on stderr
+  // Realisation index: 0 runs the configuration's atmosphere.seed and sim.noise_seed, k > 0 both
+  // offset by k * kSeedStride (independent screens, wind directions, noise and LGS jitter).
+  int seed = 0;
   // Optional overrides of the configuration (NaN = the configuration's value).
   double r0 = std::numeric_limits<double>::quiet_NaN();       // m at 500 nm
   double photons = std::numeric_limits<double>::quiet_NaN();  // LGS and NGS, per subap and frame
 };
+
+// Distance between the seeds of consecutive realisations (a prime, so that realisation k of one
+// configuration does not reuse the other stream's seed of another).
+constexpr unsigned kSeedStride = 1000003u;
+
+// The configuration of realisation `seed` (SimOptions::seed): the seeds offset, nothing else.
+Config seeded_config(const Config& cfg, int seed);
 
 struct FieldPoint {
   double offset_arcsec = 0;  // along +x
@@ -56,6 +66,8 @@ struct SimResult {
   int profile_layers = 0;           // layers of the simulated atmosphere (35, or the compressed count)
   double r0 = 0, L0 = 0, lgs_photons = 0, ngs_photons = 0, wavelength = 0, rate_hz = 0;
   int frames = 0, warmup_frames = 0, samples_per_subap = 0, fft_n = 0;
+  int seed = 0;                      // realisation index (SimOptions::seed)
+  unsigned atmosphere_seed = 0, noise_seed = 0;  // the seeds it ran with
   std::vector<double> offsets_arcsec;
   ControllerRun uncorrected;         // the atmosphere alone (no DM)
   std::vector<ControllerRun> runs;   // in the order of the specs

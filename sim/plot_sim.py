@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Plots of `fewha sim` results (docs/simulation.md), drawn from the JSON files it writes.
 
-    /usr/bin/python3 sim/plot_sim.py [--only run|summary|sweep] DIR
+    /usr/bin/python3 sim/plot_sim.py [--only run|summary|sweep|seeds] DIR
 
 run      DIR/result.json  -> DIR/strehl_time.png   centre SE (left) and LE (middle) Strehl against
                                                    time, one colour per controller (the paper's
@@ -21,6 +21,10 @@ sweep    DIR/sweep.json   -> DIR/sweep.png         LE Strehl (centre and field m
                                                    swept parameter: every combination as a dot,
                                                    the best over the other parameters as a line,
                                                    the best combination as a star.
+seeds    DIR/seeds.json   -> DIR/strehl_field_seeds.png  mean LE Strehl over the seeds against the
+                                                   off-axis position with 95 % error bars, and
+                                                   the paired differences FEWHA - LS / - MAP
+                                                   with theirs (sim/plot_seeds.py).
 Without --only, every kind whose JSON is in DIR is drawn (a sweep directory's result.json is a
 sweep's and is left alone). Colours follow the paper: LS green, FEWHA-2 orange, FEWHA-4 red.
 Each PNG is written to a temporary name and renamed, so a failure never leaves half a file.
@@ -335,27 +339,33 @@ def plot_sweep(base_dir):
     save(fig, os.path.join(base_dir, "sweep.png"))
 
 
+def plot_seeds(base_dir):
+    import plot_seeds  # sim/plot_seeds.py, beside this file
+    plot_seeds.plot(load(os.path.join(base_dir, "seeds.json"), "seeds"), Colours(), save,
+                    os.path.join(base_dir, "strehl_field_seeds.png"))
+
+
 # ------------------------------------------------------------------------------------------------
 
 def main(argv):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("dir", help="a run directory, a directory of several runs, or a sweep's")
-    ap.add_argument("--only", choices=["run", "summary", "sweep"], help="draw only this kind")
+    ap.add_argument("--only", choices=["run", "summary", "sweep", "seeds"], help="draw only this kind")
     a = ap.parse_args(argv)
     has = {kind: os.path.exists(os.path.join(a.dir, name))
            for kind, name in (("run", "result.json"), ("summary", "summary.json"),
-                              ("sweep", "sweep.json"))}
+                              ("sweep", "sweep.json"), ("seeds", "seeds.json"))}
     if a.only:
         kinds = [a.only]
     else:
-        kinds = [k for k in ("run", "summary", "sweep") if has[k]]
+        kinds = [k for k in ("run", "summary", "sweep", "seeds") if has[k]]
         if has["sweep"] and "run" in kinds:
             kinds.remove("run")
     if not kinds:
         print(f"plot_sim.py: {a.dir} holds no result.json, summary.json or sweep.json",
               file=sys.stderr)
         return 1
-    draw = {"run": plot_run, "summary": plot_summary, "sweep": plot_sweep}
+    draw = {"run": plot_run, "summary": plot_summary, "sweep": plot_sweep, "seeds": plot_seeds}
     try:
         for kind in kinds:
             draw[kind](a.dir)

@@ -155,6 +155,7 @@ json settings_json(const SimResult& r) {
           {"warmup_frames", r.warmup_frames},
           {"samples_per_subap", r.samples_per_subap},
           {"fft_n", r.fft_n},
+          {"seed", {{"index", r.seed}, {"atmosphere", r.atmosphere_seed}, {"noise", r.noise_seed}}},
           {"offsets_arcsec", r.offsets_arcsec},
           {"wall_seconds", r.wall_seconds},
           {"setup_seconds", r.setup_seconds},

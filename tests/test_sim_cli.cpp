@@ -273,6 +273,52 @@ TEST_F(SimCli, BadOptionsAreRefusedBeforeAnythingIsWritten) {
   EXPECT_NE(r.err.find("--frames"), std::string::npos) << r.err;
 }
 
+TEST_F(SimCli, SeedsWriteEverySeedAndThePairedStatistics) {
+  const Result r = run("sim --config tiny --reconstructor fewha,ls --frames 52 --seeds 2 "
+                       "--no-plots --out " + out());
+  ASSERT_EQ(r.code, 0) << r.err;
+  const fs::path dir = out_ / kRunDir;
+  for (const char* seed : {"seed_0", "seed_1"})
+    EXPECT_TRUE(fs::exists(dir / seed / "result.json")) << seed;
+  for (const char* f : {"seeds.json", "seeds.csv", "seeds.md"}) EXPECT_TRUE(fs::exists(dir / f)) << f;
+  for (const char* f : {"seeds-summary.json", "seeds-summary.csv", "seeds-summary.md"})
+    EXPECT_TRUE(fs::exists(out_ / f)) << f;
+  EXPECT_FALSE(fs::exists(out_ / "summary.json")) << "several seeds: the summary is seeds-summary";
+  const nlohmann::json s0 = nlohmann::json::parse(read_text(dir / "seed_0" / "result.json"));
+  const nlohmann::json s1 = nlohmann::json::parse(read_text(dir / "seed_1" / "result.json"));
+  EXPECT_EQ(s0["settings"]["seed"]["index"], 0);
+  EXPECT_EQ(s1["settings"]["seed"]["index"], 1);
+  EXPECT_NE(s0["settings"]["seed"]["atmosphere"], s1["settings"]["seed"]["atmosphere"]);
+  EXPECT_NE(s0["uncorrected"]["le_strehl_field_mean"], s1["uncorrected"]["le_strehl_field_mean"])
+      << "another seed, another atmosphere";
+  const nlohmann::json st = nlohmann::json::parse(read_text(dir / "seeds.json"))["statistics"];
+  EXPECT_EQ(st["seeds"], (nlohmann::json{0, 1}));
+  ASSERT_EQ(st["paired_differences"].size(), 1u) << "FEWHA-2 - LS (no MAP ran)";
+  EXPECT_EQ(st["paired_differences"][0]["a"], "FEWHA-2");
+  EXPECT_EQ(st["paired_differences"][0]["b"], "LS");
+  // The paired mean is the mean of the per-seed differences in the seeds' own files.
+  auto centre = [](const nlohmann::json& j, int c) {
+    return j["controllers"][c]["le_strehl_centre"].get<double>();
+  };
+  const double expected = 0.5 * ((centre(s0, 0) - centre(s0, 1)) + (centre(s1, 0) - centre(s1, 1)));
+  EXPECT_NEAR(st["paired_differences"][0]["le_strehl_difference"][0]["mean"].get<double>(),
+              expected, 1e-12);
+  EXPECT_NE(read_text(dir / "seeds.md").find("Paired differences"), std::string::npos);
+  EXPECT_NE(r.out.find("seed 1: tiny"), std::string::npos) << r.out;
+
+  const Result sw = run("sim sweep --config tiny --alpha 1,3 --frames 52 --seeds 2 --no-plots "
+                        "--out " + out() + "/sweep");
+  ASSERT_EQ(sw.code, 0) << sw.err;
+  EXPECT_TRUE(fs::exists(out_ / "sweep" / "seed_1" / "sweep.md"));
+  const std::string ranking = read_text(out_ / "sweep" / "sweep-seeds.md");
+  EXPECT_NE(ranking.find("| 1 | FEWHA-2 alpha="), std::string::npos) << ranking;
+  EXPECT_NE(ranking.find("| best |"), std::string::npos) << ranking;
+
+  const Result bad = run("sim --config tiny --reconstructor fewha --frames 52 --seeds 0 --out " + out() + "/x");
+  EXPECT_NE(bad.code, 0);
+  EXPECT_NE(bad.err.find("--seeds"), std::string::npos) << bad.err;
+}
+
 TEST_F(SimCli, OutputPathThatIsAFileIsRefused) {
   std::ofstream(root_ / "file") << "x";
   const Result r = run("sim --config tiny --reconstructor fewha --frames 51 --out '" +

@@ -33,6 +33,7 @@
 #include "sim/closed_loop.hpp"
 #include "core/source_dir.hpp"
 #include "sim/controllers.hpp"
+#include "sim/seed_report.hpp"
 #include "sim/sim_report.hpp"
 #include "variants/registry.hpp"
 
@@ -127,6 +128,7 @@ struct SimArgs {
   std::string python = "/usr/bin/python3";
   std::string alpha, alpha_eta, tau, gain, ls_gain, ls_condition;
   int frames = 500;
+  int seeds = 1;  // independent realisations per setting (sim/seed_report.hpp)
   bool no_progress = false, no_plots = false;
   // Which options were given (CLI11 counts).
   CLI::Option *o_reconstructor = nullptr, *o_iters = nullptr, *o_r0 = nullptr, *o_photons = nullptr,
@@ -434,8 +436,9 @@ std::string write_run(const std::string& dir, const sim::SimResult& r,
   return dir;
 }
 
-sim::SimOptions sim_options(const SimArgs& a, double r0, double photons) {
+sim::SimOptions sim_options(const SimArgs& a, double r0, double photons, int seed) {
   sim::SimOptions o;
+  o.seed = seed;
   o.frames = a.frames;
   o.variant = a.variant;
   o.ls_cache_dir = a.cache;
@@ -443,6 +446,38 @@ sim::SimOptions sim_options(const SimArgs& a, double r0, double photons) {
   o.r0 = r0;
   o.photons = photons;
   return o;
+}
+
+// A seed's sub-directory of a setting (only with --seeds > 1).
+std::string seed_directory(int seed) { return "seed_" + std::to_string(seed); }
+
+// seeds.json with the header every result file carries (machine, how it was made).
+nlohmann::json seeds_file_json(const sim::SeedSummary& s, const sim::ReportContext& ctx,
+                               const char* what) {
+  nlohmann::json j = {{"tool", "fewha sim"}, {"file", what}};
+  j["machine"] = machine_json();
+  j["run"] = {{"variant", ctx.variant}, {"command_line", ctx.command_line}};
+  if (ctx.threads > 0) j["run"]["threads"] = ctx.threads;
+  j["statistics"] = sim::seeds_json(s);
+  return j;
+}
+
+// The N seeds of one setting: each seed's files in DIR/<setting>/seed_<k>/, the statistics in
+// DIR/<setting>/seeds.{json,csv,md}. Returns the summary.
+sim::SeedSummary write_seed_statistics(const SimArgs& a, const std::string& setting_dir,
+                                       const std::vector<sim::SimResult>& runs,
+                                       const sim::ReportContext& ctx) {
+  const sim::SeedSummary s = sim::summarise_seeds(runs);
+  StagedOutputs out;
+  out.add_text(setting_dir + "/seeds.json", seeds_file_json(s, ctx, "seeds").dump(2) + "\n");
+  out.add_text(setting_dir + "/seeds.csv", sim::seeds_csv({s}));
+  const std::string md = sim::seeds_markdown(s);
+  out.add_text(setting_dir + "/seeds.md", md + "\nMachine: " + machine_markdown() + ".\n");
+  out.commit();
+  std::printf("\n%s\nwrote %s/{seeds.json,seeds.csv,seeds.md}\n", md.c_str(), setting_dir.c_str());
+  std::fflush(stdout);
+  draw_plots(a, "seeds", setting_dir);
+  return s;
 }
 
 std::string number_text(double v) {
@@ -471,6 +506,7 @@ int run_simulations(const SimArgs& a) {
 
   std::vector<sim::SimResult> results;
   std::vector<std::string> dirs;
+  std::vector<sim::SeedSummary> seed_summaries;
   const std::size_t total = r0s.size() * fluxes.size();
   for (double r0 : r0s)
     for (double photons : fluxes) {
@@ -478,15 +514,49 @@ int run_simulations(const SimArgs& a) {
         std::fprintf(stderr, "sim: run %zu of %zu (r0 %s, photons %s)\n", results.size() + 1, total,
                      std::isnan(r0) ? "of the config" : number_text(r0).c_str(),
                      std::isnan(photons) ? "of the config" : number_text(photons).c_str());
-      sim::SimResult r = sim::run_simulation(cfg, specs, sim_options(a, r0, photons));
-      const std::string dir = write_run(out + "/" + sim::run_directory_name(r), r, ctx);
-      std::printf("%s\n  wrote %s/{result.json,strehl.csv,field.csv}\n",
-                  sim::run_summary_line(r).c_str(), dir.c_str());
-      std::fflush(stdout);
-      draw_plots(a, "run", dir);
-      dirs.push_back(sim::run_directory_name(r));
-      results.push_back(std::move(r));
+      std::vector<sim::SimResult> per_seed;
+      std::string setting;
+      for (int seed = 0; seed < a.seeds; ++seed) {
+        if (a.seeds > 1 && !a.no_progress)
+          std::fprintf(stderr, "sim: seed %d of %d\n", seed + 1, a.seeds);
+        sim::SimResult r = sim::run_simulation(cfg, specs, sim_options(a, r0, photons, seed));
+        setting = sim::run_directory_name(r);
+        const std::string run_dir =
+            out + "/" + setting + (a.seeds > 1 ? "/" + seed_directory(seed) : std::string());
+        const std::string dir = write_run(run_dir, r, ctx);
+        std::printf("%s%s\n  wrote %s/{result.json,strehl.csv,field.csv}\n",
+                    a.seeds > 1 ? ("seed " + std::to_string(seed) + ": ").c_str() : "",
+                    sim::run_summary_line(r).c_str(), dir.c_str());
+        std::fflush(stdout);
+        draw_plots(a, "run", dir);
+        per_seed.push_back(std::move(r));
+      }
+      if (a.seeds > 1)
+        seed_summaries.push_back(write_seed_statistics(a, out + "/" + setting, per_seed, ctx));
+      dirs.push_back(setting);
+      results.push_back(std::move(per_seed.front()));
     }
+  if (a.seeds > 1) {
+    // Over several seeds the summary carries the intervals: seeds-summary.*, all settings.
+    StagedOutputs outputs;
+    nlohmann::json j = {{"tool", "fewha sim"}, {"file", "seeds-summary"}};
+    j["machine"] = machine_json();
+    j["run"] = {{"variant", ctx.variant}, {"command_line", ctx.command_line}};
+    j["settings"] = nlohmann::json::array();
+    std::string md;
+    for (std::size_t i = 0; i < seed_summaries.size(); ++i) {
+      nlohmann::json e = sim::seeds_json(seed_summaries[i]);
+      e["directory"] = dirs[i];
+      j["settings"].push_back(e);
+      md += (md.empty() ? "" : "\n") + sim::seeds_markdown(seed_summaries[i]);
+    }
+    outputs.add_text(out + "/seeds-summary.json", j.dump(2) + "\n");
+    outputs.add_text(out + "/seeds-summary.csv", sim::seeds_csv(seed_summaries));
+    outputs.add_text(out + "/seeds-summary.md", md + "\nMachine: " + machine_markdown() + ".\n");
+    outputs.commit();
+    std::printf("wrote %s/{seeds-summary.json,seeds-summary.csv,seeds-summary.md}\n", out.c_str());
+    return 0;
+  }
   // One run needs no summary, but a summary left in `out` by an earlier invocation is rewritten
   // for this one: the summary files never describe runs other than those just made.
   if (results.size() > 1 || has_summary(out)) {
@@ -539,20 +609,40 @@ int run_sweep(const SimArgs& a) {
   if (!a.no_progress)
     std::fprintf(stderr, "sim sweep: %zu controllers in one simulation\n", specs.size());
 
-  const sim::SimResult r = sim::run_simulation(cfg, specs, sim_options(a, r0s[0], fluxes[0]));
-  StagedOutputs outputs;
-  const std::string md = sim::sweep_markdown(r, cfg);
-  outputs.add_text(out + "/sweep.json", sim::sweep_json(r, cfg, swept, ctx).dump(2) + "\n");
-  outputs.add_text(out + "/sweep.csv", sim::sweep_csv(r, cfg));
-  outputs.add_text(out + "/sweep.md", md + "\nMachine: " + machine_markdown() + ".\n");
-  outputs.add_text(out + "/result.json", sim::to_json(r, ctx).dump(2) + "\n");
-  outputs.add_text(out + "/strehl.csv", sim::strehl_csv(r));
-  outputs.add_text(out + "/field.csv", sim::field_csv(r));
-  outputs.commit();
-  std::printf("%s\n%s\nwrote %s/{sweep.json,sweep.csv,sweep.md,result.json,strehl.csv,field.csv}\n",
-              md.c_str(), sweep_summary_line(r, cfg).c_str(), out.c_str());
-  std::fflush(stdout);
-  draw_plots(a, "sweep", out);
+  std::vector<sim::SimResult> per_seed;
+  for (int seed = 0; seed < a.seeds; ++seed) {
+    if (a.seeds > 1 && !a.no_progress) std::fprintf(stderr, "sim sweep: seed %d of %d\n", seed + 1, a.seeds);
+    const sim::SimResult r = sim::run_simulation(cfg, specs, sim_options(a, r0s[0], fluxes[0], seed));
+    // One seed: the sweep's files in DIR; several: each seed's in DIR/seed_<k>/.
+    const std::string dir = a.seeds > 1 ? out + "/" + seed_directory(seed) : out;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw std::runtime_error("cannot create " + dir + ": " + ec.message());
+    StagedOutputs outputs;
+    const std::string md = sim::sweep_markdown(r, cfg);
+    outputs.add_text(dir + "/sweep.json", sim::sweep_json(r, cfg, swept, ctx).dump(2) + "\n");
+    outputs.add_text(dir + "/sweep.csv", sim::sweep_csv(r, cfg));
+    outputs.add_text(dir + "/sweep.md", md + "\nMachine: " + machine_markdown() + ".\n");
+    outputs.add_text(dir + "/result.json", sim::to_json(r, ctx).dump(2) + "\n");
+    outputs.add_text(dir + "/strehl.csv", sim::strehl_csv(r));
+    outputs.add_text(dir + "/field.csv", sim::field_csv(r));
+    outputs.commit();
+    std::printf("%s\n%s\nwrote %s/{sweep.json,sweep.csv,sweep.md,result.json,strehl.csv,field.csv}\n",
+                md.c_str(), sweep_summary_line(r, cfg).c_str(), dir.c_str());
+    std::fflush(stdout);
+    draw_plots(a, "sweep", dir);
+    per_seed.push_back(r);
+  }
+  if (a.seeds > 1) {
+    // The ranking over the seeds, with each combination's interval and its paired difference
+    // to the best.
+    const sim::SeedSummary s = write_seed_statistics(a, out, per_seed, ctx);
+    const std::string ranking = sim::seed_ranking_markdown(s);
+    StagedOutputs outputs;
+    outputs.add_text(out + "/sweep-seeds.md", ranking + "\nMachine: " + machine_markdown() + ".\n");
+    outputs.commit();
+    std::printf("\n%s\nwrote %s/sweep-seeds.md\n", ranking.c_str(), out.c_str());
+  }
   return 0;
 }
 
@@ -578,6 +668,15 @@ Runner register_sim_command(CLI::App& app) {
                  "Loop frames to simulate, at loop.rate_hz; must exceed sim.warmup_frames, the "
                  "frames the long exposure leaves out")
       ->check(CLI::Range(1, 100000000))
+      ->capture_default_str();
+  app.add_option("--seeds", a->seeds,
+                 "Independent atmosphere and noise realisations per setting, every controller in "
+                 "lockstep on each (seed k offsets atmosphere.seed and sim.noise_seed by k x "
+                 "1000003; seed 0 is the configuration's). With N > 1: each seed's files in "
+                 "<run>/seed_<k>/, the mean LE Strehl with 95 % Student t intervals and the paired "
+                 "differences FEWHA - LS, FEWHA - MAP in <run>/seeds.{json,csv,md}, all settings "
+                 "in DIR/seeds-summary.*; sweeps rank by the mean over the seeds (sweep-seeds.md)")
+      ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   a->o_r0 = app.add_option("--r0", a->r0,
                            "Fried parameter in m at 500 nm, comma list (> 0): one simulation per "
