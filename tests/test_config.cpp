@@ -199,8 +199,25 @@ TEST(ConfigShipped, EveryOneLoadsValidatesAndIsNamedAfterItsFile) {
   }
 }
 
-TEST(ConfigShipped, MaoryFileOverridesNothing) {
-  expect_same_config(load_config("maory"), Config{});
+// maory is the built-in geometry with the parameters tuned at high flux (those of
+// maory-high-flux): nothing else differs from the C++ defaults.
+TEST(ConfigShipped, MaoryIsTheDefaultGeometryWithTheTunedParameters) {
+  const Config maory = load_config("maory");
+  EXPECT_EQ(maory.reconstructor.alpha, 30.0);
+  EXPECT_EQ(maory.reconstructor.alpha_eta, 0.5);
+  EXPECT_EQ(maory.reconstructor.tau, 0.3);
+  EXPECT_EQ(maory.loop.gain, 0.6);
+  EXPECT_EQ(maory.sim.ls_condition, 3e4);
+  Config expected;
+  expected.reconstructor.alpha = 30.0;
+  expected.reconstructor.alpha_eta = 0.5;
+  expected.reconstructor.tau = 0.3;
+  expected.loop.gain = 0.6;
+  expected.sim.ls_condition = 3e4;
+  expect_same_config(maory, expected);
+  Config high = load_config("maory-high-flux");
+  high.name = "maory";
+  expect_same_config(maory, high);
 }
 
 TEST(ConfigShipped, TinyAndEltHalfHaveTheirGeometry) {

@@ -148,7 +148,8 @@ int run(const Options& o) {
                 slowdown.describe().c_str());
 
   Measurements m;
-  const System maory = build_system(Config{});
+  // The shipped maory: the built-in geometry with the tuned parameters (configs/maory.toml).
+  const System maory = build_system(load_config("maory"));
   const bool want_frame = parts.count("frame") > 0;
   const bool want_M = parts.count("apply_M") > 0;
 
