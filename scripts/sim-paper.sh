@@ -1,22 +1,29 @@
 #!/usr/bin/env bash
 # Reproduces the closed-loop results (README "Does FEWHA reconstruct?",
 # docs/simulation.md) with `fewha sim`: the tuning sweeps, the comparison of FEWHA-2, FEWHA-4,
-# exact MAP and LS at high and low flux on MAORY and elt-half, and the r0 series.
+# exact MAP and LS at high and low flux on MAORY and elt-half, the r0 series, the same
+# comparison over 8 seeds with confidence intervals, and the paper's length (10,000 frames).
 #
 #   bash scripts/sim-paper.sh [BUILD_DIR] [OUT_DIR] [STEP ...]
 #
 # BUILD_DIR defaults to build-sim, OUT_DIR to fewha-results/<host>/sim. STEPs (default: all, in this
-# order): tune-gain tune-noise tune-ls compare r0 elt-half iters. The tuned values live in
-# configs/maory-high-flux.toml and configs/maory-low-flux.toml: the sweeps of tune-* start from
-# them, and compare / r0 use them. Each MAORY step takes minutes (docs/simulation.md has the
-# times); the LS model (about 1 minute at MAORY) is cached in ~/.cache/fewha-bench.
+# order): tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half. Two more, not in the
+# default list because of their cost: paper-length (FEWHA-2, FEWHA-4 and LS for 10,000 frames,
+# 10 s, on MAORY at high flux; MAP over the first second is the compare step's) and
+# alpha-flux (one alpha at both fluxes, docs/simulation.md "One alpha across flux").
+# The tuned values live in configs/maory-high-flux.toml (= the built-in maory) and
+# configs/maory-low-flux.toml: the sweeps of tune-noise start from them, and compare / r0 /
+# seeds use them; tune-gain pins alpha_eta 0.2 and tau 1, the values it was run with. Each MAORY
+# step takes minutes, seeds and paper-length hours (docs/simulation.md, "Run time"); the LS
+# model (about 1 minute at MAORY) is cached in ~/.cache/fewha-bench.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 build=${1:-build-sim}
 out=${2:-fewha-results/$(hostname -s)/sim}
 shift $(( $# > 2 ? 2 : $# ))
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters)
+all_steps="tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half paper-length alpha-flux"
+[ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half)
 
 bash scripts/install-deps.sh
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF > /dev/null
@@ -24,15 +31,17 @@ cmake --build "$build" -j"$(nproc)" --target fewha_cli > /dev/null
 fewha="$build/fewha"
 frames_tune=400   # 0.8 s of telescope time, 50 warm-up frames
 frames=500        # 1 s
+seeds=8           # realisations of the seeds step
+paper_frames=10000  # the paper's 10 s
 
 run() { echo "+ $*"; "$@"; }
 for step in "${steps[@]}"; do
   case "$step" in
     tune-gain)
       run "$fewha" sim sweep --config maory --photons 10000 --alpha 10,20,30,50,80 --gain 0.6,0.8 \
-        --frames $frames_tune --out "$out/tuning/maory-high-alpha-gain"
+        --alpha-eta 0.2 --tau 1 --frames $frames_tune --out "$out/tuning/maory-high-alpha-gain"
       run "$fewha" sim sweep --config maory --photons 500 --alpha 0.5,1,2,4 --gain 0.4,0.5,0.6 \
-        --frames $frames_tune --out "$out/tuning/maory-low-alpha-gain"
+        --alpha-eta 0.2 --tau 1 --frames $frames_tune --out "$out/tuning/maory-low-alpha-gain"
       ;;
     tune-noise)
       for flux in high low; do
@@ -78,7 +87,56 @@ for step in "${steps[@]}"; do
       run "$fewha" sim --config maory-high-flux --reconstructor fewha --iters 1,2,4,8 \
         --frames $frames --out "$out/iterations-high"
       ;;
-    *) echo "sim-paper.sh: unknown step '$step' (tune-gain tune-noise tune-ls compare r0 elt-half iters)" >&2
+    seeds)
+      # The compare step over $seeds realisations: means with 95 % intervals, paired differences.
+      for flux in high low; do
+        run "$fewha" sim --config maory-$flux-flux --reconstructor all --frames $frames \
+          --seeds $seeds --out "$out/seeds-$flux"
+      done
+      ;;
+    seeds-elt-half)
+      # The quick version of seeds: elt-half with MAORY's tuned high-flux parameters, 4 seeds
+      # of 200 frames (0.4 s), all reconstructors.
+      cfg=$(mktemp --suffix=.toml)
+      sed -e 's/^base = "maory"/base = "elt-half"/' -e 's/^name = .*/name = "elt-half-high-flux"/' \
+        configs/maory-high-flux.toml > "$cfg"
+      run "$fewha" sim --config "$cfg" --reconstructor all --frames 200 --seeds 4 \
+        --out "$out/seeds-elt-half-high"
+      rm -f "$cfg"
+      ;;
+    paper-length)
+      # The paper's highfluxVsTime figure: centre SE and LE Strehl against 10 s of time
+      # (strehl_time.png of the run). MAP would multiply the cost (100-200 PCG iterations per
+      # frame); its first second is in compare-high.
+      run "$fewha" sim --config maory --reconstructor fewha,ls --iters 2,4 \
+        --frames $paper_frames --out "$out/paper-length-high"
+      ;;
+    alpha-flux)
+      # Which unmodelled error makes the best alpha grow with the flux: FEWHA-4 alpha sweeps at
+      # 500 and 10000 photons on elt-half (MAORY's tuned alpha_eta, tau, gains), 200 frames, with
+      # the simulated truth stripped of one model error at a time (docs/simulation.md, "One
+      # alpha across flux"): ref (none removed), matched (the truth is the reconstructor's 3
+      # layers: no layer compression), coarse (1 sample per subaperture: the WFS is the
+      # reconstructor's corner model), notilt (no LGS jitter), ideal (all three).
+      tmp=$(mktemp -d)
+      printf 'base = "elt-half"\nname = "eh-%s"\n[loop]\ngain = 0.6\n[reconstructor]\nalpha_eta = 0.5\ntau = 0.3\n' \
+        ref > "$tmp/ref.toml"
+      three='[atmosphere]\naltitudes = [0.0, 4000.0, 12700.0]\ncn2_percent = [75.0, 15.0, 10.0]\nwind_speeds = [6.0, 10.0, 20.0]\n'
+      for t in matched coarse notilt ideal; do sed "s/eh-ref/eh-$t/" "$tmp/ref.toml" > "$tmp/$t.toml"; done
+      printf "$three" >> "$tmp/matched.toml"
+      printf '[sim]\nsamples_per_subap = 1\n' >> "$tmp/coarse.toml"
+      printf '[sim]\nlgs_tip_tilt_rms_arcsec = 0.0\n' >> "$tmp/notilt.toml"
+      printf "$three"'[sim]\nsamples_per_subap = 1\nlgs_tip_tilt_rms_arcsec = 0.0\n' >> "$tmp/ideal.toml"
+      for t in ref matched coarse notilt ideal; do
+        for flux in 500 10000; do
+          gain=0.6; [ $flux = 500 ] && gain=0.4
+          run "$fewha" sim sweep --config "$tmp/$t.toml" --iters 4 --alpha 0.3,1,3,10,30,100 \
+            --gain $gain --photons $flux --frames 200 --out "$out/alpha-flux/$t-$flux"
+        done
+      done
+      rm -rf "$tmp"
+      ;;
+    *) echo "sim-paper.sh: unknown step '$step' ($all_steps)" >&2
        exit 2 ;;
   esac
 done
