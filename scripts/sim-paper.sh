@@ -31,7 +31,8 @@ cmake --build "$build" -j"$(nproc)" --target fewha_cli > /dev/null
 fewha="$build/fewha"
 frames_tune=400   # 0.8 s of telescope time, 50 warm-up frames
 frames=500        # 1 s
-seeds=8           # realisations of the seeds step
+seeds=${SIM_SEEDS:-8}                # realisations of the seeds step (SIM_SEEDS=4 for a quicker run)
+seed_fluxes=${SIM_SEED_FLUXES:-high low}  # fluxes of the seeds step
 paper_frames=10000  # the paper's 10 s
 
 run() { echo "+ $*"; "$@"; }
@@ -89,7 +90,7 @@ for step in "${steps[@]}"; do
       ;;
     seeds)
       # The compare step over $seeds realisations: means with 95 % intervals, paired differences.
-      for flux in high low; do
+      for flux in $seed_fluxes; do
         run "$fewha" sim --config maory-$flux-flux --reconstructor all --frames $frames \
           --seeds $seeds --out "$out/seeds-$flux"
       done
