@@ -68,6 +68,11 @@ if(NOT HWY_INCLUDE_DIR)
   message(FATAL_ERROR "Google Highway (hwy/highway.h) not found: install libhwy-dev "
                       "(scripts/install-deps.sh) or set HWY_INCLUDE_DIR")
 endif()
+# Boost.Math's Student t quantile (header only) for the simulator's confidence intervals.
+find_path(FEWHA_BOOST_MATH_INCLUDE boost/math/distributions/students_t.hpp)
+if(NOT FEWHA_BOOST_MATH_INCLUDE)
+  message(FATAL_ERROR "Boost.Math headers not found (Debian: libboost-dev; scripts/install-deps.sh)")
+endif()
 
 # Shipped configurations are embedded so that `--config tiny` works from any directory.
 # Paths are this project's own (PROJECT_/CMAKE_CURRENT_ dirs), so that a consumer can
@@ -145,6 +150,9 @@ target_link_libraries(fewha_roofline_lib PUBLIC fewha Eigen3::Eigen PkgConfig::H
 # fewha_sim: the closed-loop simulator (atmosphere, WFS model, controllers, least squares).
 file(GLOB FEWHA_SIM_SOURCES CONFIGURE_DEPENDS sim/*.cpp)
 add_library(fewha_sim STATIC ${FEWHA_SIM_SOURCES})
+if(NOT FEWHA_BOOST_MATH_INCLUDE STREQUAL "/usr/include")  # never -I a system directory
+  target_include_directories(fewha_sim PRIVATE ${FEWHA_BOOST_MATH_INCLUDE})
+endif()
 target_link_libraries(fewha_sim PUBLIC fewha fewha_roofline_lib Eigen3::Eigen PkgConfig::FFTW
                                        PkgConfig::LAPACKE nlohmann_json::nlohmann_json
                                        tomlplusplus::tomlplusplus)
