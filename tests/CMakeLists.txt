@@ -109,3 +109,11 @@ endif()
 add_test(NAME cmake_package_install
          COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-package.sh ${PROJECT_BINARY_DIR} install)
 set_tests_properties(cmake_package_install PROPERTIES TIMEOUT 900)
+
+# bench/compare_variants.py (the README's portable-SIMD table from a bench_kernels JSON) on a
+# synthetic report.
+if(FEWHA_PYTHON3)
+  add_test(NAME compare_variants_script
+           COMMAND ${FEWHA_PYTHON3} ${PROJECT_SOURCE_DIR}/bench/test_compare_variants.py)
+  set_tests_properties(compare_variants_script PROPERTIES TIMEOUT 60)
+endif()
