@@ -351,7 +351,7 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
   const int* x_sample = ax.adj_sample.data();
   const float* x_weight = ax.adj_weight.data();
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
-  const int x_taps = ax.adj_taps;  // unused taps have weight 0: a fixed trip count
+  const int* x_count = ax.adj_count.data();
   if (ax.unit_shift && ay.unit_shift) {  // output row i adds onto input row k[0] + i
     const int i0 = row_begin - ay.k[0] > 0 ? row_begin - ay.k[0] : 0;
     const int i1 = row_end - ay.k[0] < n_out ? row_end - ay.k[0] : n_out;
@@ -403,8 +403,10 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
     for (int c0 = ax.adj_begin; c0 < ax.adj_end; c0 += kColumnChunk) {
       const int c1 = ax.adj_end - c0 < kColumnChunk ? ax.adj_end : c0 + kColumnChunk;
       for (int c = c0; c < c1; ++c) {
+        // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at
+        // +0 and so is never -0, which changes nothing (finite data).
         __m256 acc = _mm256_setzero_ps();
-        for (int t = 0; t < x_taps; ++t) {
+        for (int t = 0; t < x_count[c]; ++t) {
           const std::size_t at = t * x_stride + c;
           acc = _mm256_fmadd_ps(_mm256_set1_ps(x_weight[at]),
                                 _mm256_load_ps(vt + 8 * x_sample[at]), acc);
