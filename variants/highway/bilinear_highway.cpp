@@ -233,7 +233,6 @@ void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int r
   if (first >= end || width <= 0) return;
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
-  const int x_taps = ax.adj_taps;  // unused taps have weight 0: a fixed trip count
   HWY_ALIGN float vt[4 * (kMaxOut + kMaxLanes)];  // vt[4 j + p] = V[r0 + p][j]
   HWY_ALIGN float ut[4 * (kMaxIn + kMaxLanes)];   // ut[4 (c - xb) + p] = U[r0 + p][c]
   // The last column block reads up to a vector past the width: zeros, never stored.
@@ -254,8 +253,10 @@ void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int r
       hn::StoreInterleaved4(v[0], v[1], v[2], v[3], d, vt + 4 * j);
     });
     for (int c = xb; c < xb + width; ++c) {
+      // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
+      // and so is never -0, which changes nothing (finite data).
       auto acc = hn::Zero(d4);
-      for (int t = 0; t < x_taps; ++t) {
+      for (int t = 0; t < ax.adj_count[c]; ++t) {
         const std::size_t at = t * x_stride + c;
         acc = hn::MulAdd(hn::Set(d4, ax.adj_weight[at]), hn::Load(d4, vt + 4 * ax.adj_sample[at]),
                          acc);
