@@ -44,11 +44,14 @@ else
 fi
 
 start=$(date +%s)
+# No Python module: an instrumented extension cannot be loaded into an uninstrumented interpreter
+# (its tests run in the normal build).
 echo "== sanitize ($sanitize): configuring $build"
 mkdir -p "$build"
 CC=clang-14 CXX=clang++-14 cmake -S . -B "$build" \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g" \
   -DFEWHA_SANITIZE="$sanitize" -DFEWHA_BUILD_BENCH="$bench" -DFEWHA_BUILD_TESTS=ON \
+  -DFEWHA_BUILD_PYTHON=OFF \
   > "$build/configure.log" 2>&1 || { cat "$build/configure.log"; echo "sanitize: configure FAILED"; exit 1; }
 echo "== sanitize ($sanitize): building (log: $build/build.log)"
 if ! cmake --build "$build" -j"$jobs" "${targets[@]}" > "$build/build.log" 2>&1; then

@@ -106,9 +106,13 @@ endif()
 # The CMake package: the consumer example (examples/consumer, with the README's CMake text)
 # built against `cmake --install` of this build (scripts/check-package.sh; .ci/run also builds
 # it through add_subdirectory).
-add_test(NAME cmake_package_install
-         COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-package.sh ${PROJECT_BINARY_DIR} install)
-set_tests_properties(cmake_package_install PROPERTIES TIMEOUT 900)
+# Not in a sanitizer build: its instrumented library is not what a consumer installs, and the
+# consumer is built without the sanitizer runtime.
+if(NOT FEWHA_SANITIZE)
+  add_test(NAME cmake_package_install
+           COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-package.sh ${PROJECT_BINARY_DIR} install)
+  set_tests_properties(cmake_package_install PROPERTIES TIMEOUT 900)
+endif()
 
 # bench/compare_variants.py (the README's portable-SIMD table from a bench_kernels JSON) on a
 # synthetic report.
