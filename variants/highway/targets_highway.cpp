@@ -5,10 +5,18 @@
 #include "hwy/highway.h"
 #include "variants/highway/highway_kernels.hpp"
 
+#include <cpuid.h>
+
 namespace fewha::variant_highway {
 
 namespace {
 int64_t bit_of(Target target) { return target == Target::avx2 ? HWY_AVX2 : HWY_AVX3; }
+
+// F16C from CPUID leaf 1 (ECX bit 29): clang 14's __builtin_cpu_supports does not know "f16c".
+bool has_f16c() {
+  unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+  return __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0;
+}
 }  // namespace
 
 bool target_compiled(Target target) { return (HWY_TARGETS & bit_of(target)) != 0; }
@@ -18,7 +26,7 @@ bool target_supported(Target target) {
   __builtin_cpu_init();
   const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
                     __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2") &&
-                    __builtin_cpu_supports("f16c");
+                    has_f16c();
   if (target == Target::avx2) return avx2;
   return avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
          __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
