@@ -19,6 +19,7 @@ add_custom_command(
   COMMENT "Embedding shipped configurations for the fuzz targets")
 
 add_library(fewha_fuzz_inputs STATIC ${PROJECT_SOURCE_DIR}/core/config.cpp
+                                     ${PROJECT_SOURCE_DIR}/core/config_keys.cpp
                                      ${PROJECT_SOURCE_DIR}/core/npy.cpp
                                      ${PROJECT_SOURCE_DIR}/core/fits.cpp
                                      ${PROJECT_SOURCE_DIR}/core/atomic_file.cpp
