@@ -7,6 +7,25 @@
 
 #include <cpuid.h>
 
+#include <cstdarg>
+#include <cstdio>
+#include <cstdlib>
+
+// Highway's debug checks (HWY_DASSERT, active when NDEBUG is not defined and in sanitizer builds)
+// report through hwy::Abort, which lives in libhwy. The project uses Highway header-only
+// (CMakeLists.txt says why), so it defines the function itself: print where, then abort.
+namespace hwy {
+HWY_NORETURN void Abort(const char* file, int line, const char* format, ...) {
+  std::fprintf(stderr, "Highway check failed at %s:%d: ", file, line);
+  va_list args;
+  va_start(args, format);
+  std::vfprintf(stderr, format, args);
+  va_end(args);
+  std::fputc('\n', stderr);
+  std::abort();
+}
+}  // namespace hwy
+
 namespace fewha::variant_highway {
 
 namespace {
