@@ -2,6 +2,7 @@
 // (none left at the reference, none borrowed from avx2), hybrid-avx512 shares avx512's kernels
 // with the global strategy, and availability follows the CPU's features (a node without
 // AVX-512 reports avx512 unavailable, naming the features, instead of running it).
+#include <cpuid.h>
 #include <gtest/gtest.h>
 
 #include <stdexcept>
@@ -44,14 +45,21 @@ std::vector<const void*> entries(const KernelTable<float>& k) {
           reinterpret_cast<const void*>(k.dwt_synthesise_rows),
           reinterpret_cast<const void*>(k.bilinear_apply_add_rows),
           reinterpret_cast<const void*>(k.bilinear_adjoint_add_rows),
+          reinterpret_cast<const void*>(k.bilinear_apply_rows),
           reinterpret_cast<const void*>(k.shack_hartmann_rows),
           reinterpret_cast<const void*>(k.shack_hartmann_adjoint_rows)};
+}
+
+// F16C from CPUID leaf 1 (ECX bit 29): clang 14's __builtin_cpu_supports does not know "f16c".
+bool cpu_has_f16c() {
+  unsigned eax = 0, ebx = 0, ecx = 0, edx = 0;
+  return __get_cpuid(1, &eax, &ebx, &ecx, &edx) != 0 && (ecx & (1u << 29)) != 0;
 }
 
 bool cpu_runs_avx512() {
   __builtin_cpu_init();
   return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") &&
-         __builtin_cpu_supports("bmi2") && __builtin_cpu_supports("f16c") &&
+         __builtin_cpu_supports("bmi2") && cpu_has_f16c() &&
          __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
          __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512bw");
 }
