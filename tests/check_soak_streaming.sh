@@ -9,10 +9,15 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 fail() { echo "FAIL: $*"; exit 1; }
 "$soak" --help | grep -q -- "--streaming" || fail "--help does not list --streaming"
+# Under AddressSanitizer the allocator's quarantine holds freed memory, so a 600-frame run's RSS
+# grows by more than the soak's 1 MiB bound without a leak (LeakSanitizer checks leaks there);
+# the bound stays as it is in every other build.
+rss=()
+[ -n "${ASAN_OPTIONS:-}" ] && rss=(--max-rss-growth-kib 65536)
 for mode in streaming one-shot; do
   flag=""
   [ $mode = streaming ] && flag=--streaming
-  "$soak" --config tiny --frames 600 --sample-every 50 --fault-every 7 $flag \
+  "$soak" --config tiny --frames 600 --sample-every 50 --fault-every 7 $flag "${rss[@]}" \
     --out "$out/$mode" > "$out/$mode.log" 2>&1 || { cat "$out/$mode.log"; fail "$mode soak failed"; }
 done
 python3 - "$out" <<'PY' || fail "streaming soak differs from the one-shot soak"

@@ -17,6 +17,18 @@ namespace fewha {
 namespace {
 
 using nlohmann::json;
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitizerBuild = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+constexpr bool kSanitizerBuild = true;
+#else
+constexpr bool kSanitizerBuild = false;
+#endif
+#else
+constexpr bool kSanitizerBuild = false;
+#endif
 using testing::slurp;
 
 class PerfGateInstructions : public testing::TempDirTest {
@@ -24,6 +36,9 @@ class PerfGateInstructions : public testing::TempDirTest {
   void SetUp() override {
     TempDirTest::SetUp();
     if (std::system("valgrind --version >/dev/null 2>&1") != 0) GTEST_SKIP() << "no valgrind";
+    if (kSanitizerBuild)
+      GTEST_SKIP() << "sanitizer build: valgrind cannot run sanitizer-instrumented programs "
+                      "(the normal build runs this test)";
   }
   // Exit status of perf_gate --only instructions on tiny (scalar and avx2) with `extra` options.
   int gate(const std::string& extra, const std::string& env = "") const {
