@@ -32,6 +32,7 @@
 
 #include "kernels/dwt.hpp"
 #include "kernels/dwt_filters.hpp"
+#include "kernels/dwt_levels.hpp"
 #include "variants/avx2/avx2_kernels.hpp"
 
 namespace fewha::variant_avx2 {
@@ -41,7 +42,6 @@ namespace {
 // static constexpr functions only, safe under -mavx2): lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
 constexpr const float (&kLo)[6] = kernels::kDb3Lo<float>;
 constexpr const float (&kHi)[6] = kernels::kDb3Hi<float>;
-using kernels::dwt_valid_size;
 using kernels::dwt_wrap;
 
 constexpr int kWidth = 8;  // floats per __m256
@@ -265,49 +265,11 @@ void synthesise_rows(int m, const float* src, float* dst, int dst_stride, int y0
   }
 }
 
-// The extended line lives after the m x m intermediate in work: m*m + m + 4 <= n*n + 2n holds for
-// every level except m = n = 2, which uses the stack.
-float* line_scratch(int m, float* work, float* small_line) {
-  return m >= 4 ? work + static_cast<std::size_t>(m) * m : small_line;
-}
-
-void dwt2_forward_avx2(int n, int levels, const float* in, float* out, float* work) {
-  if (!dwt_valid_size(n, levels)) {
-    kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
-    return;
-  }
-  if (n == 1) {
-    out[0] = in[0];
-    return;
-  }
-  float small_line[6];
-  const float* src = in;
-  for (int m = n; m >= 2; m /= 2) {
-    analyse_rows(m, src, n, work, 0, m, line_scratch(m, work, small_line));
-    analyse_columns(m, work, out, n, 0, m / 2);
-    src = out;
-  }
-}
-
-void dwt2_inverse_avx2(int n, int levels, const float* in, float* out, float* work) {
-  if (!dwt_valid_size(n, levels)) {
-    kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
-    return;
-  }
-  // The finer levels' details wait in out until their level is synthesised.
-  std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
-  float small_line[6];
-  for (int m = 2; m <= n; m *= 2) {
-    synthesise_columns(m, out, n, work, 0, m);
-    synthesise_rows(m, work, out, n, 0, m, line_scratch(m, work, small_line));
-  }
-}
-
 }  // namespace
 
 void register_dwt(KernelTable<float>& table) {
-  table.dwt2_forward = &dwt2_forward_avx2;
-  table.dwt2_inverse = &dwt2_inverse_avx2;
+  table.dwt2_forward = &kernels::dwt2_forward_by_levels<analyse_rows, analyse_columns>;
+  table.dwt2_inverse = &kernels::dwt2_inverse_by_levels<synthesise_columns, synthesise_rows>;
   table.dwt_analyse_rows = &analyse_rows;
   table.dwt_analyse_columns = &analyse_columns;
   table.dwt_synthesise_columns = &synthesise_columns;

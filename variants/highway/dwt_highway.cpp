@@ -24,6 +24,7 @@
 #include "hwy/highway.h"
 #include "variants/highway/tail-inl.h"
 #include "kernels/dwt.hpp"
+#include "kernels/dwt_levels.hpp"
 #include "kernels/kernel_table.hpp"
 
 HWY_BEFORE_NAMESPACE();
@@ -35,15 +36,10 @@ using DF = hn::ScalableTag<float>;
 using VF = hn::VFromD<DF>;
 constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
 
-// db3 filters in float: lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
-constexpr float kLo[6] = {
-    static_cast<float>(kernels::kDb3DecLo[0]), static_cast<float>(kernels::kDb3DecLo[1]),
-    static_cast<float>(kernels::kDb3DecLo[2]), static_cast<float>(kernels::kDb3DecLo[3]),
-    static_cast<float>(kernels::kDb3DecLo[4]), static_cast<float>(kernels::kDb3DecLo[5])};
-constexpr float kHi[6] = {-kLo[5], kLo[4], -kLo[3], kLo[2], -kLo[1], kLo[0]};
-
-int Wrap(int idx, int m) { return (idx + m) % m; }  // for idx >= -m, outside inner loops
-bool ValidSize(int n, int levels) { return levels >= 0 && levels <= 30 && n == (1 << levels); }
+// db3 filters in float (kernels/dwt_filters.hpp): lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
+constexpr const float* kLo = kernels::kDb3Lo<float>;
+constexpr const float* kHi = kernels::kDb3Hi<float>;
+using kernels::dwt_wrap;  // for idx >= -m, outside inner loops
 
 HWY_INLINE VF Load(const float* p, std::size_t count) {
   const DF d;
@@ -140,7 +136,8 @@ void AnalyseColumns(int m, const float* src, float* dst, int dst_stride, int i0,
   }
   for (int i = i0; i < i1; ++i) {
     const float* r[6];
-    for (int k = 0; k < 6; ++k) r[k] = src + static_cast<std::size_t>(Wrap(2 * i + 3 - k, m)) * m;
+    for (int k = 0; k < 6; ++k)
+      r[k] = src + static_cast<std::size_t>(dwt_wrap(2 * i + 3 - k, m)) * m;
     float* a = dst + static_cast<std::size_t>(i) * dst_stride;
     float* dd = dst + static_cast<std::size_t>(half + i) * dst_stride;
     ForBlocks(m, [&](int x, std::size_t count) {
@@ -171,7 +168,7 @@ void SynthesiseColumns(int m, const float* src, int src_stride, float* dst, int 
     const float* dr[3];
     VF cl[3], ch[3];
     for (int j = 0; j < 3; ++j) {
-      const int i = Wrap(p - 1 + j, half);
+      const int i = dwt_wrap(p - 1 + j, half);
       ar[j] = src + static_cast<std::size_t>(i) * src_stride;
       dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
       cl[j] = hn::Set(d, kLo[1 - s + 2 * j]);
@@ -241,49 +238,11 @@ void SynthesiseRows(int m, const float* src, float* dst, int dst_stride, int y0,
   }
 }
 
-// The extended line lives after the m x m intermediate in work: m*m + m + 4 <= n*n + 2n holds
-// for every level except m = n = 2, which uses the stack.
-float* LineScratch(int m, float* work, float* small_line) {
-  return m >= 4 ? work + static_cast<std::size_t>(m) * m : small_line;
-}
-
-void Dwt2Forward(int n, int levels, const float* in, float* out, float* work) {
-  if (!ValidSize(n, levels)) {
-    kernels::dwt2_forward<float>(n, levels, in, out, work);  // throws the reference's error
-    return;
-  }
-  if (n == 1) {
-    out[0] = in[0];
-    return;
-  }
-  float small_line[6];
-  const float* src = in;
-  for (int m = n; m >= 2; m /= 2) {
-    AnalyseRows(m, src, n, work, 0, m, LineScratch(m, work, small_line));
-    AnalyseColumns(m, work, out, n, 0, m / 2);
-    src = out;
-  }
-}
-
-void Dwt2Inverse(int n, int levels, const float* in, float* out, float* work) {
-  if (!ValidSize(n, levels)) {
-    kernels::dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
-    return;
-  }
-  // The finer levels' details wait in out until their level is synthesised.
-  std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
-  float small_line[6];
-  for (int m = 2; m <= n; m *= 2) {
-    SynthesiseColumns(m, out, n, work, 0, m);
-    SynthesiseRows(m, work, out, n, 0, m, LineScratch(m, work, small_line));
-  }
-}
-
 }  // namespace
 
 void RegisterDwt(KernelTable<float>& t) {
-  t.dwt2_forward = &Dwt2Forward;
-  t.dwt2_inverse = &Dwt2Inverse;
+  t.dwt2_forward = &kernels::dwt2_forward_by_levels<AnalyseRows, AnalyseColumns>;
+  t.dwt2_inverse = &kernels::dwt2_inverse_by_levels<SynthesiseColumns, SynthesiseRows>;
   t.dwt_analyse_rows = &AnalyseRows;
   t.dwt_analyse_columns = &AnalyseColumns;
   t.dwt_synthesise_columns = &SynthesiseColumns;
