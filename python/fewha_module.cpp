@@ -3,7 +3,9 @@
 //
 // step() reads the caller's float32 C-contiguous slopes in place (no copy) and releases the GIL
 // for the frame; other dtypes or layouts are refused with a message saying how to convert, so
-// that a per-frame copy never happens unnoticed.
+// that a per-frame copy never happens unnoticed. Each step() also times its C++ frame call
+// (last_frame_seconds), so that the binding's own per-frame cost is the difference of two clocks
+// read in one process around the same frame (python/bench_step.py).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -11,6 +13,8 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <atomic>
+#include <chrono>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -24,6 +28,7 @@
 #include "core/system.hpp"
 #include "core/threads.hpp"
 #include "core/units.hpp"
+#include "python/build_info.hpp"
 #include "variants/registry.hpp"
 
 namespace py = pybind11;
@@ -210,9 +215,20 @@ class PyReconstructor {
       std::lock_guard<std::mutex> lock(mutex_);
       // OpenMP's thread count is per calling thread: a step from another Python thread gets it.
       if (omp_get_max_threads() != threads_) omp_set_num_threads(threads_);
-      last_ = rec_->reconstruct_frame(s, a);
+      // Exactly the C++ frame call is timed: everything else step() does is the binding's cost.
+      const auto t0 = std::chrono::steady_clock::now();
+      fewha::FrameReport report = rec_->reconstruct_frame(s, a);
+      const auto t1 = std::chrono::steady_clock::now();
+      last_ = std::move(report);
+      last_frame_seconds_.store(std::chrono::duration<double>(t1 - t0).count());
     }
     return commands;
+  }
+
+  // Seconds of the C++ frame call of the last step() that returned; None before the first.
+  py::object last_frame_seconds() const {
+    const double t = last_frame_seconds_.load();
+    return t < 0 ? py::object(py::none()) : py::object(py::float_(t));
   }
 
   py::dict last_report() const {
@@ -242,6 +258,8 @@ class PyReconstructor {
   std::unique_ptr<fewha::Reconstructor> rec_;
   std::mutex mutex_;
   fewha::FrameReport last_;
+  // Atomic: written by a stepping thread without the GIL, read by any thread holding it.
+  std::atomic<double> last_frame_seconds_{-1.0};
   std::string variant_;
   int threads_ = 1;
 };
@@ -253,6 +271,16 @@ PYBIND11_MODULE(fewha, m) {
   m.attr("__version__") = FEWHA_VERSION;
   py::register_exception<fewha::ConfigError>(m, "ConfigError", PyExc_ValueError);
 
+  m.def("build_info", [] {
+    py::dict d;
+    d["version"] = FEWHA_VERSION;
+    d["compiler"] = fewha::python_build_compiler();
+    d["build_type"] = fewha::python_build_type();
+    d["flags"] = fewha::python_build_flags();
+    d["commit"] = fewha::python_build_commit();
+    d["commit_dirty"] = fewha::python_build_commit_dirty();
+    return d;
+  }, "How this module and its library were built: version, compiler, build type, flags, commit");
   m.def("shipped_configs", &fewha::shipped_config_names, "Names of the shipped configurations");
   m.def("variants", [] {
     std::vector<std::string> names;
@@ -367,6 +395,10 @@ PYBIND11_MODULE(fewha, m) {
       .def("step", &PyReconstructor::step, py::arg("slopes"), py::arg("out") = py::none(),
            "One frame: float32 slopes (n_slopes,) in rad -> float32 commands (n_actuators,)")
       .def_property_readonly("last_report", &PyReconstructor::last_report)
+      .def_property_readonly("last_frame_seconds", &PyReconstructor::last_frame_seconds,
+                             "Seconds the C++ frame call of the last successful step() took "
+                             "(steady clock, without the binding's own work); None before the "
+                             "first")
       .def("reset", &PyReconstructor::reset, "Back to the state before the first frame")
       .def_property_readonly("system", &PyReconstructor::system)
       .def_property_readonly("variant", &PyReconstructor::variant)
