@@ -232,16 +232,21 @@ class PyReconstructor {
   }
 
   py::dict last_report() const {
+    fewha::FrameReport last;
+    {  // a copy under the lock: another Python thread may be inside step() (GIL released)
+      std::lock_guard<std::mutex> lock(mutex_);
+      last = last_;
+    }
     py::dict d;
-    d["iterations"] = last_.pcg.iterations;
-    d["rhs_norm"] = last_.rhs_norm;
-    d["initial_residual"] = last_.pcg.initial_residual;
-    d["final_residual"] = last_.pcg.final_residual;
-    d["breakdown"] = last_.pcg.broke_down();
-    d["termination"] = to_string(last_.pcg.termination);
-    d["replaced_wfs"] = last_.replaced_wfs;
-    d["frame_skipped"] = last_.frame_skipped;
-    d["recovered"] = last_.recovered();
+    d["iterations"] = last.pcg.iterations;
+    d["rhs_norm"] = last.rhs_norm;
+    d["initial_residual"] = last.pcg.initial_residual;
+    d["final_residual"] = last.pcg.final_residual;
+    d["breakdown"] = last.pcg.broke_down();
+    d["termination"] = to_string(last.pcg.termination);
+    d["replaced_wfs"] = last.replaced_wfs;
+    d["frame_skipped"] = last.frame_skipped;
+    d["recovered"] = last.recovered();
     return d;
   }
 
@@ -256,7 +261,7 @@ class PyReconstructor {
  private:
   std::shared_ptr<System> sys_;
   std::unique_ptr<fewha::Reconstructor> rec_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
   fewha::FrameReport last_;
   // Atomic: written by a stepping thread without the GIL, read by any thread holding it.
   std::atomic<double> last_frame_seconds_{-1.0};
