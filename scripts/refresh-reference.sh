@@ -17,6 +17,7 @@
 #   soak      fewha_soak: 100,000 MAORY frames clean, with --refresh-interval 1000, and with
 #             --fault-every 50, and 100,000 through the streaming frame API (--streaming)
 #   latency   bench_latency --config maory (100,000 frames per mode; docs/latency.md)
+#   python    python/bench_step.py: what Reconstructor.step() adds per MAORY frame (docs/python.md)
 #   sim       scripts/sim-paper.sh (the closed-loop results; the longest step, hours on 2 cores)
 # Then review the diff (git diff --stat results/reference/) and commit it; docs/benchmarks.md
 # ("Reference results") says what to update in README and docs.
@@ -25,9 +26,9 @@ cd "$(dirname "$0")/.."
 build=${1:-build-reference}
 shift $(( $# > 0 ? 1 : 0 ))
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak latency sim)
+[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak latency python sim)
 for s in "${steps[@]}"; do
-  case $s in bench|roofline|mvm|soak|latency|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
+  case $s in bench|roofline|mvm|soak|latency|python|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
 done
 
 host=$(hostname -s)
@@ -50,7 +51,7 @@ fi
 
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF
 cmake --build "$build" -j"$cores" --target bench_fewha fewha_cli fewha_roofline \
-  fewha_roofline_report fewha_mvm fewha_soak bench_latency
+  fewha_roofline_report fewha_mvm fewha_soak bench_latency fewha_python
 note "refresh in $ref, commit $(git rev-parse --short=12 HEAD)$(git diff --quiet HEAD -- || echo ' (dirty)'), steps ${steps[*]}"
 
 run_step() {
@@ -82,6 +83,10 @@ for s in "${steps[@]}"; do
       run_step soak_streaming "$build/bench/fewha_soak" --streaming --out "$ref" || true ;;
     latency)
       run_step latency "$build/bench/bench_latency" --config maory --out "$ref" ;;
+    python)
+      run_step python env PYTHONPATH="$build/python" /usr/bin/python3 python/bench_step.py \
+        --config maory --variant avx2 --threads 1 --frames 2000 --warmup 100 \
+        --out "$ref/python_step_overhead_maory.json" ;;
     sim)
       run_step sim bash scripts/sim-paper.sh "$build" "$ref/sim" ;;
   esac
