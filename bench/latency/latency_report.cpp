@@ -64,6 +64,58 @@ std::size_t clean_count(const ModeResult& m) {
       std::count_if(m.frames.begin(), m.frames.end(), [](const FrameSample& s) { return s.clean; }));
 }
 
+// Every packet's release error (actual minus scheduled) pooled over the frames, or each frame's
+// largest.
+std::vector<double> release_errors(const ModeResult& m, bool clean_only) {
+  std::vector<double> v;
+  for (const FrameSample& s : m.frames)
+    if (!clean_only || s.clean)
+      for (float e : s.release_error_us) v.push_back(e);
+  return v;
+}
+double frame_release_error_max(const FrameSample& s) {
+  double worst = 0;
+  for (float e : s.release_error_us) worst = std::max(worst, double(e));
+  return worst;
+}
+const Field kReleaseErrorMax = frame_release_error_max;
+
+std::vector<double> probe_durations(const ProbeResult& p, bool clean_only) {
+  std::vector<double> v;
+  v.reserve(p.samples.size());
+  for (const ProbeSample& s : p.samples)
+    if (!clean_only || s.clean) v.push_back(s.duration_us);
+  return v;
+}
+std::size_t probe_clean_count(const ProbeResult& p) {
+  return probe_durations(p, true).size();
+}
+// The probe's work in words.
+std::string probe_work(const ProbeResult& p) {
+  return std::to_string(p.repeats) + " x M on a fixed input";
+}
+
+nlohmann::json probe_json(const LatencyResult& r) {
+  const ProbeResult& p = r.noise_probe;
+  if (!p.enabled) return {{"enabled", false}};
+  std::vector<int> clean_flags;
+  clean_flags.reserve(p.samples.size());
+  for (const ProbeSample& s : p.samples) clean_flags.push_back(s.clean ? 1 : 0);
+  return {{"enabled", true},
+          {"work", "apply_M of the reconstructor's operator on one fixed coefficient vector, " +
+                       std::to_string(p.repeats) + " times per sample, on the frame's threads"},
+          {"repeats", p.repeats},
+          {"calibration", p.calibration},
+          {"output_identical", p.output_identical},
+          {"samples", p.samples.size()},
+          {"clean_samples", probe_clean_count(p)},
+          {"duration_us", {{"all", stats_json(stats_of(probe_durations(p, false)))},
+                           {"clean", stats_json(stats_of(probe_durations(p, true)))}}},
+          {"verdict", noise_floor_verdict(r)},
+          {"sample_duration_us", probe_durations(p, false)},
+          {"sample_clean", clean_flags}};
+}
+
 std::string json_text(const LatencyResult& r) {
   using nlohmann::json;
   const LatencyOptions& o = r.options;
@@ -91,6 +143,12 @@ std::string json_text(const LatencyResult& r) {
                      {"finish_us", {{"all", stats_json(stats_of(values(m, kFinish, false)))},
                                     {"clean", stats_json(stats_of(values(m, kFinish, true)))}}},
                      {"arrival_to_command_us", packets},
+                     {"release_error_us",
+                      {{"all", stats_json(stats_of(release_errors(m, false)))},
+                       {"clean", stats_json(stats_of(release_errors(m, true)))},
+                       {"frame_max",
+                        {{"all", stats_json(stats_of(values(m, kReleaseErrorMax, false)))},
+                         {"clean", stats_json(stats_of(values(m, kReleaseErrorMax, true)))}}}}},
                      {"frame_latency_us", values(m, kLatency, false)},
                      {"frame_clean", clean_flags}});
   }
@@ -112,27 +170,31 @@ std::string json_text(const LatencyResult& r) {
         {"order_wfs", order_labels},
         {"release_us", r.release_us},
         {"producer", r.producer_binding},
+        {"producer_mode", to_string(o.producer)},
         {"thread_binding", r.thread_binding},
         {"wait_signal", r.wait_signal},
         {"clean_rule", "no thread of the process waited for a CPU longer than 2 % of the frame's "
                        "span (first packet to commands)"},
         {"setup_seconds", r.setup_seconds},
         {"loop_seconds", r.loop_seconds}}},
-      {"modes", modes}};
+      {"modes", modes},
+      {"noise_probe", probe_json(r)}};
   return j.dump(1) + "\n";
 }
 
 std::string csv_text(const LatencyResult& r) {
   std::ostringstream out;
-  out << "mode,frame,latency_us,compute_us,last_share_us,finish_us,span_us,clean";
+  out << "mode,frame,latency_us,compute_us,last_share_us,finish_us,span_us,clean,"
+         "release_error_max_us";
   for (std::size_t k = 0; k < r.order.size(); ++k) out << ",arrival_to_command_us_" << k;
   out << "\n";
   char buf[64];
   for (const ModeResult& m : r.modes)
     for (std::size_t i = 0; i < m.frames.size(); ++i) {
       const FrameSample& s = m.frames[i];
-      std::snprintf(buf, sizeof buf, ",%.3f,%.3f,%.3f,%.3f,%.3f,%d", s.latency_us, s.compute_us,
-                    s.last_share_us, s.finish_us, s.span_us, s.clean ? 1 : 0);
+      std::snprintf(buf, sizeof buf, ",%.3f,%.3f,%.3f,%.3f,%.3f,%d,%.3f", s.latency_us,
+                    s.compute_us, s.last_share_us, s.finish_us, s.span_us, s.clean ? 1 : 0,
+                    frame_release_error_max(s));
       out << to_string(m.mode) << "," << i << buf;
       for (float a : s.arrival_to_command_us) {
         std::snprintf(buf, sizeof buf, ",%.3f", a);
@@ -140,6 +202,14 @@ std::string csv_text(const LatencyResult& r) {
       }
       out << "\n";
     }
+  // The probe's samples: compute, finish and span are its duration; it has no packets.
+  const std::string no_packets(r.order.size(), ',');
+  for (std::size_t i = 0; i < r.noise_probe.samples.size(); ++i) {
+    const ProbeSample& s = r.noise_probe.samples[i];
+    std::snprintf(buf, sizeof buf, ",,%.3f,,%.3f,%.3f,%d,", s.duration_us, s.duration_us,
+                  s.duration_us, s.clean ? 1 : 0);
+    out << "noise-probe," << i << buf << no_packets << "\n";
+  }
   return out.str();
 }
 
@@ -156,7 +226,8 @@ std::string markdown_text(const LatencyResult& r) {
   md << "# bench_latency: " << o.config << ", " << o.variant << ", " << o.threads
      << " thread(s), " << o.iterations << " PCG iterations\n\n"
      << "Packets of " << r.order.size() << " WFSs released within " << o.readout_us
-     << " us (order " << o.order << ") by a producer on " << r.producer_binding << "; "
+     << " us (order " << o.order << ") by a producer on " << r.producer_binding << " ("
+     << (o.producer == ProducerKind::spin ? "busy-waiting" : "sleeping") << " until each release); "
      << o.frames << " frames per mode after " << o.warmup
      << " warm-up, the modes alternating frame by frame. Clean samples: " << r.wait_signal
      << " under 2 % of the frame's span.\n\n"
@@ -175,6 +246,28 @@ std::string markdown_text(const LatencyResult& r) {
               stats_of(values(m, kCompute, false)));
     md << row((std::string(to_string(m.mode)) + ", clean").c_str(),
               stats_of(values(m, kCompute, true)));
+  }
+  const ProbeResult& p = r.noise_probe;
+  if (p.enabled) {
+    md << "\nThe machine's noise floor: the same work every sample (" << probe_work(p) << ", "
+       << p.calibration << "), timed after each frame pair and marked clean as the frames are; "
+       << "every sample's output equal to the first bit for bit: "
+       << (p.output_identical ? "yes" : "NO") << ".\n\n"
+       << "| identical work (noise probe), us | n | median | p99 | p99.9 | max | RMS jitter |\n"
+          "|---|---|---|---|---|---|---|\n"
+       << row("noise probe, all", stats_of(probe_durations(p, false)))
+       << row("noise probe, clean", stats_of(probe_durations(p, true))) << "\n";
+    std::istringstream verdict(noise_floor_verdict(r));
+    for (std::string line; std::getline(verdict, line);) md << "- " << line << "\n";
+  }
+  md << "\nRelease time error of the packets (actual minus scheduled release), us:\n\n"
+        "| | n | median | p99 | p99.9 | max | RMS jitter |\n|---|---|---|---|---|---|---|\n";
+  for (const ModeResult& m : r.modes) {
+    const std::string mode = to_string(m.mode);
+    md << row((mode + ", every packet, all").c_str(), stats_of(release_errors(m, false)));
+    md << row((mode + ", every packet, clean").c_str(), stats_of(release_errors(m, true)));
+    md << row((mode + ", worst packet of each frame, all").c_str(),
+              stats_of(values(m, kReleaseErrorMax, false)));
   }
   md << "\nThe critical path after the last packet (clean samples, us): its add_wfs (streaming) "
         "and end_frame (one-shot: the whole reconstruct_frame).\n\n"
@@ -236,6 +329,23 @@ std::string latency_summary(const LatencyResult& r) {
                   clean.p999, clean.rms_jitter);
     out << buf;
   }
+  for (const ModeResult& m : r.modes) {
+    const Stats e = stats_of(release_errors(m, false));
+    std::snprintf(buf, sizeof buf,
+                  "%-9s release error (%s producer): median %.1f us, p99.9 %.1f us, max %.1f us\n",
+                  to_string(m.mode), to_string(r.options.producer), e.median, e.p999, e.max);
+    out << buf;
+  }
+  if (r.noise_probe.enabled) {
+    const Stats all = stats_of(probe_durations(r.noise_probe, false));
+    const Stats clean = stats_of(probe_durations(r.noise_probe, true));
+    std::snprintf(buf, sizeof buf,
+                  "noise probe (%s) median %.1f us, p99.9 %.1f us, max %.1f us; clean (%zu of "
+                  "%zu): median %.1f us, p99.9 %.1f us, RMS jitter %.1f us\n",
+                  probe_work(r.noise_probe).c_str(), all.median, all.p999, all.max, clean.n,
+                  all.n, clean.median, clean.p999, clean.rms_jitter);
+    out << buf << noise_floor_verdict(r);
+  }
   if (one_shot && streaming) {
     // Clean medians when both modes have clean samples (a loaded machine may leave none).
     const bool clean = clean_count(*one_shot) > 0 && clean_count(*streaming) > 0;
@@ -245,6 +355,53 @@ std::string latency_summary(const LatencyResult& r) {
                   "streaming latency / one-shot frame time (%s): %.2f\n",
                   clean ? "clean medians" : "all-sample medians: a mode had no clean sample",
                   frame > 0 ? latency / frame : 0.0);
+    out << buf;
+  }
+  return out.str();
+}
+
+std::string noise_floor_verdict(const LatencyResult& r) {
+  const ProbeResult& p = r.noise_probe;
+  if (!p.enabled || p.samples.empty()) return {};
+  // Clean samples when there are any (a loaded machine may leave none).
+  const bool clean = probe_clean_count(p) > 0;
+  const Stats floor = stats_of(probe_durations(p, clean));
+  const double tail = floor.median > 0 ? floor.p999 / floor.median : 0;
+  std::ostringstream out;
+  char buf[512];
+  std::snprintf(buf, sizeof buf,
+                "noise floor: the machine's own jitter for identical work (%s, median %.1f us) "
+                "is %.1f us RMS, p99.9 %.2fx the median (%s samples): ",
+                probe_work(p).c_str(), floor.median, floor.rms_jitter, tail,
+                clean ? "clean" : "all");
+  out << buf;
+  if (floor.rms_jitter > kJitterTargetUs)
+    std::snprintf(buf, sizeof buf,
+                  "a jitter target below %.1f us (such as %.0f us) cannot be verified here",
+                  floor.rms_jitter, kJitterTargetUs);
+  else
+    std::snprintf(buf, sizeof buf, "below the %.0f us jitter target, which can be verified here",
+                  kJitterTargetUs);
+  out << buf;
+  if (tail > kTailTargetRatio)
+    std::snprintf(buf, sizeof buf, "; nor a p99.9 below %.2fx the median (target %.1fx)\n", tail,
+                  kTailTargetRatio);
+  else
+    std::snprintf(buf, sizeof buf, "; its p99.9 is within the %.1fx target\n", kTailTargetRatio);
+  out << buf;
+  for (const ModeResult& m : r.modes) {
+    const bool mode_clean = clean_count(m) > 0;
+    const double j = stats_of(values(m, kLatency, mode_clean)).rms_jitter;
+    if (j > floor.rms_jitter)
+      std::snprintf(buf, sizeof buf,
+                    "%s: latency RMS jitter %.1f us (%s) against the machine's %.1f us: %.1f us "
+                    "beyond it (in quadrature) is the reconstructor's\n",
+                    to_string(m.mode), j, mode_clean ? "clean" : "all", floor.rms_jitter,
+                    std::sqrt(j * j - floor.rms_jitter * floor.rms_jitter));
+    else
+      std::snprintf(buf, sizeof buf,
+                    "%s: latency RMS jitter %.1f us (%s), within the machine's own %.1f us\n",
+                    to_string(m.mode), j, mode_clean ? "clean" : "all", floor.rms_jitter);
     out << buf;
   }
   return out.str();

@@ -20,5 +20,8 @@ Stats stats_of(std::vector<double> v);
 std::vector<std::string> write_latency_report(const LatencyResult& r, const std::string& dir,
                                               const std::string& stem);
 std::string latency_summary(const LatencyResult& r);  // a few lines for the terminal
+// The noise-floor probe's verdict: the machine's own jitter for identical work against the
+// targets and each mode's clean jitter (empty without the probe). One line per statement.
+std::string noise_floor_verdict(const LatencyResult& r);
 
 }  // namespace fewha::latency

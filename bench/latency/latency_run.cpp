@@ -2,21 +2,21 @@
 
 #include <dirent.h>
 #include <fcntl.h>
-#include <pthread.h>
 #include <sched.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
+#include <cmath>
 #include <chrono>
 #include <cstdio>
 #include <numeric>
 #include <random>
 #include <sstream>
 #include <stdexcept>
-#include <thread>
+#include <optional>
 
+#include "bench/latency/noise_probe.hpp"
 #include "bench/soak/replay_stream.hpp"
 #include "core/config.hpp"
 #include "core/reconstructor.hpp"
@@ -129,74 +129,6 @@ class CpuWaitProbe {
   std::vector<int> fds_;
 };
 
-// The WFS packet producer: on its own CPU, releases packet k of a frame at start + release[k]
-// (busy-waiting on the clock, so that the release times are exact to a few hundred ns).
-class Producer {
- public:
-  Producer(std::vector<double> release_us, int cpu)
-      : release_us_(std::move(release_us)), times_(release_us_.size()) {
-    thread_ = std::thread([this] { loop(); });
-    if (cpu >= 0) {
-      cpu_set_t set;
-      CPU_ZERO(&set);
-      CPU_SET(cpu, &set);
-      pinned_ = pthread_setaffinity_np(thread_.native_handle(), sizeof set, &set) == 0;
-    }
-  }
-  ~Producer() {
-    start_.store(kStop, std::memory_order_release);
-    thread_.join();
-  }
-  Producer(const Producer&) = delete;
-  Producer& operator=(const Producer&) = delete;
-  bool pinned() const { return pinned_; }
-
-  void start_frame() {
-    released_.store(0, std::memory_order_relaxed);
-    start_.store(++sequence_, std::memory_order_release);
-  }
-  // Blocks (spinning) until packet k is out; returns its release time.
-  Clock::time_point wait_for(int k) const {
-    while (released_.load(std::memory_order_acquire) <= k) cpu_relax();
-    return times_[static_cast<std::size_t>(k)];
-  }
-
- private:
-  static constexpr long long kStop = -1;
-  static void cpu_relax() {
-#if defined(__x86_64__) || defined(__i386__)
-    __builtin_ia32_pause();
-#endif
-  }
-  void loop() {
-    long long done = 0;
-    for (;;) {
-      long long s;
-      int idle = 0;
-      while ((s = start_.load(std::memory_order_acquire)) == done)
-        if (++idle > 4096) std::this_thread::yield();  // between frames: let others run
-      if (s == kStop) return;
-      done = s;
-      const Clock::time_point t0 = Clock::now();
-      for (std::size_t k = 0; k < release_us_.size(); ++k) {
-        const auto due = t0 + std::chrono::duration_cast<Clock::duration>(
-                                  std::chrono::duration<double, std::micro>(release_us_[k]));
-        Clock::time_point now;
-        while ((now = Clock::now()) < due) cpu_relax();
-        times_[k] = now;
-        released_.store(static_cast<int>(k) + 1, std::memory_order_release);
-      }
-    }
-  }
-  std::vector<double> release_us_;
-  std::vector<Clock::time_point> times_;
-  std::atomic<long long> start_{0};
-  std::atomic<int> released_{0};
-  long long sequence_ = 0;
-  bool pinned_ = false;
-  std::thread thread_;
-};
-
 std::vector<int> allowed_cpus() {
   std::vector<int> cpus;
   cpu_set_t set;
@@ -227,6 +159,9 @@ void validate(const LatencyOptions& o) {
   need(o.readout_us >= 0 && o.readout_us <= 1e6,
        "--readout-us " + std::to_string(o.readout_us) + ": must be in [0, 1e6]");
   need(!o.modes.empty(), "no mode to run");
+  need(o.noise_probe_repeats >= 0, "--noise-probe-repeats " +
+                                       std::to_string(o.noise_probe_repeats) +
+                                       ": must be >= 1 (0: automatic)");
 }
 
 // One frame of `mode`: releases the packets and consumes them as it must.
@@ -270,10 +205,46 @@ FrameSample run_frame(Mode mode, Reconstructor& rec, Producer& producer, const C
   f.span_us = us_between(first, done);
   f.clean = probe.clean(wait0, probe.reading(), 1e-6 * f.span_us);
   f.arrival_to_command_us.resize(static_cast<std::size_t>(n));
-  for (int k = 0; k < n; ++k)
+  f.release_error_us.resize(static_cast<std::size_t>(n));
+  for (int k = 0; k < n; ++k) {
     f.arrival_to_command_us[static_cast<std::size_t>(k)] =
         static_cast<float>(us_between(producer.wait_for(k), done));
+    f.release_error_us[static_cast<std::size_t>(k)] =
+        static_cast<float>(producer.release_error_us(k));
+  }
   return f;
+}
+
+// One sample of the noise-floor probe, marked clean by the frames' rule over its duration.
+ProbeSample run_probe_sample(NoiseProbe& noise, const CpuWaitProbe& probe) {
+  ProbeSample s;
+  const double wait0 = probe.reading();
+  const Clock::time_point t0 = Clock::now();
+  noise.run();
+  s.duration_us = us_between(t0, Clock::now());
+  s.clean = probe.clean(wait0, probe.reading(), 1e-6 * s.duration_us);
+  noise.check_output();
+  return s;
+}
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// The probe's fixed input: the coefficients of a reconstructor of its own after a few frames
+// of the stream (realistic magnitudes, no denormals), so that M does what it does in a frame.
+std::vector<float> probe_input(Reconstructor& rec, soak::ReplayStream& stream) {
+  const System& sys = rec.system();
+  CommandDelayLine mirror(sys.n_actuators, rec.options().delay_frames);
+  std::vector<float> slopes(sys.n_slopes), commands(sys.n_actuators);
+  for (long long i = 0; i < 4; ++i) {
+    stream.closed_loop_slopes(i, mirror.applied().data(), slopes.data());
+    rec.reconstruct_frame(slopes.data(), commands.data());
+    mirror.push(commands.data());
+  }
+  return rec.coefficients();
 }
 
 }  // namespace
@@ -318,9 +289,32 @@ LatencyResult run_latency(const LatencyOptions& options) {
     r.modes.push_back({m, {}});
     r.modes.back().frames.reserve(static_cast<std::size_t>(o.frames));
   }
+
+  // The noise-floor probe: M of a reconstructor of its own (the modes' state stays untouched).
+  std::optional<Reconstructor> probe_rec;
+  std::optional<NoiseProbe> noise;
+  if (o.noise_probe) {
+    probe_rec.emplace(sys, kernels, ro, jacobi);
+    noise.emplace(probe_rec->tomography(), probe_input(*probe_rec, stream));
+    r.noise_probe.enabled = true;
+    r.noise_probe.samples.reserve(static_cast<std::size_t>(o.frames));
+    if (o.noise_probe_repeats > 0) {
+      noise->set_repeats(o.noise_probe_repeats);
+      r.noise_probe.calibration = "--noise-probe-repeats";
+    } else if (o.warmup == 0) {
+      noise->set_repeats(o.iterations + 1);  // the work model's frame: iterations + 1 M
+      r.noise_probe.calibration = "no warm-up: iterations + 1 (the work model's frame)";
+    }
+  }
+  // The probe's duration target: the streaming end_frame (else the one-shot frame), whose
+  // warm-up median calibrates the repeat count when it is automatic.
+  std::size_t target_mode = 0;
+  for (std::size_t m = 0; m < o.modes.size(); ++m)
+    if (o.modes[m] == Mode::streaming) target_mode = m;
+  std::vector<double> warmup_finish, warmup_probe;
   r.setup_seconds = std::chrono::duration<double>(Clock::now() - t_setup).count();
 
-  Producer producer(r.release_us, o.producer_cpu);
+  Producer producer(r.release_us, o.producer_cpu, o.producer);
   r.producer_binding = producer.pinned() ? "CPU " + std::to_string(o.producer_cpu)
                                          : std::string("unbound (pinning failed)");
   CpuWaitProbe probe;
@@ -338,12 +332,34 @@ LatencyResult run_latency(const LatencyOptions& options) {
       FrameSample f =
           run_frame(o.modes[m], recs[m], producer, probe, order, slopes, commands);
       mirrors[m].push(commands.data());
+      if (i < o.warmup && m == target_mode) warmup_finish.push_back(f.finish_us);
       if (i >= o.warmup) r.modes[m].frames.push_back(std::move(f));
+    }
+    if (noise) {
+      const ProbeSample p = run_probe_sample(*noise, probe);
+      if (i >= o.warmup) r.noise_probe.samples.push_back(p);
+      else warmup_probe.push_back(p.duration_us);
+      if (i + 1 == o.warmup && o.noise_probe_repeats == 0) {
+        // Warm-up samples are single M applications: as many as fill the target's median.
+        const double per_m = median_of(warmup_probe);
+        const double target = median_of(warmup_finish);
+        const double ratio = per_m > 0 ? std::min(1e4, target / per_m) : 1.0;
+        noise->set_repeats(std::max(1, static_cast<int>(std::lround(ratio))));
+        char buf[160];
+        std::snprintf(buf, sizeof buf, "warm-up medians: %s %.1f us / one M %.1f us",
+                      o.modes[target_mode] == Mode::streaming ? "end_frame" : "reconstruct_frame",
+                      target, per_m);
+        r.noise_probe.calibration = buf;
+      }
     }
     if ((i + 1) % progress_every == 0)
       std::fprintf(stderr, "bench_latency: %lld / %lld frames\n", i + 1, total);
   }
   r.loop_seconds = std::chrono::duration<double>(Clock::now() - t_loop).count();
+  if (noise) {
+    r.noise_probe.repeats = noise->repeats();
+    r.noise_probe.output_identical = noise->output_identical();
+  }
   r.wait_signal = probe.has_schedstat() ? "schedstat run delay (all threads)"
                                         : "involuntary context switches (getrusage)";
   return r;

@@ -5,8 +5,10 @@
 //   bench_latency --frames 200 --warmup 20 --out /tmp/lat
 //
 // A producer thread on its own CPU releases the WFS packets of each frame within --readout-us
-// in --order; the reconstructor consumes them on the other threads: one-shot waits for the last
-// packet, streaming hands each over with add_wfs as it comes. Writes JSON, CSV and Markdown to
+// in --order (busy-waiting, or sleeping with --producer sleep); the reconstructor consumes them
+// on the other threads: one-shot waits for the last packet, streaming hands each over with
+// add_wfs as it comes. After each frame pair a noise probe times identical work (M on a fixed
+// input), the machine's own jitter. Writes JSON, CSV and Markdown to
 // fewha-results/<host>/ (or --out) and a histogram via bench/plot_latency.py. Exit status 0, or
 // 2 on bad usage.
 #include <CLI/CLI.hpp>
@@ -29,7 +31,11 @@ constexpr const char* kFooter = R"(Output (in --out, default fewha-results/<shor
   latency-<config>-<variant>-<threads>t.csv    one row per frame and mode
   latency-<config>-<variant>-<threads>t.md     summary tables
   latency-<config>-<variant>-<threads>t.png    histogram (bench/plot_latency.py, matplotlib)
+  (with --producer sleep the names end in -sleep)
 Latency: last packet released -> commands written. Compute: time inside reconstructor calls.
+Release error: a packet's release time minus its scheduled time.
+Noise probe: the same work every sample (M applied to one fixed input), timed between the
+frames; its jitter is the machine's own, the floor under any jitter measured here.
 A sample is clean when no thread of the process waited for a CPU longer than 2 % of the frame
 (schedstat run delay; involuntary context switches where /proc lacks it), as the perf gate.)";
 }  // namespace
@@ -38,8 +44,8 @@ int main(int argc, char** argv) {
   using namespace fewha::latency;
   fewha::begin_run_record("bench_latency", argc, argv);
   LatencyOptions o;
-  std::string out_dir, mode = "both", python = "/usr/bin/python3";
-  bool no_pin = false, no_plot = false;
+  std::string out_dir, mode = "both", producer = "spin", python = "/usr/bin/python3";
+  bool no_pin = false, no_plot = false, no_noise_probe = false;
   CLI::App app{"bench_latency: latency and jitter from the last WFS packet to the commands, "
                "one-shot against streaming frames"};
   app.add_option("--config", o.config, "shipped configuration name or TOML file")
@@ -71,6 +77,19 @@ int main(int argc, char** argv) {
   app.add_option("--producer-cpu", o.producer_cpu,
                  "CPU the producer thread is pinned to (-1: the last allowed CPU)")
       ->capture_default_str();
+  app.add_option("--producer", producer,
+                 "how the producer waits for each release time: spin (busy-waits: exact, but "
+                 "holds its CPU through the readout) or sleep (clock_nanosleep to the absolute "
+                 "time: frees the CPU, so --threads may include the producer's core; late "
+                 "wake-ups show in the release error)")
+      ->capture_default_str();
+  app.add_flag("--no-noise-probe", no_noise_probe,
+               "skip the machine noise-floor probe (identical work, the operator M on a fixed "
+               "input, timed after each frame pair: the jitter the machine alone causes)");
+  app.add_option("--noise-probe-repeats", o.noise_probe_repeats,
+                 "M applications per noise-probe sample (0: as many as last the streaming "
+                 "end_frame's warm-up median)")
+      ->capture_default_str();
   app.add_option("--seed", o.seed, "model stream seed")->capture_default_str();
   app.add_flag("--no-pin", no_pin, "do not pin the reconstructor's threads");
   app.add_flag("--no-plot", no_plot, "do not run bench/plot_latency.py");
@@ -84,12 +103,15 @@ int main(int argc, char** argv) {
   fewha::install_interrupt_cleanup("bench_latency");
   try {
     o.modes = parse_modes(mode);
+    o.producer = parse_producer_kind(producer);
+    o.noise_probe = !no_noise_probe;
     fewha::set_pinning(!no_pin);
     const std::string dir = out_dir.empty() ? fewha::default_results_dir() : out_dir;
     fewha::check_output_directory(dir, "--out", true);  // before the long run
     const LatencyResult r = run_latency(o);
     const std::string stem = "latency-" + r.options.config + "-" + r.options.variant + "-" +
-                             std::to_string(r.options.threads) + "t";
+                             std::to_string(r.options.threads) + "t" +
+                             (r.options.producer == ProducerKind::sleep ? "-sleep" : "");
     const std::vector<std::string> files = write_latency_report(r, dir, stem);
     for (const std::string& p : files) std::printf("wrote %s\n", p.c_str());
     std::printf("%s", latency_summary(r).c_str());
