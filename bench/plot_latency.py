@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """Histogram of a bench_latency run: latency from the last WFS packet to the commands, one-shot
-against streaming, all samples and clean samples (no thread waited for a CPU).
+against streaming, all samples and clean samples (no thread waited for a CPU), with the noise
+probe's durations (identical work every sample: the machine's own jitter) drawn over them.
 
     /usr/bin/python3 bench/plot_latency.py fewha-results/<host>/latency-<config>-<variant>-<n>t.json
 
@@ -18,6 +19,9 @@ import matplotlib
 matplotlib.use("Agg")  # no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "plotting"))
+import plot_style  # noqa: E402  (the colours shared by every plot)
+
 
 def load(path):
     with open(path, encoding="utf-8") as f:
@@ -25,6 +29,29 @@ def load(path):
     if data.get("schema") != "fewha-bench/latency" or "modes" not in data:
         sys.exit(f"plot_latency.py: {path} is not a bench_latency JSON file")
     return data
+
+
+def series_of(data, clean_only):
+    """(name, samples, statistics, style) of every series: the frame modes' latencies and the
+    noise probe's durations (when it ran)."""
+    out = []
+    for m in data["modes"]:
+        lat = m["frame_latency_us"]
+        if clean_only:
+            lat = [x for x, c in zip(lat, m["frame_clean"]) if c]
+        out.append((m["mode"], lat, m["latency_us"]["clean" if clean_only else "all"], "-"))
+    probe = data.get("noise_probe", {})
+    if probe.get("enabled"):
+        dur = probe["sample_duration_us"]
+        if clean_only:
+            dur = [x for x, c in zip(dur, probe["sample_clean"]) if c]
+        name = f"noise probe ({probe['repeats']} x M, identical work)"
+        out.append((name, dur, probe["duration_us"]["clean" if clean_only else "all"], "--"))
+    return out
+
+
+def colour(name):
+    return plot_style.latency_colour("noise-probe" if name.startswith("noise probe") else name)
 
 
 def main():
@@ -41,34 +68,30 @@ def main():
     # Left all samples over their whole range, right the clean ones over theirs (on a loaded
     # machine the disturbed frames would squeeze the clean distribution into one bin).
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    colours = {"one-shot": "tab:blue", "streaming": "tab:orange"}
     for ax, clean_only in zip(axes, (False, True)):
-        series = []
-        for m in modes:
-            lat = m["frame_latency_us"]
-            if clean_only:
-                lat = [x for x, c in zip(lat, m["frame_clean"]) if c]
-            series.append((m, lat))
-        every = [x for _, lat in series for x in lat]
+        series = series_of(data, clean_only)
+        every = [x for _, samples, _, _ in series for x in samples]
         if not every:
             ax.text(0.5, 0.5, "no clean samples", ha="center", transform=ax.transAxes)
             continue
         lo, hi = min(every), max(every)
-        for m, lat in series:
-            s = m["latency_us"]["clean" if clean_only else "all"]
-            label = (f"{m['mode']}: {len(lat)} frames, median {s['median']:.0f} us, "
+        for name, samples, s, style in series:
+            if not samples:
+                continue
+            label = (f"{name}: {len(samples)} samples, median {s['median']:.0f} us, "
                      f"p99.9 {s['p99.9']:.0f} us, RMS jitter {s['rms_jitter']:.1f} us")
-            ax.hist(lat, bins=80 if hi > lo else 1, range=(lo, hi), histtype="step",
-                    color=colours.get(m["mode"]), label=label)
+            ax.hist(samples, bins=80 if hi > lo else 1, range=(lo, hi), histtype="step",
+                    linestyle=style, color=colour(name), label=label)
         ax.set_yscale("log")
-        ax.set_xlabel("latency from the last WFS packet to the commands (us)")
+        ax.set_xlabel("latency from the last WFS packet to the commands; probe: duration (us)")
         ax.set_ylabel("frames")
         ax.set_title("clean samples (no thread waited for a CPU)" if clean_only
                      else "all samples", fontsize=9)
         ax.legend(fontsize=7)
     fig.suptitle(f"{run['config']}, {run['variant']}, {run['threads']} thread(s), "
                  f"{run['iterations']} PCG iterations, readout {run['readout_us']:.0f} us, "
-                 f"order {run['order']}", fontsize=10)
+                 f"order {run['order']}, producer {run.get('producer_mode', 'spin')}",
+                 fontsize=10)
     fig.tight_layout()
     tmp = out + ".tmp.png"
     fig.savefig(tmp, dpi=120)

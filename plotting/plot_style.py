@@ -1,5 +1,5 @@
 """The colours and markers every plot of the project shares (bench/plot_scaling.py,
-roofline/plot_roofline.py, sim/plot_sim.py), so that a kernel variant or a controller looks the
+roofline/plot_roofline.py, sim/plot_sim.py, bench/plot_latency.py), so that a kernel variant or a controller looks the
 same in every figure.
 
 A variant not listed gets a colour chosen from its name alone (not from its position in a plot),
@@ -41,6 +41,10 @@ CONTROLLER_COLOURS = {"LS": "tab:green", "FEWHA-2": "tab:orange", "FEWHA-4": "ta
 SPARE_CONTROLLER_COLOURS = ["tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
                             "navy", "darkgoldenrod", "teal"]
 
+# bench_latency's series: the two frame modes and the noise-floor probe (identical work, the
+# machine's own jitter: black, the floor under the others).
+LATENCY_COLOURS = {"one-shot": "tab:blue", "streaming": "tab:orange", "noise-probe": "black"}
+
 
 def _by_name(name, choices):
     return choices[zlib.crc32(name.encode("utf-8")) % len(choices)]
@@ -54,6 +58,11 @@ def variant_colour(variant):
 def variant_marker(variant):
     """The fixed marker of a kernel variant."""
     return VARIANT_MARKERS.get(variant) or _by_name(variant, SPARE_MARKERS)
+
+
+def latency_colour(series):
+    """The fixed colour of a bench_latency series (one-shot, streaming, noise-probe)."""
+    return LATENCY_COLOURS.get(series) or _by_name(series, SPARE_COLOURS)
 
 
 def level_colour(level):

@@ -1,6 +1,7 @@
 """Checks of plotting/plot_style.py (ctest plot_style): every known variant has its own colour and
-marker, none is a memory level's colour, an unknown variant's colour depends on its name only, and
-the three plot scripts take their colours from this module."""
+marker, none is a memory level's colour, an unknown variant's colour depends on its name only, the
+latency series have distinct colours, and the four plot scripts take their colours from this
+module."""
 import os
 import sys
 
@@ -30,13 +31,17 @@ check(plot_style.variant_colour("some-new-variant") == plot_style.variant_colour
 c = plot_style.ControllerColours()
 check(c("MAP") == "tab:blue" and c("FEWHA-2") != c("FEWHA-4"), "controller colours")
 check(c("FEWHA-2 alpha 3") == c("FEWHA-2 alpha 3") != c("FEWHA-2 alpha 5"), "spare controllers")
+latency = [plot_style.latency_colour(s) for s in ("one-shot", "streaming", "noise-probe")]
+check(len(set(latency)) == 3, "latency series colours not distinct: %s" % latency)
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for script in ("bench/plot_scaling.py", "roofline/plot_roofline.py", "sim/plot_sim.py"):
+for script in ("bench/plot_scaling.py", "roofline/plot_roofline.py", "sim/plot_sim.py",
+               "bench/plot_latency.py"):
     with open(os.path.join(root, script), encoding="utf-8") as f:
         text = f.read()
     check("import plot_style" in text, script + " does not use plotting/plot_style.py")
-    for own in ("VARIANT_COLORS", "COLORS = {", "MARKERS = {", "PAPER_COLOURS", "LEVEL_COLORS"):
+    for own in ("VARIANT_COLORS", "COLORS = {", "MARKERS = {", "PAPER_COLOURS", "LEVEL_COLORS",
+                "colours = {"):
         check(own not in text, script + " keeps its own table " + own)
 
 for f in failures:
