@@ -171,6 +171,7 @@ std::string json_text(const LatencyResult& r) {
         {"release_us", r.release_us},
         {"producer", r.producer_binding},
         {"producer_mode", to_string(o.producer)},
+        {"producer_cpu_seconds", r.producer_cpu_seconds},
         {"thread_binding", r.thread_binding},
         {"wait_signal", r.wait_signal},
         {"clean_rule", "no thread of the process waited for a CPU longer than 2 % of the frame's "

@@ -324,6 +324,7 @@ LatencyResult run_latency(const LatencyOptions& options) {
   const long long total = o.warmup + o.frames;
   const long long progress_every = std::max<long long>(1, total / 10);
   const auto t_loop = Clock::now();
+  const double producer_cpu0 = producer.cpu_seconds();
   for (long long i = 0; i < total; ++i) {
     if (i == std::min<long long>(o.warmup, 1)) probe.open_threads();  // the team exists now
     if (o.order == "random") std::shuffle(order.begin(), order.end(), rng);
@@ -356,6 +357,8 @@ LatencyResult run_latency(const LatencyOptions& options) {
       std::fprintf(stderr, "bench_latency: %lld / %lld frames\n", i + 1, total);
   }
   r.loop_seconds = std::chrono::duration<double>(Clock::now() - t_loop).count();
+  const double producer_cpu1 = producer.cpu_seconds();
+  if (producer_cpu0 >= 0 && producer_cpu1 >= 0) r.producer_cpu_seconds = producer_cpu1 - producer_cpu0;
   if (noise) {
     r.noise_probe.repeats = noise->repeats();
     r.noise_probe.output_identical = noise->output_identical();

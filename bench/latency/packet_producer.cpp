@@ -43,6 +43,7 @@ Producer::Producer(std::vector<double> release_us, int cpu, ProducerKind kind)
       times_(release_us_.size()),
       due_(release_us_.size()) {
   thread_ = std::thread([this] { loop(); });
+  handle_ = thread_.native_handle();
   if (cpu >= 0) {
     cpu_set_t set;
     CPU_ZERO(&set);
@@ -82,6 +83,15 @@ Producer::Clock::time_point Producer::wait_for(int k) const {
 double Producer::release_error_us(int k) const {
   const auto i = static_cast<std::size_t>(k);
   return std::chrono::duration<double, std::micro>(times_[i] - due_[i]).count();
+}
+
+double Producer::cpu_seconds() const {
+  clockid_t clock;
+  timespec ts{};
+  if (pthread_getcpuclockid(handle_, &clock) != 0 ||
+      clock_gettime(clock, &ts) != 0)
+    return -1;
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 void Producer::loop() {

@@ -5,6 +5,8 @@
 // reconstructor thread may share it). Each release's error (actual minus scheduled) is recorded.
 #pragma once
 
+#include <pthread.h>
+
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -37,6 +39,9 @@ class Producer {
   Clock::time_point wait_for(int k) const;
   // Release time of packet k minus its scheduled time, us (after wait_for(k)).
   double release_error_us(int k) const;
+  // CPU time the producer thread has used so far, s (a spinning producer uses its CPU through
+  // the readout, a sleeping one only to wake up); < 0 where the thread's clock is unreadable.
+  double cpu_seconds() const;
 
  private:
   void loop();
@@ -53,6 +58,7 @@ class Producer {
   std::condition_variable wake_;
   bool pinned_ = false;
   std::thread thread_;
+  pthread_t handle_{};  // thread_'s, for its CPU-time clock
 };
 
 }  // namespace fewha::latency
