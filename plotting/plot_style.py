@@ -1,6 +1,6 @@
 """The colours and markers every plot of the project shares (bench/plot_scaling.py,
-roofline/plot_roofline.py, sim/plot_sim.py, bench/plot_latency.py), so that a kernel variant or a controller looks the
-same in every figure.
+roofline/plot_roofline.py, sim/plot_sim.py, bench/plot_latency.py), so that a kernel variant or a
+controller looks the same in every figure.
 
 A variant not listed gets a colour chosen from its name alone (not from its position in a plot),
 so it too is the same in every plot. Memory-level roofs use colours no variant uses.

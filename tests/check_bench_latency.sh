@@ -93,11 +93,13 @@ err = d["modes"][0]["release_error_us"]["all"]
 assert err["n"] == 20 * 9 and 0 <= err["median"] <= err["max"], err
 PY
 "$bench" --frames 3 --warmup 1 --recorded 2 --mode one-shot --no-noise-probe --no-plot \
-  --out "$out/noprobe" > "$out/noprobe.log" 2>&1 || { cat "$out/noprobe.log"; fail "--no-noise-probe run"; }
-python3 -c "import json,sys; d=json.load(open(sys.argv[1])); assert d['noise_probe'] == {'enabled': False}" \
+  --out "$out/noprobe" > "$out/noprobe.log" 2>&1 ||
+  { cat "$out/noprobe.log"; fail "the --no-noise-probe run failed"; }
+python3 -c "import json, sys; assert json.load(open(sys.argv[1]))['noise_probe'] == {'enabled': False}" \
   "$out"/noprobe/latency-maory-*.json || fail "--no-noise-probe still wrote a probe"
 grep -q "noise floor" "$out/noprobe.log" && fail "--no-noise-probe still printed a verdict"
-[ "$(grep -c '^noise-probe,' "$out"/noprobe/latency-maory-*.csv)" -eq 0 ] || fail "probe rows without the probe"
+[ "$(grep -c '^noise-probe,' "$out"/noprobe/latency-maory-*.csv)" -eq 0 ] ||
+  fail "noise-probe CSV rows without the probe"
 
 # Without --out: fewha-results/<short host>/ in the current directory.
 host=$(hostname)

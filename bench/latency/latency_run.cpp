@@ -7,14 +7,14 @@
 #include <unistd.h>
 
 #include <algorithm>
-#include <cmath>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <stdexcept>
-#include <optional>
 
 #include "bench/latency/noise_probe.hpp"
 #include "bench/soak/replay_stream.hpp"
@@ -358,7 +358,8 @@ LatencyResult run_latency(const LatencyOptions& options) {
   }
   r.loop_seconds = std::chrono::duration<double>(Clock::now() - t_loop).count();
   const double producer_cpu1 = producer.cpu_seconds();
-  if (producer_cpu0 >= 0 && producer_cpu1 >= 0) r.producer_cpu_seconds = producer_cpu1 - producer_cpu0;
+  if (producer_cpu0 >= 0 && producer_cpu1 >= 0)
+    r.producer_cpu_seconds = producer_cpu1 - producer_cpu0;
   if (noise) {
     r.noise_probe.repeats = noise->repeats();
     r.noise_probe.output_identical = noise->output_identical();

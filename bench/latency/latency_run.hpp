@@ -71,7 +71,7 @@ struct LatencyResult {
   ProbeResult noise_probe;
   std::string wait_signal;  // "schedstat run delay" or "involuntary context switches"
   std::string producer_binding, thread_binding;
-  double producer_cpu_seconds = -1;  // the producer thread's CPU time over the frames (< 0: unknown)
+  double producer_cpu_seconds = -1;  // the producer thread's CPU time over the frames; < 0: unknown
   double setup_seconds = 0, loop_seconds = 0;
 };
 
