@@ -364,6 +364,8 @@ LatencyResult run_latency(const LatencyOptions& options) {
     r.noise_probe.repeats = noise->repeats();
     r.noise_probe.output_identical = noise->output_identical();
   }
+  if (o.producer == ProducerKind::sleep && !producer.timer_slack_set())
+    r.producer_binding += " (timer slack not settable: wake-ups up to 50 us late)";
   r.wait_signal = probe.has_schedstat() ? "schedstat run delay (all threads)"
                                         : "involuntary context switches (getrusage)";
   return r;

@@ -2,6 +2,7 @@
 
 #include <pthread.h>
 #include <sched.h>
+#include <sys/prctl.h>
 #include <time.h>
 
 #include <cerrno>
@@ -95,6 +96,9 @@ double Producer::cpu_seconds() const {
 }
 
 void Producer::loop() {
+  // The kernel delays a normal thread's timer wake-ups by up to its timer slack (50 us by
+  // default) to batch them; a release schedule wants them on time.
+  if (kind_ == ProducerKind::sleep) timer_slack_set_ = prctl(PR_SET_TIMERSLACK, 1UL) == 0;
   long long done = 0;
   for (;;) {
     long long s;

@@ -1,8 +1,9 @@
 // bench_latency's WFS packet producer (docs/latency.md): a thread that releases packet k of each
 // frame at the frame's start + release_us[k], either busy-waiting on the clock (spin: exact to a
 // fraction of a microsecond, but it holds its CPU through the readout) or sleeping until each
-// release time (sleep: clock_nanosleep TIMER_ABSTIME, so the CPU is free between packets and a
-// reconstructor thread may share it). Each release's error (actual minus scheduled) is recorded.
+// release time (sleep: clock_nanosleep TIMER_ABSTIME with a 1 ns timer slack, so the CPU is free
+// between packets and a reconstructor thread may share it). Each release's error (actual minus
+// scheduled) is recorded.
 #pragma once
 
 #include <pthread.h>
@@ -32,6 +33,8 @@ class Producer {
   Producer& operator=(const Producer&) = delete;
   bool pinned() const { return pinned_; }
   ProducerKind kind() const { return kind_; }
+  // Whether the sleeping producer's timer slack was set to 1 ns (read after the first frame).
+  bool timer_slack_set() const { return timer_slack_set_.load(std::memory_order_relaxed); }
 
   // Starts a frame now: this instant is the schedule's zero.
   void start_frame();
@@ -57,6 +60,7 @@ class Producer {
   std::mutex mutex_;  // sleep: the producer blocks between frames on `wake_`
   std::condition_variable wake_;
   bool pinned_ = false;
+  std::atomic<bool> timer_slack_set_{false};  // sleep: the thread's timer slack set to 1 ns
   std::thread thread_;
   pthread_t handle_{};  // thread_'s, for its CPU-time clock
 };
