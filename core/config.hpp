@@ -99,6 +99,11 @@ struct ReconstructorConfig {
   // (docs/prior-calibration.md), so D is scaled by 0.35.
   double prior_scale = 0.35;
   bool tip_tilt_removal = true; // (I - T) C^-1 (I - T) for the LGS
+  // Model-error slope variance per slope, rad^2 of 500 nm phase difference across d, added to
+  // each WFS's photon-noise covariance in C_g (docs/mathematics.md, Noise C_eta): the part of the
+  // data error that does not fall with the flux. 0 = photon noise only.
+  double model_error_lgs = 0.0;
+  double model_error_ngs = 0.0;
   // Bad frames (docs/reliability.md): "strict" rejects a frame with a non-finite slope or a
   // missing WFS; "predict" replaces a bad WFS by the model's prediction for that frame.
   std::string bad_frames = "strict";

@@ -37,6 +37,10 @@ const char* const kPhotonPhysics =
     "photons per subaperture and frame; below 1 there is no spot to centroid, above 1e9 no "
     "detector holds the charge (full wells are about 1e5 electrons per pixel)";
 
+const char* const kModelErrorPhysics =
+    "a slope variance in rad^2; 1e4 is a 100 rad rms phase difference across one subaperture, "
+    "beyond any turbulence (the LGS photon noise at one photon is about 200 rad^2)";
+
 std::vector<ConfigKey> make_keys() {
   return {
     {"", "name", "-", nullptr,
@@ -285,6 +289,19 @@ std::vector<ConfigKey> make_keys() {
      "apply (I - T) C^-1 (I - T) to the LGS slopes",
      field<bool>([](Config& c, std::size_t i) { return &c.reconstructor.tip_tilt_removal; }),
      {}},
+    {"reconstructor", "model_error_lgs", "rad^2", "rad^2 per slope, added to the photon noise",
+     "in [0, 1e4]",
+     "model-error variance of every LGS slope (500 nm phase difference across d), added to the "
+     "photon noise in C_g before the elongation inverse and the tip-tilt removal "
+     "(docs/mathematics.md, Noise C_eta); 0 = photon noise only",
+     field<double>([](Config& c, std::size_t i) { return &c.reconstructor.model_error_lgs; }),
+     {non_negative(), physical(0, 1e4, kModelErrorPhysics)}},
+    {"reconstructor", "model_error_ngs", "rad^2", "rad^2 per slope, added to the photon noise",
+     "in [0, 1e4]",
+     "model-error variance of every NGS slope (mean of fine slopes, same unit), added to the "
+     "photon noise in C_g (docs/mathematics.md, Noise C_eta); 0 = photon noise only",
+     field<double>([](Config& c, std::size_t i) { return &c.reconstructor.model_error_ngs; }),
+     {non_negative(), physical(0, 1e4, kModelErrorPhysics)}},
     {"reconstructor", "bad_frames", "-", "\"strict\" or \"predict\"",
      "\"strict\" / \"predict\"",
      "what a frame with a bad WFS does (docs/reliability.md): strict refuses non-finite slopes "

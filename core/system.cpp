@@ -284,41 +284,53 @@ void build_interpolation_plans(System& sys) {
   }
 }
 
-// C_g^-1 at unit sigma (docs/mathematics.md, Noise C_eta): per LGS subaperture the Sherman-Morrison
-// inverse of I + k beta beta^T, k = alpha_eta^2 / f^2, beta = (FWHM_Na / H^2)(xbar - x_LL).
 void build_noise_plans(System& sys) {
-  const Config& c = sys.config;
-  const int n_sub = sys.n_sub;
-  const double d = sys.subap_size;
   for (WavefrontSensor& w : sys.wfs) {
-    kernels::NoiseWeightPlan& p = w.noise;
-    p = {};
-    p.inv_sigma2 = 1.0 / (w.sigma * w.sigma);
-    if (!w.is_lgs()) {
-      p.n_active = sys.ngs_binning.n_big_active();
-      p.remove_tip_tilt = false;
-      continue;
-    }
-    p.n_active = sys.sh.n_active();
-    p.remove_tip_tilt = c.reconstructor.tip_tilt_removal;
-    const double k = c.reconstructor.alpha_eta * c.reconstructor.alpha_eta / (w.spot_fwhm * w.spot_fwhm);
-    const double elong = c.lgs.na_fwhm / (w.height * w.height);
-    p.wxx.resize(p.n_active);
-    p.wxy.resize(p.n_active);
-    p.wyy.resize(p.n_active);
-    for (int a = 0; a < p.n_active; ++a) {
-      const int i = sys.sh.active[a] / n_sub, j = sys.sh.active[a] % n_sub;
-      const double xbar = (j + 0.5 - 0.5 * n_sub) * d, ybar = (i + 0.5 - 0.5 * n_sub) * d;
-      const double bx = elong * (xbar - w.launch_x), by = elong * (ybar - w.launch_y);
-      const double q = k / (1.0 + k * (bx * bx + by * by));
-      p.wxx[a] = 1.0 - q * bx * bx;
-      p.wxy[a] = -q * bx * by;
-      p.wyy[a] = 1.0 - q * by * by;
-    }
+    w.model_error = w.is_lgs() ? sys.config.reconstructor.model_error_lgs
+                               : sys.config.reconstructor.model_error_ngs;
+    w.noise = noise_weight_plan(sys, w, w.model_error);
   }
 }
 
 }  // namespace
+
+// C_g^-1 (docs/mathematics.md, Noise C_eta): per LGS subaperture the Sherman-Morrison inverse of
+// I + k beta beta^T, k = alpha_eta^2 / f^2, beta = (FWHM_Na / H^2)(xbar - x_LL). A model error m
+// makes C = sigma^2 (I + k beta beta^T) + m I = (sigma^2 + m)(I + k' beta beta^T) with
+// k' = k sigma^2 / (sigma^2 + m): the same form, so every kernel applies it unchanged.
+kernels::NoiseWeightPlan noise_weight_plan(const System& sys, const WavefrontSensor& w,
+                                           double model_error) {
+  const Config& c = sys.config;
+  const int n_sub = sys.n_sub;
+  const double d = sys.subap_size;
+  const double s2 = w.sigma * w.sigma;
+  kernels::NoiseWeightPlan p;
+  // m = 0 keeps the photon-only arithmetic (bitwise the results without the key).
+  p.inv_sigma2 = model_error > 0 ? 1.0 / (s2 + model_error) : 1.0 / s2;
+  if (!w.is_lgs()) {
+    p.n_active = sys.ngs_binning.n_big_active();
+    p.remove_tip_tilt = false;
+    return p;
+  }
+  p.n_active = sys.sh.n_active();
+  p.remove_tip_tilt = c.reconstructor.tip_tilt_removal;
+  double k = c.reconstructor.alpha_eta * c.reconstructor.alpha_eta / (w.spot_fwhm * w.spot_fwhm);
+  if (model_error > 0) k *= s2 / (s2 + model_error);
+  const double elong = c.lgs.na_fwhm / (w.height * w.height);
+  p.wxx.resize(p.n_active);
+  p.wxy.resize(p.n_active);
+  p.wyy.resize(p.n_active);
+  for (int a = 0; a < p.n_active; ++a) {
+    const int i = sys.sh.active[a] / n_sub, j = sys.sh.active[a] % n_sub;
+    const double xbar = (j + 0.5 - 0.5 * n_sub) * d, ybar = (i + 0.5 - 0.5 * n_sub) * d;
+    const double bx = elong * (xbar - w.launch_x), by = elong * (ybar - w.launch_y);
+    const double q = k / (1.0 + k * (bx * bx + by * by));
+    p.wxx[a] = 1.0 - q * bx * bx;
+    p.wxy[a] = -q * bx * by;
+    p.wyy[a] = 1.0 - q * by * by;
+  }
+  return p;
+}
 
 int System::n_lgs() const {
   return static_cast<int>(std::count_if(wfs.begin(), wfs.end(), [](const auto& w) { return w.is_lgs(); }));
@@ -339,7 +351,10 @@ void set_photons(System& sys, double lgs_photons, double ngs_photons) {
   for (WavefrontSensor& w : sys.wfs) {
     w.photons = w.is_lgs() ? lgs_photons : ngs_photons;
     w.sigma = slope_noise_sigma(sys.subap_size, w.spot_fwhm, w.photons, sys.config.atmosphere.wavelength);
-    w.noise.inv_sigma2 = 1.0 / (w.sigma * w.sigma);
+    if (w.model_error > 0)
+      w.noise = noise_weight_plan(sys, w, w.model_error);
+    else
+      w.noise.inv_sigma2 = 1.0 / (w.sigma * w.sigma);
   }
 }
 

@@ -34,6 +34,7 @@ struct WavefrontSensor {
   double photons = 0;              // per subaperture per frame
   double spot_fwhm = 0;            // rad
   double sigma = 0;                // slope noise standard deviation (rad of 500 nm phase)
+  double model_error = 0;          // model-error variance per slope, rad^2 (added in C_g)
   int n_slopes = 0;                // 2 * active (fine for LGS, big for NGS)
   std::size_t slope_offset = 0;    // into the concatenated slope vector
   kernels::NoiseWeightPlan noise;  // C_g^-1 (with tip-tilt removal for an LGS)
@@ -97,7 +98,18 @@ System build_system(const Config& cfg);
 //   sigma = (2 pi d / lambda_ref) * f / (2.355 sqrt(n)).
 double slope_noise_sigma(double subap_size, double spot_fwhm, double photons, double lambda_ref);
 
+// The noise weight C_g^-1 of WFS w (docs/mathematics.md, Noise C_eta) with the model-error
+// variance `model_error` (rad^2 per slope) added to its photon noise: C_g = sigma^2 C_1 + m I,
+// stored as inv_sigma2 = 1 / (sigma^2 + m) times the unit blocks of C_1 with the elongation
+// weight k scaled by sigma^2 / (sigma^2 + m). model_error = 0 is the photon-noise model (what
+// the simulated noise draws from).
+kernels::NoiseWeightPlan noise_weight_plan(const System& sys, const WavefrontSensor& w,
+                                           double model_error);
+
 // Sets every WFS's photon count (and so sigma and noise.inv_sigma2) without rebuilding the rest.
+// With a model error the noise plan is rebuilt (its LGS blocks depend on sigma^2 / (sigma^2 + m)),
+// so a JacobiPreconditioner::update_flux afterwards keeps the set-up's blocks for those LGSs: a
+// valid but no longer exact diagonal; construct the preconditioner again for the exact one.
 void set_photons(System& sys, double lgs_photons, double ngs_photons);
 
 }  // namespace fewha

@@ -95,6 +95,7 @@ SimResult run_simulation(const Config& cfg_in, const std::vector<ControllerSpec>
   // reconstructors model it with their own alpha_eta.
   Config truth_cfg = cfg;
   truth_cfg.reconstructor.alpha_eta = 1.0;
+  truth_cfg.reconstructor.model_error_lgs = truth_cfg.reconstructor.model_error_ngs = 0.0;
   const System truth = build_system(truth_cfg);
   const PhaseGrid grid = make_phase_grid(truth, cfg.sim.samples_per_subap);
   const int n_wfs = static_cast<int>(truth.wfs.size());

@@ -151,13 +151,16 @@ void MirrorSurfaces::phase(int k, const float* commands, double* out) const {
 // Sherman-Morrison, built with the System's alpha_eta); the tip-tilt projection (I - T) is a
 // separate flag applied by the kernel, not folded into these fields, so the 2 x 2 inverse of (wxx,
 // wxy; wxy, wyy) is exactly C_ij / sigma^2. The simulator's System is built with alpha_eta = 1 (the
-// physical elongation).
+// physical elongation). The noise is drawn from the photon noise alone: a model-error variance of
+// the System's reconstructor settings (reconstructor.model_error_*) is not part of it.
 NoiseCholesky lgs_noise_cholesky(const System& sys) {
   NoiseCholesky chol;
   for (const WavefrontSensor& w : sys.wfs) {
     if (w.noise.wxx.empty()) continue;
-    for (int i = 0; i < w.noise.n_active; ++i) {
-      const double a = w.noise.wxx[i], b = w.noise.wxy[i], c = w.noise.wyy[i];
+    const kernels::NoiseWeightPlan photon =
+        w.model_error > 0 ? noise_weight_plan(sys, w, 0.0) : w.noise;
+    for (int i = 0; i < photon.n_active; ++i) {
+      const double a = photon.wxx[i], b = photon.wxy[i], c = photon.wyy[i];
       const double det = a * c - b * b;
       const double cxx = c / det, cxy = -b / det, cyy = a / det;
       // Cholesky C = L L^T, L = [l11 0; l21 l22]: (ex, ey) = L (u, v) has covariance C.

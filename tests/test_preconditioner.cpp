@@ -187,6 +187,18 @@ TEST(JacobiPreconditioner, ProbedDiagonalEqualsBruteForceOnTiny) {
   }
 }
 
+// With a model-error variance in C_g (reconstructor.model_error_*) the LGS blocks carry a smaller
+// elongation term and every WFS a smaller weight; the probed diagonal stays exact.
+TEST(JacobiPreconditioner, ProbedDiagonalIsExactWithAModelError) {
+  Config cfg = tiny_config(true);
+  cfg.reconstructor.alpha_eta = 0.5;
+  cfg.reconstructor.model_error_lgs = 0.03;
+  cfg.reconstructor.model_error_ngs = 2e-5;
+  Problem<double> p(cfg);
+  JacobiPreconditioner jac(p.op, p.sys.config.reconstructor.tau);
+  expect_exact(p, jac, all_indices(p.sys.n_coeffs), 1e-12, "tiny, model error");
+}
+
 TEST(JacobiPreconditioner, BatchedProbingIsExact) {
   for (bool tt : {true, false}) {
     Problem<double> p(tiny_fine_config(tt));
