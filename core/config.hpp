@@ -104,6 +104,9 @@ struct ReconstructorConfig {
   // data error that does not fall with the flux. 0 = photon noise only.
   double model_error_lgs = 0.0;
   double model_error_ngs = 0.0;
+  // "isotropic": m I per LGS subaperture; "elongated": m (I + k beta beta^T), in the shape of the
+  // photon covariance (the elongation term then grows with m as well).
+  std::string model_error_shape = "isotropic";
   // Bad frames (docs/reliability.md): "strict" rejects a frame with a non-finite slope or a
   // missing WFS; "predict" replaces a bad WFS by the model's prediction for that frame.
   std::string bad_frames = "strict";

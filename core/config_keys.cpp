@@ -302,6 +302,13 @@ std::vector<ConfigKey> make_keys() {
      "photon noise in C_g (docs/mathematics.md, Noise C_eta); 0 = photon noise only",
      field<double>([](Config& c, std::size_t i) { return &c.reconstructor.model_error_ngs; }),
      {non_negative(), physical(0, 1e4, kModelErrorPhysics)}},
+    {"reconstructor", "model_error_shape", "-", "\"isotropic\" or \"elongated\"",
+     "\"isotropic\" / \"elongated\"",
+     "shape of the LGS model error per subaperture: isotropic adds model_error_lgs I, elongated "
+     "model_error_lgs (I + k beta beta^T) in the shape of the photon covariance (docs/mathematics.md, "
+     "Noise C_eta)",
+     field<std::string>([](Config& c, std::size_t i) { return &c.reconstructor.model_error_shape; }),
+     {one_of("isotropic|elongated")}},
     {"reconstructor", "bad_frames", "-", "\"strict\" or \"predict\"",
      "\"strict\" / \"predict\"",
      "what a frame with a bad WFS does (docs/reliability.md): strict refuses non-finite slopes "

@@ -297,7 +297,8 @@ void build_noise_plans(System& sys) {
 // C_g^-1 (docs/mathematics.md, Noise C_eta): per LGS subaperture the Sherman-Morrison inverse of
 // I + k beta beta^T, k = alpha_eta^2 / f^2, beta = (FWHM_Na / H^2)(xbar - x_LL). A model error m
 // makes C = sigma^2 (I + k beta beta^T) + m I = (sigma^2 + m)(I + k' beta beta^T) with
-// k' = k sigma^2 / (sigma^2 + m): the same form, so every kernel applies it unchanged.
+// k' = k sigma^2 / (sigma^2 + m): the same form, so every kernel applies it unchanged. The
+// "elongated" shape adds m (I + k beta beta^T) instead: (sigma^2 + m)(I + k beta beta^T).
 kernels::NoiseWeightPlan noise_weight_plan(const System& sys, const WavefrontSensor& w,
                                            double model_error) {
   const Config& c = sys.config;
@@ -315,7 +316,8 @@ kernels::NoiseWeightPlan noise_weight_plan(const System& sys, const WavefrontSen
   p.n_active = sys.sh.n_active();
   p.remove_tip_tilt = c.reconstructor.tip_tilt_removal;
   double k = c.reconstructor.alpha_eta * c.reconstructor.alpha_eta / (w.spot_fwhm * w.spot_fwhm);
-  if (model_error > 0) k *= s2 / (s2 + model_error);
+  if (model_error > 0 && c.reconstructor.model_error_shape != "elongated")
+    k *= s2 / (s2 + model_error);
   const double elong = c.lgs.na_fwhm / (w.height * w.height);
   p.wxx.resize(p.n_active);
   p.wxy.resize(p.n_active);

@@ -10,7 +10,8 @@
 # order): tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half. Two more, not in the
 # default list because of their cost: paper-length (FEWHA-2, FEWHA-4 and LS for 10,000 frames,
 # 10 s, on MAORY at high flux; MAP over the first second is the compare step's) and
-# alpha-flux (one alpha at both fluxes, docs/simulation.md "One alpha across flux").
+# alpha-flux (one alpha at both fluxes, docs/simulation.md "One alpha across flux") and
+# model-error (the same with a model-error variance in the noise model, same section).
 # The tuned values live in configs/maory-high-flux.toml (= the built-in maory) and
 # configs/maory-low-flux.toml: the sweeps of tune-noise start from them, and compare / r0 /
 # seeds use them; tune-gain pins alpha_eta 0.2 and tau 1, the values it was run with. Each MAORY
@@ -22,7 +23,7 @@ build=${1:-build-sim}
 out=${2:-fewha-results/$(hostname -s)/sim}
 shift $(( $# > 2 ? 2 : $# ))
 steps=("$@")
-all_steps="tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half paper-length alpha-flux"
+all_steps="tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half paper-length alpha-flux model-error"
 [ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half)
 
 bash scripts/install-deps.sh
@@ -133,6 +134,49 @@ for step in "${steps[@]}"; do
           gain=0.6; [ $flux = 500 ] && gain=0.4
           run "$fewha" sim sweep --config "$tmp/$t.toml" --iters 4 --alpha 0.3,1,3,10,30,100 \
             --gain $gain --photons $flux --frames 200 --out "$out/alpha-flux/$t-$flux"
+        done
+      done
+      rm -rf "$tmp"
+      ;;
+    model-error)
+      # The alpha-flux sweeps with a model-error slope variance in the reconstructor's noise
+      # model (reconstructor.model_error_lgs / _ngs = each WFS's photon-noise variance at n_m
+      # photons, docs/mathematics.md "Flux, alpha and a model-error variance"): is one alpha
+      # within 0.005 LE Strehl of the best at 500 and 10000 photons? n_m = 556 is what the
+      # alpha-flux step implies; SIM_MODEL_ERRORS picks the n_m (default 0 278 556 1112; "0" is
+      # the photon-only control at the alphas around each flux's best). Then, at n_m = 556, the
+      # elongation weight alpha_eta 0.5 / 1 with the alphas around the best (the model error
+      # dilutes the elongation term, docs/simulation.md) and the model error in the photon
+      # covariance's shape (model_error_shape = "elongated"); SIM_MODEL_ERROR_EXTRA picks these
+      # (default 556eta 556el; empty skips them).
+      tmp=$(mktemp -d)
+      for nm in ${SIM_MODEL_ERRORS-0 278 556 1112} ${SIM_MODEL_ERROR_EXTRA-556eta 556el}; do
+        eta=; shape=isotropic; name=$nm; dir=$nm
+        case "$nm" in
+          *eta) nm=${nm%eta}; name=$nm; dir=$nm-eta; eta=1 ;;
+          *el) nm=${nm%el}; dir=$nm-el; shape=elongated ;;
+        esac
+        # sigma_g^2 = (2 pi d / 500 nm * f / 2.355)^2 / n_m (core/system.cpp, slope_noise_sigma)
+        # for d = 0.5 m, f = 1.1" (LGS) and 1650 nm / 18.5 m (NGS).
+        read -r me_lgs me_ngs < <(awk -v n="$nm" 'BEGIN { pi = atan2(0, -1); a = pi / 648000;
+          if (n == 0) { print 0, 0; exit }
+          k = 2 * pi * 0.5 / 500e-9 / 2.355;
+          printf "%.6g %.6g\n", (k * 1.1 * a)^2 / n, (k * 1650e-9 / 18.5)^2 / n }')
+        printf 'base = "elt-half"\nname = "eh-me%s"\n[loop]\ngain = 0.6\n[reconstructor]\nalpha_eta = 0.5\ntau = 0.3\nmodel_error_lgs = %s\nmodel_error_ngs = %s\nmodel_error_shape = "%s"\n' \
+          "$name" "$me_lgs" "$me_ngs" "$shape" > "$tmp/me$name.toml"
+        for flux in 500 10000; do
+          gain=0.6; [ $flux = 500 ] && gain=0.4
+          if [ -n "$eta" ]; then
+            run "$fewha" sim sweep --config "$tmp/me$name.toml" --iters 4 --alpha 1,1.5,2 \
+              --alpha-eta 0.5,1 --gain $gain --photons $flux --frames 200 \
+              --out "$out/model-error/me$dir-$flux"
+            continue
+          fi
+          alphas=0.3,0.5,1,1.5,2,3,5
+          [ "$nm" = 0 ] && { alphas=10,30; [ $flux = 500 ] && alphas=1,3; }
+          [ $shape = elongated ] && alphas=1,1.5,2
+          run "$fewha" sim sweep --config "$tmp/me$name.toml" --iters 4 --alpha $alphas \
+            --gain $gain --photons $flux --frames 200 --out "$out/model-error/me$dir-$flux"
         done
       done
       rm -rf "$tmp"

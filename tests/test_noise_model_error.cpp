@@ -42,8 +42,10 @@ Eigen::MatrixXd hand_weight(const System& sys, const WavefrontSensor& w, double 
                       ((j + 0.5 - 0.5 * sys.n_sub) * d - w.launch_x);
     const double by = c.lgs.na_fwhm / (c.lgs.height * c.lgs.height) *
                       ((i + 0.5 - 0.5 * sys.n_sub) * d - w.launch_y);
+    // isotropic: sigma^2 (I + k b b^T) + m I; elongated: (sigma^2 + m)(I + k b b^T).
+    const double e2 = c.reconstructor.model_error_shape == "elongated" ? s2 + m : s2;
     Eigen::Matrix2d cov;
-    cov << s2 * (1 + k * bx * bx) + m, s2 * k * bx * by, s2 * k * bx * by, s2 * (1 + k * by * by) + m;
+    cov << e2 * k * bx * bx + s2 + m, e2 * k * bx * by, e2 * k * bx * by, e2 * k * by * by + s2 + m;
     const Eigen::Matrix2d inv = cov.inverse();
     cinv(a, a) = inv(0, 0);
     cinv(a, n + a) = cinv(n + a, a) = inv(0, 1);
@@ -97,6 +99,22 @@ TEST(NoiseModelError, WeightEqualsTheHandInverseWithTipTiltRemoval) {
   Config no_tt = tiny_with_model_error(0.03, 2e-5);
   no_tt.reconstructor.tip_tilt_removal = false;
   expect_weights_match_hand(build_system(no_tt), "model error, no tip-tilt removal");
+}
+
+TEST(NoiseModelError, ElongatedShapeScalesThePhotonCovariance) {
+  Config c = tiny_with_model_error(0.03, 2e-5);
+  c.reconstructor.model_error_shape = "elongated";
+  const System sys = build_system(c);
+  expect_weights_match_hand(sys, "elongated model error");
+  // (sigma^2 + m)(I + k b b^T): the photon-only blocks, one smaller scale.
+  const System photon = build_system(tiny_with_model_error(0, 0));
+  for (std::size_t g = 0; g < sys.wfs.size(); ++g) {
+    EXPECT_EQ(sys.wfs[g].noise.wxx, photon.wfs[g].noise.wxx) << sys.wfs[g].label;
+    const double s2 = sys.wfs[g].sigma * sys.wfs[g].sigma;
+    EXPECT_DOUBLE_EQ(sys.wfs[g].noise.inv_sigma2, 1.0 / (s2 + sys.wfs[g].model_error));
+  }
+  c.reconstructor.model_error_shape = "round";
+  EXPECT_THROW(validate(c), ConfigError);
 }
 
 TEST(NoiseModelError, ZeroIsBitwiseThePhotonOnlyModel) {
