@@ -18,7 +18,9 @@ class JacobiPreconditioner {
   template <class T>
   JacobiPreconditioner(Tomography<T>& op, double tau);
 
-  // Re-forms J^-1 after the photon flux (sys.wfs[g].noise.inv_sigma2) changed.
+  // Re-forms J^-1 after the photon flux (sys.wfs[g].noise.inv_sigma2) changed. Exact for the
+  // photon-only model; with an isotropic LGS model error the blocks change with the flux too
+  // (set_photons), and J keeps the set-up's blocks: still a valid preconditioner, not exact.
   void update_flux(const System& sys, double alpha, const std::vector<double>& prior);
 
   const std::vector<double>& inverse_diagonal() const { return inv_diag_; }
