@@ -80,10 +80,14 @@ FrameBalance frame_balance(const OperatorSchedule& s, std::size_t n_coeffs, int 
   add_forward_dwt(f, s, 1);
   // line 8: one M per iteration
   add_inverse_dwt(f, s, iterations);
-  add(f, s.pupils, iterations);
-  add(f, s.slopes, iterations);
-  add(f, s.weights, iterations);
-  add(f, s.pupil_adjoints, iterations);
+  if (s.fuse_data_term) {
+    add(f, s.fused_wfs, iterations);
+  } else {
+    add(f, s.pupils, iterations);
+    add(f, s.slopes, iterations);
+    add(f, s.weights, iterations);
+    add(f, s.pupil_adjoints, iterations);
+  }
   add(f, s.layer_adjoints, iterations);
   add_forward_dwt(f, s, iterations);
   add(f, vector_phase(s, n_coeffs, iterations, stored), 1);

@@ -30,6 +30,9 @@ Tomography<T>::Tomography(const System& sys, std::vector<double> prior, double a
                           const KernelTable<T>& kernels)
     : sys_(sys), k_(kernels), prior_(prior.begin(), prior.end()), alpha_(alpha) {
   nodal_.resize(sys.n_coeffs);
+  gathered_.resize(sys.n_coeffs);
+  scratch_slopes_.resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
+  scratch_fine_.resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
   slopes_.resize(sys.n_slopes);
   pupil_.assign(sys.wfs.size(), std::vector<T>(sys.pupil_size()));
   fine_slopes_.resize(sys.wfs.size());
@@ -102,18 +105,22 @@ OperatorSchedule Tomography<T>::build_schedule(int threads) const {
     }
   };
   pupil_units(false);
+  std::vector<double> wfs_cost(n_wfs, 0.0);  // the fused pass's units: a whole WFS each
+  for (const WorkUnit& w : u) wfs_cost[w.item] += w.cost;
   s.pupils = phase("P (pupils from layers)", rows);
   pupil_units(true);
   s.dm_pupils = phase("P (pupils from DMs)", rows);
   const std::vector<double> sh_rows = shack_hartmann_row_flops(sys_.sh);
   for (int g = 0; g < n_wfs; ++g)
     for (int i = 0; i < sys_.sh.n_sub; ++i) u.push_back({g, i, sh_rows[i]});
+  for (const WorkUnit& w : u) wfs_cost[w.item] += w.cost;
   s.slopes = phase("Gamma", rows);
   for (int g = 0; g < n_wfs; ++g) {
     double flops = noise_weight_cost(sys_.wfs[g].noise).flops;
     if (!sys_.wfs[g].is_lgs())
       flops += ngs_bin_cost(sys_.ngs_binning).flops + ngs_bin_adjoint_cost(sys_.ngs_binning).flops;
     u.push_back({g, 0, flops});
+    wfs_cost[g] += flops;
   }
   s.weights = phase("C^-1 (and NGS binning)", Split::by_sequence);
   for (int g = 0; g < n_wfs; ++g)
@@ -122,7 +129,16 @@ OperatorSchedule Tomography<T>::build_schedule(int threads) const {
   const std::vector<double> corner_rows = shack_hartmann_adjoint_row_flops(sys_.sh);
   for (int g = 0; g < n_wfs; ++g)
     for (int i = 0; i <= sys_.sh.n_sub; ++i) u.push_back({g, i, corner_rows[i]});
+  for (const WorkUnit& w : u) wfs_cost[w.item] += w.cost;
   s.pupil_adjoints = phase("Gamma^T", rows);
+  for (int g = 0; g < n_wfs; ++g) u.push_back({g, 0, wfs_cost[g]});
+  s.fused_wfs = phase("P, Gamma, C^-1, Gamma^T fused per WFS", Split::by_sequence);
+  // Whole WFSs balance worse than row tiles once there are not many WFSs per thread; the fused
+  // pass is taken while its most loaded thread carries at most kFusedLoadMargin more FLOPs than
+  // the four phases' most loaded threads together (docs/parallel-execution.md).
+  const double phased = s.pupils.largest() + s.slopes.largest() + s.weights.largest() +
+                        s.pupil_adjoints.largest();
+  s.fuse_data_term = s.fused_wfs.largest() <= (1.0 + kFusedLoadMargin) * phased;
   // Layer rows, each gathering from every WFS.
   for (int l = 0; l < n_layers; ++l) {
     std::vector<double> row(sys_.layers[l].n, 0.0);
@@ -277,26 +293,61 @@ void Tomography<T>::finish_coefficients(const Team& t, const OperatorSchedule& s
   t.barrier();
 }
 
+// ---- the kernels of one WFS: the phases run them on row tiles, the fused pass on whole WFSs --
+
+template <class T>
+typename Tomography<T>::WfsBuffers Tomography<T>::buffers(int g, T* slopes) {
+  return {pupil_[g].data(), slopes + sys_.wfs[g].slope_offset, fine_slopes_[g].data()};
+}
+
+template <class T>
+void Tomography<T>::wfs_pupil_rows(int g, const T* x, bool from_dms, T* pupil, int begin,
+                                   int end) {
+  // The wavefront in guide star g's direction: the sum over layers of P_{g,l} f_l (paper
+  // eqs. 3-4), or over the DMs of P_{g,m} a_m. The first term overwrites: no zero pass.
+  if (from_dms) {
+    for (std::size_t m = 0; m < sys_.dms.size(); ++m)
+      (m == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
+          sys_.dm_to_pupil[g][m], x + sys_.dms[m].offset, pupil, begin, end);
+  } else {
+    for (std::size_t l = 0; l < sys_.layers.size(); ++l)
+      (l == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
+          sys_.layer_to_pupil[g][l], x + sys_.layers[l].offset, pupil, begin, end);
+  }
+}
+
+template <class T>
+void Tomography<T>::wfs_slope_rows(int g, const WfsBuffers& b, int begin, int end) {
+  k_.shack_hartmann_rows(sys_.sh, b.pupil, sys_.wfs[g].is_lgs() ? b.slopes : b.fine, begin, end);
+}
+
+template <class T>
+void Tomography<T>::wfs_weight(int g, const T* in_g, const WfsBuffers& b, bool with_binning) {
+  const WavefrontSensor& wfs = sys_.wfs[g];
+  if (!wfs.is_lgs() && with_binning) {
+    k_.ngs_bin(sys_.ngs_binning, b.fine, b.slopes);
+    k_.noise_weight(wfs.noise, b.slopes, b.slopes);
+  } else {
+    k_.noise_weight(wfs.noise, in_g, b.slopes);
+  }
+  if (!wfs.is_lgs()) k_.ngs_bin_adjoint(sys_.ngs_binning, b.slopes, b.fine);
+}
+
+template <class T>
+void Tomography<T>::wfs_pupil_adjoint_rows(int g, const WfsBuffers& b, int begin, int end) {
+  k_.shack_hartmann_adjoint_rows(sys_.sh, sys_.wfs[g].is_lgs() ? b.slopes : b.fine, b.pupil,
+                                 begin, end);
+}
+
+// ---- phases over all WFSs ----------------------------------------------------------------------
+
 template <class T>
 void Tomography<T>::pupils_from(const Team& t, const PhasePartition& p, const T* x, bool from_dms,
                                 int only_wfs) {
   FEWHA_REGION(markers::kPropagation);
-  // The wavefront in each guide star's direction: the sum over layers of P_{g,l} f_l (paper
-  // eqs. 3-4), or over the DMs of P_{g,m} a_m. The first term overwrites: no zero pass.
-  for (const Tile& tile : p.tiles[t.thread()]) {
-    if (only_wfs >= 0 && tile.item != only_wfs) continue;
-    T* pupil = pupil_[tile.item].data();
-    if (from_dms) {
-      for (std::size_t m = 0; m < sys_.dms.size(); ++m)
-        (m == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
-            sys_.dm_to_pupil[tile.item][m], x + sys_.dms[m].offset, pupil, tile.begin, tile.end);
-    } else {
-      for (std::size_t l = 0; l < sys_.layers.size(); ++l)
-        (l == 0 ? k_.bilinear_apply_rows : k_.bilinear_apply_add_rows)(
-            sys_.layer_to_pupil[tile.item][l], x + sys_.layers[l].offset, pupil, tile.begin,
-            tile.end);
-    }
-  }
+  for (const Tile& tile : p.tiles[t.thread()])
+    if (only_wfs < 0 || tile.item == only_wfs)
+      wfs_pupil_rows(tile.item, x, from_dms, pupil_[tile.item].data(), tile.begin, tile.end);
   t.barrier();
 }
 
@@ -304,12 +355,9 @@ template <class T>
 void Tomography<T>::slopes_from_pupils(const Team& t, const OperatorSchedule& s, T* slopes,
                                        int only_wfs) {
   FEWHA_REGION(markers::kShackHartmann);
-  for (const Tile& tile : s.slopes.tiles[t.thread()]) {
-    if (only_wfs >= 0 && tile.item != only_wfs) continue;
-    const WavefrontSensor& g = sys_.wfs[tile.item];
-    T* out = g.is_lgs() ? slopes + g.slope_offset : fine_slopes_[tile.item].data();
-    k_.shack_hartmann_rows(sys_.sh, pupil_[tile.item].data(), out, tile.begin, tile.end);
-  }
+  for (const Tile& tile : s.slopes.tiles[t.thread()])
+    if (only_wfs < 0 || tile.item == only_wfs)
+      wfs_slope_rows(tile.item, buffers(tile.item, slopes), tile.begin, tile.end);
   t.barrier();
 }
 
@@ -327,19 +375,10 @@ template <class T>
 void Tomography<T>::weight_slopes(const Team& t, const OperatorSchedule& s, const T* in, T* w,
                                   bool with_binning, int only_wfs) {
   FEWHA_REGION(markers::kNoiseWeight);
-  for (const Tile& tile : s.weights.tiles[t.thread()]) {
-    const int g = tile.item;
-    if (only_wfs >= 0 && g != only_wfs) continue;
-    const WavefrontSensor& wfs = sys_.wfs[g];
-    T* w_g = w + wfs.slope_offset;
-    if (!wfs.is_lgs() && with_binning) {
-      k_.ngs_bin(sys_.ngs_binning, fine_slopes_[g].data(), w_g);
-      k_.noise_weight(wfs.noise, w_g, w_g);
-    } else {
-      k_.noise_weight(wfs.noise, in + wfs.slope_offset, w_g);
-    }
-    if (!wfs.is_lgs()) k_.ngs_bin_adjoint(sys_.ngs_binning, w_g, fine_slopes_[g].data());
-  }
+  for (const Tile& tile : s.weights.tiles[t.thread()])
+    if (only_wfs < 0 || tile.item == only_wfs)
+      wfs_weight(tile.item, in + sys_.wfs[tile.item].slope_offset, buffers(tile.item, w),
+                 with_binning);
   t.barrier();
 }
 
@@ -347,12 +386,10 @@ template <class T>
 void Tomography<T>::pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w,
                                    int only_wfs) {
   FEWHA_REGION(markers::kShackHartmannAdjoint);
-  for (const Tile& tile : s.pupil_adjoints.tiles[t.thread()]) {
-    if (only_wfs >= 0 && tile.item != only_wfs) continue;
-    const WavefrontSensor& g = sys_.wfs[tile.item];
-    const T* in = g.is_lgs() ? w + g.slope_offset : fine_slopes_[tile.item].data();
-    k_.shack_hartmann_adjoint_rows(sys_.sh, in, pupil_[tile.item].data(), tile.begin, tile.end);
-  }
+  for (const Tile& tile : s.pupil_adjoints.tiles[t.thread()])
+    if (only_wfs < 0 || tile.item == only_wfs)
+      wfs_pupil_adjoint_rows(tile.item, buffers(tile.item, const_cast<T*>(w)), tile.begin,
+                             tile.end);
   t.barrier();
 }
 
@@ -367,6 +404,58 @@ void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* 
     for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
       k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
                                    tile.begin, tile.end);
+  }
+  t.barrier();
+}
+
+template <class T>
+void Tomography<T>::add_wfs_to_layer_rows(int g, int l, const T* pupil, T* f_l, int begin,
+                                          int end) {
+  // layers_adjoint's sum for one WFS: rows that start at WFS 0 (zeros), then each WFS in
+  // ascending order, so that a caller going g = 0, 1, ... gives layers_adjoint's bits.
+  const LayerGrid& layer = sys_.layers[l];
+  if (g == 0) std::fill(f_l + begin * layer.n, f_l + end * layer.n, T(0));
+  k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][l], pupil, f_l, begin, end);
+}
+
+template <class T>
+void Tomography<T>::data_term_fused(const Team& t, const OperatorSchedule& s, const T* f,
+                                    T* slopes, T* gathered) {
+  // Gamma_g^T C_g^-1 Gamma_g P_g f for each of this thread's whole WFSs in turn, while its pupil
+  // (pupil_n^2 values) and slopes stay in L1/L2: the kernels of the four phases above on all
+  // rows of the WFS, so every value is bitwise the phased one. The regions switch per kernel,
+  // so likwid still reports each phase under its own name.
+  // With `gathered` (a team of one thread, which goes through the WFSs in ascending order),
+  // P_g^T of the pupil follows at once into `gathered` (f is still being read), in
+  // layers_adjoint's order of additions; the pupil and slopes are then dead after each WFS,
+  // so every WFS reuses one scratch set (working set: docs/parallel-execution.md).
+  for (const Tile& tile : s.fused_wfs.tiles[t.thread()]) {
+    const int g = tile.item;
+    const WfsBuffers b = gathered ? WfsBuffers{pupil_[0].data(), scratch_slopes_.data(),
+                                               scratch_fine_.data()}
+                                  : buffers(g, slopes);
+    {
+      FEWHA_REGION(markers::kPropagation);
+      wfs_pupil_rows(g, f, false, b.pupil, 0, sys_.pupil_n);
+    }
+    {
+      FEWHA_REGION(markers::kShackHartmann);
+      wfs_slope_rows(g, b, 0, sys_.sh.n_sub);
+    }
+    {
+      FEWHA_REGION(markers::kNoiseWeight);
+      wfs_weight(g, b.slopes, b, true);
+    }
+    {
+      FEWHA_REGION(markers::kShackHartmannAdjoint);
+      wfs_pupil_adjoint_rows(g, b, 0, sys_.sh.n_sub + 1);
+    }
+    if (gathered) {
+      FEWHA_REGION(markers::kPropagationAdjoint);
+      for (std::size_t l = 0; l < sys_.layers.size(); ++l)
+        add_wfs_to_layer_rows(g, static_cast<int>(l), b.pupil, gathered + sys_.layers[l].offset,
+                              0, sys_.layers[l].n);
+    }
   }
   t.barrier();
 }
@@ -449,12 +538,22 @@ void Tomography<T>::apply_operator(const T* c, T* out, bool with_prior) {
   run([&](Team& t, const OperatorSchedule& s) {
     t.barrier();
     inverse_dwt(t, s, c, nodal_.data());                        // W^-1 c
-    pupils_from(t, s.pupils, nodal_.data(), false);             // A W^-1 c
-    slopes_from_pupils(t, s, slopes_.data());
-    weight_slopes(t, s, slopes_.data(), slopes_.data(), true);  // C^-1 A W^-1 c
-    pupils_adjoint(t, s, slopes_.data());                       // A^T C^-1 ...
-    layers_adjoint(t, s, nodal_.data());
-    forward_dwt(t, s, nodal_.data(), out);                      // W^-T ... + alpha D c
+    const T* layers = nodal_.data();                            // A^T C^-1 A W^-1 c
+    if (fuses_data_term(s) && t.size() == 1) {                  // all of it per WFS
+      data_term_fused(t, s, nodal_.data(), slopes_.data(), gathered_.data());
+      layers = gathered_.data();
+    } else {
+      if (fuses_data_term(s)) {                                 // Gamma^T C^-1 Gamma P per WFS
+        data_term_fused(t, s, nodal_.data(), slopes_.data(), nullptr);
+      } else {
+        pupils_from(t, s.pupils, nodal_.data(), false);         // A W^-1 c
+        slopes_from_pupils(t, s, slopes_.data());
+        weight_slopes(t, s, slopes_.data(), slopes_.data(), true);  // C^-1 A W^-1 c
+        pupils_adjoint(t, s, slopes_.data());                   // Gamma^T C^-1 ...
+      }
+      layers_adjoint(t, s, nodal_.data());                      // P^T gathered by layer rows
+    }
+    forward_dwt(t, s, layers, out);                             // W^-T ... + alpha D c
     finish_coefficients(t, s, with_prior ? c : nullptr, out);
   });
 }
@@ -507,13 +606,9 @@ void Tomography<T>::rhs_gather_wfs(int g) {
   // layers_adjoint's tiles and additions, one WFS of its loop at a time.
   run([&](Team& t, const OperatorSchedule& sc) {
     t.barrier();
-    for (const Tile& tile : sc.layer_adjoints.tiles[t.thread()]) {
-      const LayerGrid& layer = sys_.layers[tile.item];
-      T* f_l = nodal_.data() + layer.offset;
-      if (g == 0) std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
-      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
-                                   tile.begin, tile.end);
-    }
+    for (const Tile& tile : sc.layer_adjoints.tiles[t.thread()])
+      add_wfs_to_layer_rows(g, tile.item, pupil_[g].data(),
+                            nodal_.data() + sys_.layers[tile.item].offset, tile.begin, tile.end);
     t.barrier();
   });
 }
@@ -563,7 +658,8 @@ void Tomography<T>::tomography_wfs_adjoint_add(int g, const T* slopes_g, T* f) {
 
 template <class T>
 std::size_t Tomography<T>::workspace_bytes() const {
-  std::size_t n = prior_.size() + nodal_.size() + slopes_.size();
+  std::size_t n = prior_.size() + nodal_.size() + gathered_.size() + slopes_.size() +
+                  scratch_slopes_.size() + scratch_fine_.size();
   for (const auto& v : pupil_) n += v.size();
   for (const auto& v : fine_slopes_) n += v.size();
   for (const auto& v : dwt_work_) n += v.size();

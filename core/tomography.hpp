@@ -50,15 +50,28 @@ struct OperatorSchedule {
   PhasePartition binning;                  // B alone (dm_slopes, tomography): one unit per NGS
   PhasePartition pupil_adjoints;           // Gamma^T: corner rows of every WFS
   PhasePartition layer_adjoints;           // P^T: layer rows, gathered from every WFS
+  // apply_M's fused pass: P, Gamma, C^-1 (with B, B^T) and Gamma^T of one WFS back to back, a
+  // whole WFS per unit (cost: the four phases' FLOPs of that WFS).
+  PhasePartition fused_wfs;
+  bool fuse_data_term = true;              // DataTermPass::automatic's choice at this count
   PhasePartition fitting;                  // F: actuator rows of every DM
   std::vector<int> fine_levels;            // level sizes m >= kSplitFrom, ascending
 };
+
+// How apply_M and apply_data_term run Gamma^T C^-1 Gamma P: the fused pass (one WFS at a time,
+// whole WFSs per thread: OperatorSchedule::fused_wfs), the four phases over all WFSs with
+// barriers between them (pupils, slopes, weights, pupil_adjoints), or the schedule's choice for
+// the team size (OperatorSchedule::fuse_data_term). Both give bitwise the same result.
+enum class DataTermPass { automatic, fused, phased };
 
 template <class T>
 class Tomography {
  public:
   // DWT levels from this size up are split by rows; smaller ones run whole, one thread a layer.
   static constexpr int kSplitFrom = 16;
+  // DataTermPass::automatic fuses while the whole-WFS split costs at most this much more load
+  // on the busiest thread than the phases' row tiles (measured gain of fusing: docs/roofline.md).
+  static constexpr double kFusedLoadMargin = 0.05;
 
   // `sys` must outlive the operator. `prior` holds D (one value per coefficient).
   Tomography(const System& sys, std::vector<double> prior, double alpha,
@@ -80,6 +93,15 @@ class Tomography {
     for (const OperatorSchedule& s : schedules_)
       if (s.threads == threads) return true;
     return false;
+  }
+
+  // The data term's pass in apply_M / apply_data_term (automatic unless set; outside a region).
+  void set_data_term_pass(DataTermPass pass) { data_term_pass_ = pass; }
+  DataTermPass data_term_pass() const { return data_term_pass_; }
+  // Whether apply_M fuses with this schedule (its team size) under the current setting.
+  bool fuses_data_term(const OperatorSchedule& s) const {
+    return data_term_pass_ == DataTermPass::automatic ? s.fuse_data_term
+                                                      : data_term_pass_ == DataTermPass::fused;
   }
 
   // f = W^-1 c and c = W^-T f, layer by layer.
@@ -149,6 +171,27 @@ class Tomography {
                      bool with_binning, int only_wfs = -1);
   void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w, int only_wfs = -1);
   void layers_adjoint(const Team& t, const OperatorSchedule& s, T* f);
+  // Gamma^T C^-1 Gamma P f into the pupils, this thread's whole WFSs of s.fused_wfs one by one.
+  // With `gathered` (one thread only), also P_g^T of each pupil into it right after Gamma_g^T.
+  void data_term_fused(const Team& t, const OperatorSchedule& s, const T* f, T* slopes,
+                       T* gathered);
+  // Where the kernels of one WFS read and write: its pupil, its (binned) slopes and, for an
+  // NGS, its fine slopes. buffers() gives WFS g's own, the fully fused pass one scratch set.
+  struct WfsBuffers {
+    T* pupil;
+    T* slopes;
+    T* fine;
+  };
+  WfsBuffers buffers(int g, T* slopes);
+  // The kernels of WFS g on its pupil rows / subaperture rows / corner rows [begin, end), and its
+  // whole noise weight (in_g: its input slopes unless an NGS bins them): the phases run them on
+  // their tiles, the fused pass on all rows.
+  void wfs_pupil_rows(int g, const T* x, bool from_dms, T* pupil, int begin, int end);
+  void wfs_slope_rows(int g, const WfsBuffers& b, int begin, int end);
+  void wfs_weight(int g, const T* in_g, const WfsBuffers& b, bool with_binning);
+  void wfs_pupil_adjoint_rows(int g, const WfsBuffers& b, int begin, int end);
+  // f_l rows [begin, end) of layer l += P_{g,l}^T pupil, zeroed first when g == 0.
+  void add_wfs_to_layer_rows(int g, int l, const T* pupil, T* f_l, int begin, int end);
   void apply_operator(const T* c, T* out, bool with_prior);
   // s = Gamma P x of all WFSs, x the layers' nodal values or (from_dms) the DM shapes.
   void slopes_from(const T* x, T* s, bool from_dms);
@@ -163,7 +206,10 @@ class Tomography {
   const KernelTable<T>& k_;
   std::vector<T> prior_;
   double alpha_;
+  DataTermPass data_term_pass_ = DataTermPass::automatic;
   std::vector<T> nodal_, slopes_;
+  // The fully fused pass (a team of one thread): its P^T output and its one WFS's slopes.
+  std::vector<T> gathered_, scratch_slopes_, scratch_fine_;
   std::vector<std::vector<T>> pupil_, fine_slopes_;  // per WFS
   std::vector<std::vector<T>> dwt_work_;             // per layer
   std::vector<std::vector<T>> lines_;                // per thread: a DWT row pass's line

@@ -27,6 +27,30 @@ void register_apply_M() {
   register_for_variants(s);
 }
 
+// apply_M with the data term's pass forced: the fused per-WFS pass against the four phases with
+// barriers between them (core/tomography.hpp, DataTermPass). Bitwise the same result; run them
+// with --benchmark_enable_random_interleaving for an interleaved A/B comparison.
+void register_apply_M_pass(const char* family, DataTermPass pass) {
+  BenchmarkSpec s;
+  s.family = family;
+  s.size = "maory";
+  s.cost = apply_M_cost(maory().sys);
+  s.body = [pass](benchmark::State& state, const KernelTable<float>& k, const char* region) {
+    Tomography<float>& op = maory_operator(k);
+    const std::vector<float> c = random_vector(op.n_coeffs(), 20);
+    std::vector<float> out(op.n_coeffs());
+    op.set_data_term_pass(pass);
+    FEWHA_MARKER_START(region);
+    for (auto _ : state) {
+      op.apply_M(c.data(), out.data());
+      benchmark::ClobberMemory();
+    }
+    FEWHA_MARKER_STOP(region);
+    op.set_data_term_pass(DataTermPass::automatic);
+  };
+  register_for_variants(s);
+}
+
 void register_rhs() {
   BenchmarkSpec s;
   s.family = "rhs";
@@ -76,6 +100,8 @@ void register_frame(int iterations) {
 
 void register_composite_benchmarks() {
   register_apply_M();
+  register_apply_M_pass("apply_M_fused", DataTermPass::fused);
+  register_apply_M_pass("apply_M_phased", DataTermPass::phased);
   register_rhs();
   register_frame(2);
   register_frame(4);
