@@ -100,6 +100,35 @@ TEST(FrameBalance, MaoryPartitionsAreBalancedFrom1To16Threads) {
   }
 }
 
+// The fused per-WFS data term takes whole WFSs per thread: on MAORY's 9 WFSs the automatic
+// choice fuses at 1 to 3 threads and at 9, and keeps the phases' row tiles where whole WFSs
+// would leave the busiest thread more than kFusedLoadMargin over them (6 to 8, 10 and more).
+TEST(FusedDataTerm, MaoryFusesWhereWholeWfsSplitsBalance) {
+  const System& sys = maory();
+  Tomography<float> op(sys, make_prior(sys), sys.config.reconstructor.alpha,
+                       reference_kernels<float>());
+  for (int threads = 1; threads <= 16; ++threads) {
+    const OperatorSchedule& s = op.schedule(threads);
+    const double phased = s.pupils.largest() + s.slopes.largest() + s.weights.largest() +
+                          s.pupil_adjoints.largest();
+    EXPECT_NEAR(s.fused_wfs.total(), s.pupils.total() + s.slopes.total() + s.weights.total() +
+                                         s.pupil_adjoints.total(), 1e-6 * s.fused_wfs.total());
+    for (const auto& tiles : s.fused_wfs.tiles)
+      for (const Tile& t : tiles) EXPECT_EQ(t.end - t.begin, 1) << "a fused unit is a whole WFS";
+    EXPECT_EQ(s.fuse_data_term,
+              s.fused_wfs.largest() <= (1 + Tomography<float>::kFusedLoadMargin) * phased)
+        << threads << " threads";
+    const bool expected = threads <= 3 || threads == 9;
+    EXPECT_EQ(s.fuse_data_term, expected) << threads << " threads";
+    op.set_data_term_pass(DataTermPass::phased);
+    EXPECT_FALSE(op.fuses_data_term(s));
+    op.set_data_term_pass(DataTermPass::fused);
+    EXPECT_TRUE(op.fuses_data_term(s));
+    op.set_data_term_pass(DataTermPass::automatic);
+    EXPECT_EQ(op.fuses_data_term(s), expected);
+  }
+}
+
 int threads_of_this_process() {
   int n = 0;
   if (DIR* d = opendir("/proc/self/task")) {

@@ -45,6 +45,7 @@ class VariantOperator : public testing::VariantTest {
  protected:
   void expect_matches_float64_reference(const std::string& config);
   void expect_bitwise_same_at_every_thread_count(const std::string& config);
+  void expect_fused_bitwise_equals_phased(const std::string& config);
 };
 
 // Every operator of one variant in float32 against the float64 reference. A chain of up to eight
@@ -132,6 +133,44 @@ void VariantOperator::expect_bitwise_same_at_every_thread_count(const std::strin
           << variant() << " on " << config << ": " << names[i] << " at " << threads
           << " threads differs from 1 thread";
   }
+}
+
+// apply_M and the data term through the fused per-WFS pass against the four phases with
+// barriers (DataTermPass): bitwise equal at 1 thread (where the fused pass also applies P^T per
+// WFS, from one scratch pupil) and at 2 threads (whole WFSs per thread, then the P^T gather).
+void VariantOperator::expect_fused_bitwise_equals_phased(const std::string& config) {
+  const Fixture& fx = fixture(config);
+  const System& sys = fx.sys;
+  const auto c = testing::random_values<float>(sys.n_coeffs, 11);
+  for (int threads : {1, 2}) {
+    set_threads(threads);
+    Tomography<float> op(sys, fx.prior, sys.config.reconstructor.alpha, k);
+    auto run = [&](DataTermPass pass, bool data_term) {
+      op.set_data_term_pass(pass);
+      std::vector<float> out = testing::poisoned(sys.n_coeffs);
+      if (data_term)
+        op.apply_data_term(c.data(), out.data());
+      else
+        op.apply_M(c.data(), out.data());
+      return out;
+    };
+    for (bool data_term : {false, true}) {
+      const std::vector<float> fused = run(DataTermPass::fused, data_term);
+      const std::vector<float> phased = run(DataTermPass::phased, data_term);
+      EXPECT_EQ(0, std::memcmp(fused.data(), phased.data(), fused.size() * sizeof(float)))
+          << variant() << " on " << config << " at " << threads << " threads: "
+          << (data_term ? "data term" : "apply_M") << " fused differs from phased";
+      EXPECT_EQ(0, std::memcmp(run(DataTermPass::automatic, data_term).data(), fused.data(),
+                               fused.size() * sizeof(float)));
+    }
+  }
+}
+
+TEST_P(VariantOperator, FusedDataTermBitwiseEqualsPhasedOnTiny) {
+  expect_fused_bitwise_equals_phased("tiny");
+}
+TEST_P(VariantOperator, FusedDataTermBitwiseEqualsPhasedOnMaory) {
+  expect_fused_bitwise_equals_phased("maory");
 }
 
 TEST_P(VariantOperator, MatchesFloat64ReferenceOnTiny) { expect_matches_float64_reference("tiny"); }
