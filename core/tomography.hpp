@@ -15,6 +15,10 @@
 //          layer and gathers into them from every WFS, so there is no reduction at all;
 //   W^-T:  per fine level the row and column passes, the coarse levels, then the scaling and the
 //          prior term alpha D c over the coefficient vector.
+// In M the four WFS phases P, Gamma, C^-1, Gamma^T are fused by default where whole WFSs per
+// thread balance (DataTermPass): one WFS runs all four kernels on all its rows while its pupil
+// and slopes are in L1/L2, then the P^T gather; a team of one thread also applies P_g^T at once,
+// so one scratch pupil and slope set serves every WFS (docs/parallel-execution.md).
 // Each output element is computed by one thread in an order that does not depend on the split,
 // so the operators give bitwise the same result for every thread count and strategy that use
 // the same kernels.
