@@ -74,7 +74,8 @@ class Tomography {
   // DWT levels from this size up are split by rows; smaller ones run whole, one thread a layer.
   static constexpr int kSplitFrom = 16;
   // DataTermPass::automatic fuses while the whole-WFS split costs at most this much more load
-  // on the busiest thread than the phases' row tiles (measured gain of fusing: docs/roofline.md).
+  // on the busiest thread than the phases' row tiles: a judgement, of the order of the fewer
+  // barriers and cache misses it buys (measurements: docs/parallel-execution.md).
   static constexpr double kFusedLoadMargin = 0.05;
 
   // `sys` must outlive the operator. `prior` holds D (one value per coefficient).
