@@ -15,6 +15,10 @@
 //          layer and gathers into them from every WFS, so there is no reduction at all;
 //   W^-T:  per fine level the row and column passes, the coarse levels, then the scaling and the
 //          prior term alpha D c over the coefficient vector.
+// In M the four WFS phases P, Gamma, C^-1, Gamma^T are fused by default where whole WFSs per
+// thread balance (DataTermPass): one WFS runs all four kernels on all its rows while its pupil
+// and slopes are in L1/L2, then the P^T gather; a team of one thread also applies P_g^T at once,
+// so one scratch pupil and slope set serves every WFS (docs/parallel-execution.md).
 // Each output element is computed by one thread in an order that does not depend on the split,
 // so the operators give bitwise the same result for every thread count and strategy that use
 // the same kernels.
@@ -50,15 +54,29 @@ struct OperatorSchedule {
   PhasePartition binning;                  // B alone (dm_slopes, tomography): one unit per NGS
   PhasePartition pupil_adjoints;           // Gamma^T: corner rows of every WFS
   PhasePartition layer_adjoints;           // P^T: layer rows, gathered from every WFS
+  // apply_M's fused pass: P, Gamma, C^-1 (with B, B^T) and Gamma^T of one WFS back to back, a
+  // whole WFS per unit (cost: the four phases' FLOPs of that WFS).
+  PhasePartition fused_wfs;
+  bool fuse_data_term = true;              // DataTermPass::automatic's choice at this count
   PhasePartition fitting;                  // F: actuator rows of every DM
   std::vector<int> fine_levels;            // level sizes m >= kSplitFrom, ascending
 };
+
+// How apply_M and apply_data_term run Gamma^T C^-1 Gamma P: the fused pass (one WFS at a time,
+// whole WFSs per thread: OperatorSchedule::fused_wfs), the four phases over all WFSs with
+// barriers between them (pupils, slopes, weights, pupil_adjoints), or the schedule's choice for
+// the team size (OperatorSchedule::fuse_data_term). Both give bitwise the same result.
+enum class DataTermPass { automatic, fused, phased };
 
 template <class T>
 class Tomography {
  public:
   // DWT levels from this size up are split by rows; smaller ones run whole, one thread a layer.
   static constexpr int kSplitFrom = 16;
+  // DataTermPass::automatic fuses while the whole-WFS split costs at most this much more load
+  // on the busiest thread than the phases' row tiles: a judgement, of the order of the fewer
+  // barriers and cache misses it buys (measurements: docs/parallel-execution.md).
+  static constexpr double kFusedLoadMargin = 0.05;
 
   // `sys` must outlive the operator. `prior` holds D (one value per coefficient).
   Tomography(const System& sys, std::vector<double> prior, double alpha,
@@ -80,6 +98,15 @@ class Tomography {
     for (const OperatorSchedule& s : schedules_)
       if (s.threads == threads) return true;
     return false;
+  }
+
+  // The data term's pass in apply_M / apply_data_term (automatic unless set; outside a region).
+  void set_data_term_pass(DataTermPass pass) { data_term_pass_ = pass; }
+  DataTermPass data_term_pass() const { return data_term_pass_; }
+  // Whether apply_M fuses with this schedule (its team size) under the current setting.
+  bool fuses_data_term(const OperatorSchedule& s) const {
+    return data_term_pass_ == DataTermPass::automatic ? s.fuse_data_term
+                                                      : data_term_pass_ == DataTermPass::fused;
   }
 
   // f = W^-1 c and c = W^-T f, layer by layer.
@@ -149,6 +176,27 @@ class Tomography {
                      bool with_binning, int only_wfs = -1);
   void pupils_adjoint(const Team& t, const OperatorSchedule& s, const T* w, int only_wfs = -1);
   void layers_adjoint(const Team& t, const OperatorSchedule& s, T* f);
+  // Gamma^T C^-1 Gamma P f into the pupils, this thread's whole WFSs of s.fused_wfs one by one.
+  // With `gathered` (one thread only), also P_g^T of each pupil into it right after Gamma_g^T.
+  void data_term_fused(const Team& t, const OperatorSchedule& s, const T* f, T* slopes,
+                       T* gathered);
+  // Where the kernels of one WFS read and write: its pupil, its (binned) slopes and, for an
+  // NGS, its fine slopes. buffers() gives WFS g's own, the fully fused pass one scratch set.
+  struct WfsBuffers {
+    T* pupil;
+    T* slopes;
+    T* fine;
+  };
+  WfsBuffers buffers(int g, T* slopes);
+  // The kernels of WFS g on its pupil rows / subaperture rows / corner rows [begin, end), and its
+  // whole noise weight (in_g: its input slopes unless an NGS bins them): the phases run them on
+  // their tiles, the fused pass on all rows.
+  void wfs_pupil_rows(int g, const T* x, bool from_dms, T* pupil, int begin, int end);
+  void wfs_slope_rows(int g, const WfsBuffers& b, int begin, int end);
+  void wfs_weight(int g, const T* in_g, const WfsBuffers& b, bool with_binning);
+  void wfs_pupil_adjoint_rows(int g, const WfsBuffers& b, int begin, int end);
+  // f_l rows [begin, end) of layer l += P_{g,l}^T pupil, zeroed first when g == 0.
+  void add_wfs_to_layer_rows(int g, int l, const T* pupil, T* f_l, int begin, int end);
   void apply_operator(const T* c, T* out, bool with_prior);
   // s = Gamma P x of all WFSs, x the layers' nodal values or (from_dms) the DM shapes.
   void slopes_from(const T* x, T* s, bool from_dms);
@@ -163,7 +211,10 @@ class Tomography {
   const KernelTable<T>& k_;
   std::vector<T> prior_;
   double alpha_;
+  DataTermPass data_term_pass_ = DataTermPass::automatic;
   std::vector<T> nodal_, slopes_;
+  // The fully fused pass (a team of one thread): its P^T output and its one WFS's slopes.
+  std::vector<T> gathered_, scratch_slopes_, scratch_fine_;
   std::vector<std::vector<T>> pupil_, fine_slopes_;  // per WFS
   std::vector<std::vector<T>> dwt_work_;             // per layer
   std::vector<std::vector<T>> lines_;                // per thread: a DWT row pass's line
