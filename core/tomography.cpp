@@ -360,13 +360,12 @@ template <class T>
 void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* f) {
   FEWHA_REGION(markers::kPropagationAdjoint);
   // f_l = sum_g P_{g,l}^T pupil_g on this thread's rows of layer l, WFSs in ascending order.
+  // The first WFS's term overwrites: no zero pass.
   for (const Tile& tile : s.layer_adjoints.tiles[t.thread()]) {
-    const LayerGrid& layer = sys_.layers[tile.item];
-    T* f_l = f + layer.offset;
-    std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
+    T* f_l = f + sys_.layers[tile.item].offset;
     for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
-      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
-                                   tile.begin, tile.end);
+      (g == 0 ? k_.bilinear_adjoint_rows : k_.bilinear_adjoint_add_rows)(
+          sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l, tile.begin, tile.end);
   }
   t.barrier();
 }
@@ -508,11 +507,9 @@ void Tomography<T>::rhs_gather_wfs(int g) {
   run([&](Team& t, const OperatorSchedule& sc) {
     t.barrier();
     for (const Tile& tile : sc.layer_adjoints.tiles[t.thread()]) {
-      const LayerGrid& layer = sys_.layers[tile.item];
-      T* f_l = nodal_.data() + layer.offset;
-      if (g == 0) std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
-      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
-                                   tile.begin, tile.end);
+      T* f_l = nodal_.data() + sys_.layers[tile.item].offset;
+      (g == 0 ? k_.bilinear_adjoint_rows : k_.bilinear_adjoint_add_rows)(
+          sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l, tile.begin, tile.end);
     }
     t.barrier();
   });

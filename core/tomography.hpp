@@ -114,7 +114,7 @@ class Tomography {
   // every value is bitwise the one dm_slopes / rhs give:
   //   dm_slopes_wfs:   WFS g's range of s = Gamma sum_m P_{g,m} a_m;
   //   rhs_wfs:         C_g^-1 s_g then Gamma_g^T into WFS g's pupil buffer (the input of P^T);
-  //   rhs_gather_wfs:  the layers += P_g^T of that pupil (g = 0 first sets them to 0). rhs adds
+  //   rhs_gather_wfs:  the layers += P_g^T of that pupil (g = 0 overwrites them). rhs adds
   //                    the WFSs onto each layer row in ascending order, so this must be called
   //                    for g = 0, 1, ..., n-1 in turn (each after rhs_wfs(g)) to give its bits;
   //   rhs_from_layers: W^-T of the gathered layers: b.

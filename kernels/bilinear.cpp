@@ -203,6 +203,13 @@ void bilinear_adjoint_add_rows(const BilinearPlan& plan, const T* out, T* in, in
 }
 
 template <class T>
+void bilinear_adjoint_rows(const BilinearPlan& plan, const T* out, T* in, int r0, int r1) {
+  const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
+  for (std::size_t e = r0 * n_in; e < r1 * n_in; ++e) in[e] = T(0);
+  bilinear_adjoint_add_rows(plan, out, in, r0, r1);
+}
+
+template <class T>
 void bilinear_adjoint_add(const BilinearPlan& plan, const T* out, T* in) {
   bilinear_adjoint_add_rows(plan, out, in, 0, plan.in_n);
 }
@@ -218,6 +225,9 @@ template void bilinear_adjoint_add_rows<double>(const BilinearPlan&, const doubl
                                                 int);
 template void bilinear_apply_add<float>(const BilinearPlan&, const float*, float*);
 template void bilinear_apply_add<double>(const BilinearPlan&, const double*, double*);
+template void bilinear_adjoint_rows<float>(const BilinearPlan&, const float*, float*, int, int);
+template void bilinear_adjoint_rows<double>(const BilinearPlan&, const double*, double*, int,
+                                            int);
 template void bilinear_adjoint_add<float>(const BilinearPlan&, const float*, float*);
 template void bilinear_adjoint_add<double>(const BilinearPlan&, const double*, double*);
 

@@ -72,5 +72,9 @@ void bilinear_adjoint_add_rows(const BilinearPlan& plan, const T* out, T* in, in
 // out = P in on output rows [i0, i1) (overwritten): the rows set to 0, then P added.
 template <class T>
 void bilinear_apply_rows(const BilinearPlan& plan, const T* in, T* out, int i0, int i1);
+// in = P^T out on input rows [r0, r1) (overwritten, rows the plan does not reach set to 0): the
+// rows set to 0, then P^T added.
+template <class T>
+void bilinear_adjoint_rows(const BilinearPlan& plan, const T* out, T* in, int r0, int r1);
 
 }  // namespace fewha::kernels

@@ -71,6 +71,10 @@ struct KernelTable {
   // DMs, so the rows need no zero pass before it.
   void (*bilinear_apply_rows)(const kernels::BilinearPlan&, const T* in, T* out, int i0,
                               int i1) = nullptr;
+  // in = P^T out on input rows [r0, r1), overwritten (rows and columns the plan does not reach
+  // set to 0): the first WFS of the gather onto a layer, so the rows need no zero pass.
+  void (*bilinear_adjoint_rows)(const kernels::BilinearPlan&, const T* out, T* in, int r0,
+                                int r1) = nullptr;
   // Gamma on subaperture rows [r0, r1); Gamma^T on corner rows [r0, r1) (of n_sub + 1).
   void (*shack_hartmann_rows)(const kernels::ShackHartmannPlan&, const T* phase, T* slopes,
                               int r0, int r1) = nullptr;

@@ -120,6 +120,12 @@ void rec_bilinear_adjoint_rows(const kernels::BilinearPlan& p, const float* out,
          rows_cost(bilinear_adjoint_cost(p), bilinear_adjoint_row_flops(p), b, e));
   g_inner->bilinear_adjoint_add_rows(p, out, in, b, e);
 }
+void rec_bilinear_adjoint_set_rows(const kernels::BilinearPlan& p, const float* out, float* in,
+                                   int b, int e) {  // the same P^T, recorded under the same name
+  record("bilinear_adjoint_add",
+         rows_cost(bilinear_adjoint_cost(p), bilinear_adjoint_row_flops(p), b, e));
+  g_inner->bilinear_adjoint_rows(p, out, in, b, e);
+}
 void rec_sh_rows(const kernels::ShackHartmannPlan& p, const float* phase, float* slopes, int b,
                  int e) {
   record("shack_hartmann", rows_cost(shack_hartmann_cost(p), shack_hartmann_row_flops(p), b, e));
@@ -157,6 +163,7 @@ KernelTable<float> make_recording_table() {
   t.bilinear_apply_add_rows = rec_bilinear_rows;
   t.bilinear_adjoint_add_rows = rec_bilinear_adjoint_rows;
   t.bilinear_apply_rows = rec_bilinear_set_rows;
+  t.bilinear_adjoint_rows = rec_bilinear_adjoint_set_rows;
   t.shack_hartmann_rows = rec_sh_rows;
   t.shack_hartmann_adjoint_rows = rec_sh_adjoint_rows;
   return t;

@@ -128,6 +128,12 @@ const KernelTable<float>& tallying_kernels() {
       tally += bilinear_adjoint_cost(p);
       ref().bilinear_adjoint_add_rows(p, out, in, b, e);
     };
+    k.bilinear_adjoint_rows = [](const kernels::BilinearPlan& p, const float* out, float* in,
+                                 int b, int e) {
+      EXPECT_TRUE(b == 0 && e == p.in_n) << "one thread: whole rows";
+      tally += bilinear_adjoint_cost(p);
+      ref().bilinear_adjoint_rows(p, out, in, b, e);
+    };
     k.shack_hartmann_rows = [](const kernels::ShackHartmannPlan& p, const float* ph, float* s,
                                int b, int e) {
       EXPECT_TRUE(b == 0 && e == p.n_sub) << "one thread: whole rows";

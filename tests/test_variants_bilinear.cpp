@@ -6,9 +6,11 @@
 // finalize_interp_1d, and every plan of the MAORY system. Both
 // kernels accumulate, so they start from random non-zero outputs. Results must not depend on the
 // thread count, and the table must hold its own P and P^T exactly where the registry claims them.
+#include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -228,6 +230,94 @@ TEST_P(VariantBilinear, SameBitsForOneTwoThreeThreads) {
           << ft::determinism_thread_counts()[t] << " threads differs from 1 thread";
     }
   }
+}
+
+// Nodes of one axis that some sample reads with a non-zero float weight (P^T reaches them).
+std::vector<bool> reached_nodes(const Interp1D& a, int in_n) {
+  std::vector<bool> reached(in_n, false);
+  for (int i = 0; i < a.size(); ++i) {
+    if (static_cast<float>(a.w0[i]) != 0.0f) reached[a.k[i]] = true;
+    if (static_cast<float>(a.w1[i]) != 0.0f) reached[a.k[i] + 1] = true;
+  }
+  return reached;
+}
+
+// The overwriting P^T row tile (bilinear_adjoint_rows), in three uneven tiles from a NaN start,
+// with -0 among the pupil values: close to the float64 reference; bitwise the variant's own
+// zero + P^T added (what the frame needs); and every element no sample reaches (rows and columns
+// off the pupil's footprint) written as +0, sign bit clear.
+void expect_overwriting_adjoint(const KernelTable<float>& kernels,
+                                const std::vector<NamedPlan>& plans, const std::string& variant) {
+  unsigned seed = 300;
+  for (const NamedPlan& p : plans) {
+    const BilinearPlan& plan = p.plan;
+    std::vector<float> pupil = ft::random_values<float>(out_size(plan), seed += 10);
+    for (std::size_t i = 0; i < pupil.size(); i += 7) pupil[i] = -0.0f;
+    const int n = plan.in_n;
+    const int cuts[] = {0, n / 3, n / 3 + (n > 2 ? 1 : 0), n};
+    std::vector<float> got = ft::poisoned(in_size(plan));
+    for (int t = 0; t < 3; ++t) kernels.bilinear_adjoint_rows(plan, pupil.data(), got.data(), cuts[t], cuts[t + 1]);
+    std::vector<float> want(in_size(plan), 0.0f);
+    for (int t = 0; t < 3; ++t)
+      kernels.bilinear_adjoint_add_rows(plan, pupil.data(), want.data(), cuts[t], cuts[t + 1]);
+    EXPECT_EQ(0, std::memcmp(got.data(), want.data(), got.size() * sizeof(float)))
+        << variant << " overwriting P^T on " << p.name << " differs from zero + P^T added";
+    std::vector<double> ref(in_size(plan), 0.0);
+    const std::vector<double> pupil_d = to_double(pupil);
+    fewha::kernels::bilinear_adjoint_add<double>(plan, pupil_d.data(), ref.data());
+    const double e = ft::relative_error(got, ref);
+    EXPECT_LT(e, kTolerance) << variant << " overwriting P^T on " << p.name << ": relative error "
+                             << e;
+    const std::vector<bool> rows = reached_nodes(plan.y, n), columns = reached_nodes(plan.x, n);
+    int untouched = 0, not_zero = 0;
+    for (int r = 0; r < n; ++r)
+      for (int c = 0; c < n; ++c) {
+        if (rows[r] && columns[c]) continue;
+        ++untouched;
+        std::uint32_t bits;
+        std::memcpy(&bits, &got[static_cast<std::size_t>(r) * n + c], sizeof bits);
+        if (bits != 0u) ++not_zero;
+      }
+    EXPECT_EQ(not_zero, 0) << variant << " overwriting P^T on " << p.name << ": " << not_zero
+                           << " of the " << untouched << " elements no sample reaches are not +0";
+  }
+}
+
+TEST_P(VariantBilinear, OverwritingAdjointRowsOnSyntheticPlans) {
+  expect_overwriting_adjoint(k, synthetic_plans(), GetParam());
+}
+
+TEST_P(VariantBilinear, OverwritingAdjointRowsOnMaoryPlans) {
+  expect_overwriting_adjoint(k, maory_plans(), GetParam());
+}
+
+TEST_P(VariantBilinear, OverwritingAdjointRowsWithoutDerivedData) {
+  std::vector<NamedPlan> plans = synthetic_plans();
+  for (NamedPlan& p : plans) {
+    p.plan.x.derived_for_size = -1;
+    p.plan.y.derived_for_size = -1;
+  }
+  expect_overwriting_adjoint(k, plans, GetParam());
+}
+
+// The test above can fail: a tile that leaves the rows as they were (an add, not a set) is
+// caught, by the check of the elements no sample reaches among others.
+TEST(OverwritingAdjoint, CheckCatchesUnwrittenRows) {
+  KernelTable<float> broken = fewha::reference_kernels<float>();
+  broken.bilinear_adjoint_rows = &fewha::kernels::bilinear_adjoint_add_rows<float>;
+  const std::vector<NamedPlan> plans = {synthetic_plans().front()};
+  testing::TestPartResultArray failures;
+  {
+    testing::ScopedFakeTestPartResultReporter catcher(
+        testing::ScopedFakeTestPartResultReporter::INTERCEPT_ONLY_CURRENT_THREAD, &failures);
+    expect_overwriting_adjoint(broken, plans, "broken");
+  }
+  bool unreached_caught = false;
+  for (int i = 0; i < failures.size(); ++i)
+    unreached_caught = unreached_caught ||
+                       std::string(failures.GetTestPartResult(i).message()).find("no sample reaches") !=
+                           std::string::npos;
+  EXPECT_TRUE(unreached_caught) << failures.size() << " failures, none about unreached elements";
 }
 
 // A variant whose registration forgot P or P^T would silently test the reference above.

@@ -46,6 +46,7 @@ std::vector<const void*> entries(const KernelTable<float>& k) {
           reinterpret_cast<const void*>(k.bilinear_apply_add_rows),
           reinterpret_cast<const void*>(k.bilinear_adjoint_add_rows),
           reinterpret_cast<const void*>(k.bilinear_apply_rows),
+          reinterpret_cast<const void*>(k.bilinear_adjoint_rows),
           reinterpret_cast<const void*>(k.shack_hartmann_rows),
           reinterpret_cast<const void*>(k.shack_hartmann_adjoint_rows)};
 }

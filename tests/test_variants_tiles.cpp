@@ -78,6 +78,14 @@ TEST_P(VariantTiles, BilinearTilesEqualTheWholeKernel) {
           name + "^T", plan.in_n, layer,
           [&](float* i) { k.bilinear_adjoint_add(plan, out.data(), i); },
           [&](float* i, int b, int e) { k.bilinear_adjoint_add_rows(plan, out.data(), i, b, e); });
+      // The overwriting P^T: every row written (poisoned start), as P^T added onto zeros.
+      expect_tiles_equal_whole(
+          name + "^T overwriting", plan.in_n, testing::poisoned(layer.size()),
+          [&](float* i) {
+            std::fill(i, i + layer.size(), 0.f);
+            k.bilinear_adjoint_add(plan, out.data(), i);
+          },
+          [&](float* i, int b, int e) { k.bilinear_adjoint_rows(plan, out.data(), i, b, e); });
     }
   }
   const kernels::BilinearPlan& fit = sys.layer_to_dm[0];

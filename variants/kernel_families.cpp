@@ -56,7 +56,7 @@ std::vector<KernelEntryMatch> compare_family(KernelFamily f, const Table& a, con
               FEWHA_MATCH(dwt_synthesise_columns), FEWHA_MATCH(dwt_synthesise_rows)};
     case KernelFamily::bilinear_tiles:
       return {FEWHA_MATCH(bilinear_apply_add_rows), FEWHA_MATCH(bilinear_adjoint_add_rows),
-              FEWHA_MATCH(bilinear_apply_rows)};
+              FEWHA_MATCH(bilinear_apply_rows), FEWHA_MATCH(bilinear_adjoint_rows)};
     case KernelFamily::shack_hartmann_tiles:
       return {FEWHA_MATCH(shack_hartmann_rows), FEWHA_MATCH(shack_hartmann_adjoint_rows)};
   }

@@ -23,7 +23,8 @@ enum class KernelFamily {
   noise_weight,          // noise_weight (C^-1)
   vector_ops,            // dot, axpy, xpay, pointwise_mult, copy
   dwt_tiles,             // dwt_analyse_rows, dwt_analyse_columns, dwt_synthesise_columns, _rows
-  bilinear_tiles,        // bilinear_apply_add_rows, bilinear_adjoint_add_rows, bilinear_apply_rows
+  bilinear_tiles,        // bilinear_apply_add_rows, bilinear_adjoint_add_rows, bilinear_apply_rows,
+                         // bilinear_adjoint_rows
   shack_hartmann_tiles,  // shack_hartmann_rows, shack_hartmann_adjoint_rows
 };
 

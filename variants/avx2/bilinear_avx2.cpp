@@ -320,24 +320,66 @@ void bilinear_apply_rows_avx2(const BilinearPlan& plan, const float* in, float* 
 }
 
 // Adds the 8 x 8 block tile[q] (lane p: row r0 + p, column c + q) of U^T to in[r0 + p][c + q]
-// for rows p < rows, columns with lanes in `columns` (all 8 when `all_columns`).
+// (or stores it, kOverwrite) for rows p < rows, columns with lanes in `columns` (all 8 when
+// `all_columns`).
+template <bool kOverwrite>
 inline void add_transposed_block(__m256 tile[8], float* in, std::size_t n_in, int r0, int rows,
                                  int c, bool all_columns, __m256i columns) {
   transpose8x8(tile);  // tile[p] lane q: row r0 + p, column c + q
   for (int p = 0; p < rows; ++p) {
     float* dst = in + (r0 + p) * n_in + c;
     if (all_columns)
-      _mm256_storeu_ps(dst, _mm256_add_ps(_mm256_loadu_ps(dst), tile[p]));
+      _mm256_storeu_ps(dst, kOverwrite ? tile[p] : _mm256_add_ps(_mm256_loadu_ps(dst), tile[p]));
     else
-      _mm256_maskstore_ps(dst, columns, _mm256_add_ps(_mm256_maskload_ps(dst, columns), tile[p]));
+      _mm256_maskstore_ps(dst, columns,
+                          kOverwrite ? tile[p]
+                                     : _mm256_add_ps(_mm256_maskload_ps(dst, columns), tile[p]));
   }
 }
 
-// in += P^T out, input rows [row_begin, row_end)
-void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, float* in,
-                                    int row_begin, int row_end) {
+// Elements [b, e) of a row set to +0.
+inline void zero_span(float* row, int b, int e) {
+  if (b < e) zero_row(row + b, e - b);
+}
+
+// in = P^T out on rows [row_begin, row_end) for a unit shift on both axes: every element written
+// once, the pupil's values where the shifted pupil lands (+ 0, so -0 becomes +0 as in 0 + x),
+// zeros elsewhere.
+void set_shifted_block(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                       int row_end) {
+  const int n_in = plan.in_n, n_out = plan.out_n;
+  const int kx = plan.x.k[0], ky = plan.y.k[0];
+  const int full_end = n_out / 8 * 8;
+  const __m256i tail = lane_range(0, n_out - full_end);
+  const __m256 zero = _mm256_setzero_ps();
+  for (int r = row_begin; r < row_end; ++r) {
+    float* row = in + static_cast<std::size_t>(r) * n_in;
+    const int i = r - ky;
+    if (i < 0 || i >= n_out) {
+      zero_row(row, n_in);
+      continue;
+    }
+    const float* src = out + static_cast<std::size_t>(i) * n_out;
+    zero_span(row, 0, kx);
+    float* dst = row + kx;
+    for (int j = 0; j < full_end; j += 8)
+      _mm256_storeu_ps(dst + j, _mm256_add_ps(_mm256_loadu_ps(src + j), zero));
+    if (full_end < n_out)
+      _mm256_maskstore_ps(dst + full_end, tail,
+                          _mm256_add_ps(_mm256_maskload_ps(src + full_end, tail), zero));
+    zero_span(row, kx + n_out, n_in);
+  }
+}
+
+// in += P^T out (or in = P^T out, kOverwrite), input rows [row_begin, row_end)
+template <bool kOverwrite>
+void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                  int row_end) {
   if (!plan_ready(plan) || plan.out_n > kMaxOut) {
-    kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
+    if (kOverwrite)
+      kernels::bilinear_adjoint_rows<float>(plan, out, in, row_begin, row_end);
+    else
+      kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
     return;
   }
   const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
@@ -353,6 +395,10 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
   const int* x_count = ax.adj_count.data();
   if (ax.unit_shift && ay.unit_shift) {  // output row i adds onto input row k[0] + i
+    if (kOverwrite) {
+      set_shifted_block(plan, out, in, row_begin, row_end);
+      return;
+    }
     const int i0 = row_begin - ay.k[0] > 0 ? row_begin - ay.k[0] : 0;
     const int i1 = row_end - ay.k[0] < n_out ? row_end - ay.k[0] : n_out;
     if (i0 < i1) add_block(n_out, i0, i1, out, n_out, in + ay.k[0] * n_in + ax.k[0], n_in);
@@ -369,8 +415,17 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
   // Rows are independent: blocks of 8 from the first row of the range give the same sums.
   const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
   const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
+  if (kOverwrite) {  // rows no output row reads are 0; so are the columns no sample reads
+    for (int r = row_begin; r < row_end; ++r)
+      if (r < first || r >= end) zero_row(in + r * n_in, plan.in_n);
+  }
   for (int r0 = first; r0 < end; r0 += 8) {
     const int rows = end - r0 < 8 ? end - r0 : 8;
+    if (kOverwrite)
+      for (int p = 0; p < rows; ++p) {
+        zero_span(in + (r0 + p) * n_in, 0, ax.adj_begin);
+        zero_span(in + (r0 + p) * n_in, ax.adj_end, plan.in_n);  // adj_end is 0 with no taps
+      }
     // y pass transposed, one input row at a time over whole output rows (a streaming run per
     // tap: the first tap sets V, the others add, the same sums as fma from 0), then V^T by
     // 8 x 8 blocks
@@ -420,21 +475,35 @@ void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, 
       __m256 tile[8];
       for (int cb = 0; cb < full_end; cb += 8) {
         for (int q = 0; q < 8; ++q) tile[q] = _mm256_load_ps(ut + 8 * (cb + q));
-        add_transposed_block(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
+        add_transposed_block<kOverwrite>(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
       }
       if (full_end == width) continue;
       if (width >= 8) {  // last block ends at c1, overlapping the previous: first lanes off
+        // (added as 0), or, overwriting, stored again with the values they already hold
         const int cb = width - 8;
         const __m256 zero = _mm256_setzero_ps();
         for (int q = 0; q < 8; ++q)
-          tile[q] = cb + q < full_end ? zero : _mm256_load_ps(ut + 8 * (cb + q));
-        add_transposed_block(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
+          tile[q] = cb + q < full_end && !kOverwrite ? zero : _mm256_load_ps(ut + 8 * (cb + q));
+        add_transposed_block<kOverwrite>(tile, in, n_in, r0, rows, c0 + cb, true, out_tail);
       } else {
         for (int q = 0; q < 8; ++q) tile[q] = _mm256_load_ps(ut + 8 * q);
-        add_transposed_block(tile, in, n_in, r0, rows, c0, false, lane_range(0, width));
+        add_transposed_block<kOverwrite>(tile, in, n_in, r0, rows, c0, false,
+                                         lane_range(0, width));
       }
     }
   }
+}
+
+void bilinear_adjoint_add_rows_avx2(const BilinearPlan& plan, const float* out, float* in,
+                                    int row_begin, int row_end) {
+  adjoint_rows<false>(plan, out, in, row_begin, row_end);
+}
+
+// The first WFS of a layer's gather: the U^T blocks stored, not added. Bitwise zero + add: the
+// sums start at +0 and round to nearest, so they are never -0 and 0 + U = U exactly.
+void bilinear_adjoint_rows_avx2(const BilinearPlan& plan, const float* out, float* in,
+                                int row_begin, int row_end) {
+  adjoint_rows<true>(plan, out, in, row_begin, row_end);
 }
 
 void bilinear_apply_add_avx2(const BilinearPlan& plan, const float* in, float* out) {
@@ -453,6 +522,7 @@ void register_bilinear(KernelTable<float>& table) {
   table.bilinear_apply_add_rows = &bilinear_apply_add_rows_avx2;
   table.bilinear_adjoint_add_rows = &bilinear_adjoint_add_rows_avx2;
   table.bilinear_apply_rows = &bilinear_apply_rows_avx2;
+  table.bilinear_adjoint_rows = &bilinear_adjoint_rows_avx2;
 }
 
 }  // namespace fewha::variant_avx2

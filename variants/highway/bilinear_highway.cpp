@@ -93,6 +93,12 @@ void AddBlock(int n, int i0, int i1, const float* src, std::size_t src_stride, f
   }
 }
 
+// Elements [b, e) of a row set to +0.
+HWY_INLINE void ZeroSpan(float* row, int b, int e) {
+  if (b < e)
+    ForBlocks(e - b, [&](int j, std::size_t count) { Store(hn::Zero(DF()), row + b + j, count); });
+}
+
 // ---- P ---------------------------------------------------------------------------------------
 
 // Samples [j, j + count) of one input row interpolated along x (the x pass of P).
@@ -209,18 +215,43 @@ void ApplyRows(const BilinearPlan& plan, const float* in, float* out, int i0, in
 // - back to rows by LoadInterleaved4, vectorised over the columns: in[r0 + p][c] += U[p][c].
 // Every input element gets one vector formula; no gathers, no scatter. A row's lane does the same
 // operations in every group, so the result does not depend on the row range.
-void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
-                    int row_end) {
+// With kOverwrite, in = P^T out instead: every element of the rows written once, U stored
+// rather than added (bitwise zero + add: the sums start at +0 and are never -0), zeros where no
+// output row or sample reaches, and the unit shift's values + 0 (-0 becomes +0, as in 0 + x).
+template <bool kOverwrite>
+void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                     int row_end) {
   const DF d;
   const hn::CappedTag<float, 4> d4;
   const Interp1D& ax = plan.x;
   const Interp1D& ay = plan.y;
   if (!PlanReady(plan) || plan.in_n > kMaxIn || plan.out_n > kMaxOut || hn::Lanes(d4) != 4) {
-    kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
+    if (kOverwrite)
+      kernels::bilinear_adjoint_rows<float>(plan, out, in, row_begin, row_end);
+    else
+      kernels::bilinear_adjoint_add_rows<float>(plan, out, in, row_begin, row_end);
     return;
   }
   const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
   const int n_out = plan.out_n;
+  if (kOverwrite && ax.unit_shift && ay.unit_shift) {
+    for (int r = row_begin; r < row_end; ++r) {
+      float* row = in + r * n_in;
+      const int i = r - ay.k[0];
+      if (i < 0 || i >= n_out) {
+        ZeroSpan(row, 0, plan.in_n);
+        continue;
+      }
+      const float* src = out + static_cast<std::size_t>(i) * n_out;
+      float* dst = row + ax.k[0];
+      ZeroSpan(row, 0, ax.k[0]);
+      ForBlocks(n_out, [&](int j, std::size_t count) {
+        Store(hn::Add(Load(src + j, count), hn::Zero(d)), dst + j, count);
+      });
+      ZeroSpan(row, ax.k[0] + n_out, plan.in_n);
+    }
+    return;
+  }
   if (ax.unit_shift && ay.unit_shift) {  // output row i adds onto input row k[0] + i
     const int i0 = row_begin - ay.k[0] > 0 ? row_begin - ay.k[0] : 0;
     const int i1 = row_end - ay.k[0] < n_out ? row_end - ay.k[0] : n_out;
@@ -230,6 +261,17 @@ void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int r
   const int first = row_begin > ay.adj_begin ? row_begin : ay.adj_begin;
   const int end = row_end < ay.adj_end ? row_end : ay.adj_end;
   const int xb = ax.adj_begin, width = ax.adj_end - ax.adj_begin;
+  if (kOverwrite) {  // rows no output row reads, and columns no sample reads, are 0
+    for (int r = row_begin; r < row_end; ++r) {
+      float* row = in + r * n_in;
+      if (r < first || r >= end || width <= 0) {
+        ZeroSpan(row, 0, plan.in_n);
+      } else {
+        ZeroSpan(row, 0, xb);
+        ZeroSpan(row, xb + width, plan.in_n);
+      }
+    }
+  }
   if (first >= end || width <= 0) return;
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
@@ -268,10 +310,20 @@ void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int r
       hn::LoadInterleaved4(d, ut + 4 * c, u[0], u[1], u[2], u[3]);
       for (int p = 0; p < rows; ++p) {
         float* dst = in + (r0 + p) * n_in + xb + c;
-        Store(hn::Add(Load(dst, count), u[p]), dst, count);
+        Store(kOverwrite ? u[p] : hn::Add(Load(dst, count), u[p]), dst, count);
       }
     });
   }
+}
+
+void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                    int row_end) {
+  AdjointRowsImpl<false>(plan, out, in, row_begin, row_end);
+}
+
+void AdjointRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
+                 int row_end) {
+  AdjointRowsImpl<true>(plan, out, in, row_begin, row_end);
 }
 
 void ApplyAdd(const BilinearPlan& plan, const float* in, float* out) {
@@ -290,6 +342,7 @@ void RegisterBilinear(KernelTable<float>& t) {
   t.bilinear_apply_add_rows = &ApplyAddRows;
   t.bilinear_apply_rows = &ApplyRows;
   t.bilinear_adjoint_add_rows = &AdjointAddRows;
+  t.bilinear_adjoint_rows = &AdjointRows;
 }
 
 }  // namespace fewha::variant_highway::HWY_NAMESPACE

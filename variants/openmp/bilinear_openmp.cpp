@@ -114,6 +114,44 @@ void adjoint_add_rows(const BilinearPlan& plan, const float* out, float* in, int
   }
 }
 
+// in = P^T out on input rows [r0, r1), every element written once: row r sums its output rows
+// into a buffer as above, then column c gathers its taps (the transposed x plan) in sample order,
+// the order in which adjoint_add_rows's scatter adds them. Bitwise zero + adjoint_add_rows: the
+// sums start at +0 (never -0 in round to nearest), and a zero weight, which the transposed plan
+// leaves out, adds only +-0 to them (finite data).
+void adjoint_set_rows(const BilinearPlan& plan, const float* out, float* in, int r0, int r1) {
+  if (!plan_ready(plan)) {
+    kernels::bilinear_adjoint_rows<float>(plan, out, in, r0, r1);
+    return;
+  }
+  const int n_in = plan.in_n;
+  const int n_out = plan.out_n;
+  const Interp1D& ax = plan.x;
+  const Interp1D& ay = plan.y;
+  const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
+  const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
+  for (int r = r0; r < r1; ++r) {
+    float* row = in + static_cast<std::size_t>(r) * n_in;
+    if (ay.adj_count[r] == 0) {  // no output row reads this one
+      std::fill(row, row + n_in, 0.0f);
+      continue;
+    }
+    float v[kMaxRow];
+    for (int j = 0; j < n_out; ++j) v[j] = 0.0f;
+    for (int t = 0; t < ay.adj_count[r]; ++t) {
+      const float wy = ay.adj_weight[t * y_stride + r];
+      const float* out_row = out + static_cast<std::size_t>(ay.adj_sample[t * y_stride + r]) * n_out;
+      for (int j = 0; j < n_out; ++j) v[j] += wy * out_row[j];
+    }
+    for (int c = 0; c < n_in; ++c) {
+      float s = 0.0f;
+      for (int t = 0; t < ax.adj_count[c]; ++t)
+        s += ax.adj_weight[t * x_stride + c] * v[ax.adj_sample[t * x_stride + c]];
+      row[c] = s;
+    }
+  }
+}
+
 // The whole kernels: the rows shared among the threads of a region of their own.
 void bilinear_apply_add_openmp(const BilinearPlan& plan, const float* in, float* out) {
   for_row_blocks(plan.out_n, [&](int i0, int i1) { apply_add_rows(plan, in, out, i0, i1); });
@@ -131,6 +169,7 @@ void register_bilinear(KernelTable<float>& table) {
   table.bilinear_apply_add_rows = &apply_add_rows;
   table.bilinear_adjoint_add_rows = &adjoint_add_rows;
   table.bilinear_apply_rows = &apply_set_rows;
+  table.bilinear_adjoint_rows = &adjoint_set_rows;
 }
 
 }  // namespace fewha::variant_openmp

@@ -38,6 +38,7 @@ const KernelTable<T>& reference_kernels() {
     t.bilinear_apply_add_rows = &kernels::bilinear_apply_add_rows<T>;
     t.bilinear_adjoint_add_rows = &kernels::bilinear_adjoint_add_rows<T>;
     t.bilinear_apply_rows = &kernels::bilinear_apply_rows<T>;
+    t.bilinear_adjoint_rows = &kernels::bilinear_adjoint_rows<T>;
     t.shack_hartmann_rows = &kernels::shack_hartmann_rows<T>;
     t.shack_hartmann_adjoint_rows = &kernels::shack_hartmann_adjoint_rows<T>;
     return t;
