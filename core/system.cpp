@@ -112,6 +112,7 @@ void build_ngs_binning(System& sys) {
   if (sys.config.ngs.count == 0) {
     sys.ngs_binning = {};
     sys.ngs_binning.n_fine_active = sys.sh.n_active();
+    kernels::finalize_ngs_binning(sys.ngs_binning);
     return;
   }
   if (n_big < 1 || sys.n_sub % n_big != 0)
@@ -127,6 +128,7 @@ void build_ngs_binning(System& sys) {
   sys.ngs_binning.members.clear();
   for (auto& m : per_big)  // row-major over big subapertures, active when not empty
     if (!m.empty()) sys.ngs_binning.members.push_back(std::move(m));
+  kernels::finalize_ngs_binning(sys.ngs_binning);  // the unbinned list for the variants' B^T
 }
 
 void build_wavefront_sensors(System& sys) {

@@ -112,6 +112,26 @@ void shack_hartmann_adjoint(const ShackHartmannPlan& plan, const T* slopes, T* p
   shack_hartmann_adjoint_rows(plan, slopes, phase, 0, plan.n_sub + 1);
 }
 
+void finalize_ngs_binning(NgsBinningPlan& plan) {
+  std::vector<int> owners(static_cast<std::size_t>(std::max(plan.n_fine_active, 0)), 0);
+  for (const std::vector<int>& members : plan.members)
+    for (int m : members) {
+      if (m < 0 || m >= plan.n_fine_active)
+        throw std::invalid_argument("finalize_ngs_binning: member " + std::to_string(m) +
+                                    " is not a fine active index in [0, " +
+                                    std::to_string(plan.n_fine_active) + ")");
+      ++owners[m];
+    }
+  plan.disjoint = true;
+  plan.unbinned.clear();
+  for (int m = 0; m < plan.n_fine_active; ++m) {
+    if (owners[m] > 1) plan.disjoint = false;
+    if (owners[m] == 0) plan.unbinned.push_back(m);
+  }
+  plan.derived_for_n_fine = plan.n_fine_active;
+  plan.derived_for_n_big = plan.n_big_active();
+}
+
 // Mean of the members' fine slopes, x block then y block. A big subaperture without members
 // (not produced by build_system) would have an undefined mean; it reads as 0 here.
 template <class T>

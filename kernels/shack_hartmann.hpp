@@ -56,7 +56,21 @@ struct NgsBinningPlan {
   int n_fine_active = 0;
   std::vector<std::vector<int>> members;  // per active big subaperture: fine active indices
   int n_big_active() const { return static_cast<int>(members.size()); }
+
+  // Derived by finalize_ngs_binning, for the variants' B^T that writes each fine slope once
+  // instead of zeroing and adding (valid while derived_for_n_fine == n_fine_active and
+  // derived_for_n_big == n_big_active(); otherwise they zero and add). Re-run after editing.
+  bool disjoint = false;     // no fine index in two big subapertures, none twice in one
+  std::vector<int> unbinned; // fine active indices in no big subaperture, ascending
+  int derived_for_n_fine = -1, derived_for_n_big = -1;
+  bool derived_ready() const {
+    return derived_for_n_fine == n_fine_active && derived_for_n_big == n_big_active();
+  }
 };
+
+// Fills the derived fields of `plan`; throws std::invalid_argument for a member outside
+// [0, n_fine_active).
+void finalize_ngs_binning(NgsBinningPlan& plan);
 
 // coarse = B fine (overwritten)
 template <class T>

@@ -55,6 +55,7 @@ NgsBinningPlan binning(const ShackHartmannPlan& sh, int width, int drop_every) {
   if (drop_every > 0) plan.members.push_back({});  // a big subaperture without members reads 0
   for (auto& m : per_big)
     if (!m.empty()) plan.members.push_back(std::move(m));
+  fewha::kernels::finalize_ngs_binning(plan);
   return plan;
 }
 
@@ -228,6 +229,55 @@ TEST_P(VariantShackHartmann, SameBitsForOneTwoThreeThreads) {
             << GetParam() << " " << what[r] << " on " << s.name << ": "
             << ft::determinism_thread_counts()[t] << " threads differ from 1 thread";
   }
+}
+
+// B^T with the plan's derived data writes each fine slope once; it must give bitwise what the
+// zero pass and add give (the same plan with its derived data stale), -0 among the coarse slopes
+// included, with every unbinned fine slope +0. A plan whose big subapertures share a fine one
+// (not disjoint) must keep adding.
+TEST_P(VariantShackHartmann, NgsBinAdjointWritesEachFineSlopeOnce) {
+  std::vector<NamedSensor> sensors = all_sensors();
+  NamedSensor shared = sensors.front();  // full8: one fine subaperture in two big ones
+  shared.name += "_shared_member";
+  shared.binning.members[1].push_back(shared.binning.members[0].front());
+  fewha::kernels::finalize_ngs_binning(shared.binning);
+  ASSERT_FALSE(shared.binning.disjoint);
+  sensors.push_back(shared);
+  for (const NamedSensor& s : sensors) {
+    ASSERT_TRUE(s.binning.derived_ready()) << s.name;
+    std::vector<float> coarse = ft::random_values<float>(coarse_size(s.binning), 21);
+    for (std::size_t b = 0; b < coarse.size(); b += 3) coarse[b] = -0.0f;
+    std::vector<float> got = ft::poisoned(fine_size(s.sh));
+    k.ngs_bin_adjoint(s.binning, coarse.data(), got.data());
+    NgsBinningPlan stale = s.binning;
+    stale.derived_for_n_fine = -1;
+    std::vector<float> want = ft::poisoned(fine_size(s.sh));
+    k.ngs_bin_adjoint(stale, coarse.data(), want.data());
+    EXPECT_EQ(0, std::memcmp(got.data(), want.data(), got.size() * sizeof(float)))
+        << GetParam() << " NGS binning adjoint on " << s.name
+        << ": writing once differs from zero + add";
+    const int n_fine = s.binning.n_fine_active;
+    for (int m : s.binning.unbinned)
+      for (float v : {got[m], got[n_fine + m]})
+        EXPECT_TRUE(v == 0.0f && !std::signbit(v))
+            << GetParam() << " " << s.name << ": unbinned fine slope " << m << " is " << v;
+  }
+}
+
+TEST(NgsBinningPlan, FinalizeListsUnbinnedAndSharedMembers) {
+  NgsBinningPlan p;
+  p.n_fine_active = 6;
+  p.members = {{0, 1}, {3, 4}};
+  fewha::kernels::finalize_ngs_binning(p);
+  EXPECT_TRUE(p.disjoint);
+  EXPECT_EQ(p.unbinned, (std::vector<int>{2, 5}));
+  EXPECT_TRUE(p.derived_ready());
+  p.members[1].push_back(1);  // fine 1 now in both
+  fewha::kernels::finalize_ngs_binning(p);
+  EXPECT_FALSE(p.disjoint);
+  p.members.push_back({7});
+  EXPECT_FALSE(p.derived_ready());
+  EXPECT_THROW(fewha::kernels::finalize_ngs_binning(p), std::invalid_argument);
 }
 
 // A variant whose registration forgot Gamma, Gamma^T or the binning would silently test the

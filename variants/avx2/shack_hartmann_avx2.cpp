@@ -75,19 +75,33 @@ void shack_hartmann_rows_avx2(const ShackHartmannPlan& plan, const float* phase,
   }
 }
 
+// Entries [e0, e1) of a and b set to 0: exact, no store past e1.
+inline void zero_entries(float* a, float* b, int e0, int e1) {
+  const __m256 zero = _mm256_setzero_ps();
+  int j = e0;
+  for (; j + 8 <= e1; j += 8) {
+    _mm256_storeu_ps(a + j, zero);
+    _mm256_storeu_ps(b + j, zero);
+  }
+  if (j < e1) {
+    const __m256i lanes = first_lanes(e1 - j);
+    _mm256_maskstore_ps(a + j, lanes, zero);
+    _mm256_maskstore_ps(b + j, lanes, zero);
+  }
+}
+
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b; `padded` entries are written.
+// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
+// between the row's runs (ascending columns) are zeroed, the runs stored.
 void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy, int padded,
                 float* a, float* b) {
-  const __m256 zero = _mm256_setzero_ps();
-  for (int j = 0; j < padded; j += 8) {
-    _mm256_store_ps(a + j, zero);
-    _mm256_store_ps(b + j, zero);
-  }
   const __m256 half = _mm256_set1_ps(0.5f);
   const ActiveRun* runs = plan.runs.data();
+  int written = 0;  // entries [0, written) are done
   for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
     const ActiveRun run = runs[r];
+    zero_entries(a, b, written, run.col + 1);
+    written = run.col + 1 + run.length;
     const float* run_sx = sx + run.first;
     const float* run_sy = sy + run.first;
     float* run_a = a + run.col + 1;
@@ -103,6 +117,7 @@ void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const flo
       _mm256_maskstore_ps(run_b + q, tail, _mm256_mul_ps(half, _mm256_maskload_ps(run_sy + q, tail)));
     }
   }
+  zero_entries(a, b, written, padded);
 }
 
 // phase = Gamma^T slopes on corner rows [row_begin, row_end)
@@ -227,10 +242,40 @@ inline void member_add(float* v, const int* index, int n, float value) {
   for (; q < n; ++q) v[index[q]] += value;
 }
 
-// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count.
+// v[index[0 .. n)] = value (distinct indices).
+inline void member_set(float* v, const int* index, int n, float value) {
+  const __m256 value8 = _mm256_set1_ps(value);
+  int q = 0;
+  for (; q + 8 <= n; q += 8) {
+    const int* at = index + q;
+    if (consecutive8(at)) {
+      _mm256_storeu_ps(v + at[0], value8);
+    } else {
+      for (int p = 0; p < 8; ++p) v[at[p]] = value;
+    }
+  }
+  for (; q < n; ++q) v[index[q]] = value;
+}
+
+// fine = B^T coarse: each member gets its big subaperture's slope / member count. With the
+// plan's derived data and disjoint big subapertures every fine slope is written once: members
+// take the value + 0 (so -0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0;
+// otherwise zero, then add.
 void ngs_bin_adjoint_avx2(const NgsBinningPlan& plan, const float* coarse, float* fine) {
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
+  if (plan.derived_ready() && plan.disjoint) {
+    for (int b = 0; b < n_big; ++b) {
+      const int n = static_cast<int>(plan.members[b].size());
+      if (n == 0) continue;
+      const int* members = plan.members[b].data();
+      const float inv = 1.0f / static_cast<float>(n);
+      member_set(fine, members, n, coarse[b] * inv + 0.0f);
+      member_set(fine + n_fine, members, n, coarse[n_big + b] * inv + 0.0f);
+    }
+    for (int m : plan.unbinned) fine[m] = fine[n_fine + m] = 0.0f;
+    return;
+  }
   const __m256 zero = _mm256_setzero_ps();
   int q = 0;
   for (; q + 8 <= 2 * n_fine; q += 8) _mm256_storeu_ps(fine + q, zero);

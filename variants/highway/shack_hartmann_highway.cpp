@@ -91,20 +91,30 @@ void ZeroRow(int padded, float* a) {
   for (int j = 0; j < padded; j += static_cast<int>(hn::Lanes(d))) hn::Store(hn::Zero(d), d, a + j);
 }
 
+// a[0 .. n) = 0, exactly (no store past n); nothing for n <= 0.
+void ZeroSpan(int n, float* a) {
+  ForBlocks(n, [&](int j, std::size_t count) { Store(hn::Zero(DF()), a + j, count); });
+}
+
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b; `padded` entries are written.
+// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
+// between the row's runs (ascending columns) zeroed, the runs stored.
 void ExpandRow(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy,
                int padded, float* a, float* b) {
-  ZeroRow(padded, a);
-  ZeroRow(padded, b);
   const auto half = hn::Set(DF(), 0.5f);
+  int written = 0;  // entries [0, written) are done
   for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
     const ActiveRun run = plan.runs[r];
+    ZeroSpan(run.col + 1 - written, a + written);
+    ZeroSpan(run.col + 1 - written, b + written);
+    written = run.col + 1 + run.length;
     ForBlocks(run.length, [&](int q, std::size_t count) {
       Store(hn::Mul(half, Load(sx + run.first + q, count)), a + run.col + 1 + q, count);
       Store(hn::Mul(half, Load(sy + run.first + q, count)), b + run.col + 1 + q, count);
     });
   }
+  ZeroSpan(padded - written, a + written);
+  ZeroSpan(padded - written, b + written);
 }
 
 // phase = Gamma^T slopes on corner rows [row_begin, row_end)
@@ -227,13 +237,30 @@ void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
   }
 }
 
-// fine = B^T coarse: zero, then each member gets its big subaperture's slope / member count
-// (added, not stored, as the reference does; a run holds distinct indices).
+// fine = B^T coarse: each member gets its big subaperture's slope / member count. With the
+// plan's derived data and disjoint big subapertures every fine slope is written once: members
+// take the value + 0 (-0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0.
+// Otherwise zero, then add (as the reference does; a run holds distinct indices).
 void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine) {
   const DF d;
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
   float* fine_y = fine + n_fine;
+  if (plan.derived_ready() && plan.disjoint) {
+    for (int b = 0; b < n_big; ++b) {
+      const int n = static_cast<int>(plan.members[b].size());
+      if (n == 0) continue;
+      const float inv = 1.0f / static_cast<float>(n);
+      const auto cx = hn::Add(hn::Set(d, coarse[b] * inv), hn::Zero(d));
+      const auto cy = hn::Add(hn::Set(d, coarse[n_big + b] * inv), hn::Zero(d));
+      ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+        Store(cx, fine + first, length);
+        Store(cy, fine_y + first, length);
+      });
+    }
+    for (int m : plan.unbinned) fine[m] = fine_y[m] = 0.0f;
+    return;
+  }
   ForBlocks(2 * n_fine, [&](int q, std::size_t count) { Store(hn::Zero(d), fine + q, count); });
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());

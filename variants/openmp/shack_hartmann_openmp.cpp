@@ -122,14 +122,30 @@ void ngs_bin_openmp(const NgsBinningPlan& plan, const float* fine, float* coarse
 }
 
 // fine = B^T coarse, one slope component (x block, y block) per iteration: the two write
-// disjoint halves whatever the members are.
+// disjoint halves whatever the members are. With the plan's derived data and disjoint big
+// subapertures each fine slope is written once (value + 0: -0 becomes +0, bitwise the zero pass
+// and add; unbinned ones 0); otherwise zero, then add.
 void ngs_bin_adjoint_openmp(const NgsBinningPlan& plan, const float* coarse, float* fine) {
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
   const std::vector<int>* members = plan.members.data();
+  const bool write_once = plan.derived_ready() && plan.disjoint;
+  const int* unbinned = plan.unbinned.data();
+  const int n_unbinned = static_cast<int>(plan.unbinned.size());
 #pragma omp parallel for schedule(static)
   for (int component = 0; component < 2; ++component) {
     float* out = fine + static_cast<std::size_t>(component) * n_fine;
+    if (write_once) {
+      for (int b = 0; b < n_big; ++b) {
+        const int n = static_cast<int>(members[b].size());
+        if (n == 0) continue;
+        const float value = coarse[component * n_big + b] * (1.0f / static_cast<float>(n)) + 0.0f;
+        const int* index = members[b].data();
+        for (int m = 0; m < n; ++m) out[index[m]] = value;
+      }
+      for (int u = 0; u < n_unbinned; ++u) out[unbinned[u]] = 0.0f;
+      continue;
+    }
     for (int m = 0; m < n_fine; ++m) out[m] = 0.0f;
     for (int b = 0; b < n_big; ++b) {
       const int n = static_cast<int>(members[b].size());
