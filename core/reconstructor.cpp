@@ -42,12 +42,6 @@ bool beyond_stroke(const float* a, std::size_t n, double limit) {
 }
 }  // namespace
 
-std::size_t first_non_finite(const float* x, std::size_t n) {
-  for (std::size_t i = 0; i < n; ++i)
-    if (!std::isfinite(x[i])) return i;
-  return n;
-}
-
 // The preconditioner is set up once per configuration in double precision (exact diagonal).
 JacobiPreconditioner make_reconstructor_preconditioner(const System& sys) {
   Tomography<double> op(sys, make_prior(sys), sys.config.reconstructor.alpha,
