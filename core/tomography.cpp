@@ -397,13 +397,12 @@ template <class T>
 void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* f) {
   FEWHA_REGION(markers::kPropagationAdjoint);
   // f_l = sum_g P_{g,l}^T pupil_g on this thread's rows of layer l, WFSs in ascending order.
+  // The first WFS's term overwrites: no zero pass.
   for (const Tile& tile : s.layer_adjoints.tiles[t.thread()]) {
-    const LayerGrid& layer = sys_.layers[tile.item];
-    T* f_l = f + layer.offset;
-    std::fill(f_l + tile.begin * layer.n, f_l + tile.end * layer.n, T(0));
+    T* f_l = f + sys_.layers[tile.item].offset;
     for (std::size_t g = 0; g < sys_.wfs.size(); ++g)
-      k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][tile.item], pupil_[g].data(), f_l,
-                                   tile.begin, tile.end);
+      add_wfs_to_layer_rows(static_cast<int>(g), tile.item, pupil_[g].data(), f_l, tile.begin,
+                            tile.end);
   }
   t.barrier();
 }
@@ -411,11 +410,10 @@ void Tomography<T>::layers_adjoint(const Team& t, const OperatorSchedule& s, T* 
 template <class T>
 void Tomography<T>::add_wfs_to_layer_rows(int g, int l, const T* pupil, T* f_l, int begin,
                                           int end) {
-  // layers_adjoint's sum for one WFS: rows that start at WFS 0 (zeros), then each WFS in
+  // layers_adjoint's sum for one WFS: WFS 0 sets the rows (no zero pass), each later WFS adds in
   // ascending order, so that a caller going g = 0, 1, ... gives layers_adjoint's bits.
-  const LayerGrid& layer = sys_.layers[l];
-  if (g == 0) std::fill(f_l + begin * layer.n, f_l + end * layer.n, T(0));
-  k_.bilinear_adjoint_add_rows(sys_.layer_to_pupil[g][l], pupil, f_l, begin, end);
+  (g == 0 ? k_.bilinear_adjoint_rows : k_.bilinear_adjoint_add_rows)(
+      sys_.layer_to_pupil[g][l], pupil, f_l, begin, end);
 }
 
 template <class T>
