@@ -46,7 +46,7 @@ double StopRule::reference(double entry_residual) const {
 
 template <class T>
 AugmentedPcg<T>::AugmentedPcg(std::size_t n, int capacity, const KernelTable<T>& kernels)
-    : n_(n), capacity_(capacity), k_(&kernels), shared_(n) {
+    : n_(n), capacity_(capacity), k_(&kernels), shared_(n, multi_dots(capacity)) {
   const std::size_t m = static_cast<std::size_t>(capacity);
   P_.resize(m * n);
   Q_.resize(m * n);
@@ -69,22 +69,35 @@ template <class T>
 void AugmentedPcg<T>::prepare(int threads) {
   const std::size_t m = static_cast<std::size_t>(capacity_);
   if (static_cast<int>(scratch_.size()) < threads)
-    scratch_.resize(threads, std::vector<double>(m * m + 2 * m));
+    scratch_.resize(threads, std::vector<double>(2 * m * m + 2 * m));
+  if (static_cast<int>(operands_.size()) < threads)
+    operands_.resize(threads, std::vector<const T*>(2 * m * m));
+}
+
+template <class T>
+int AugmentedPcg<T>::multi_dots(int capacity) {
+  // The Gram matrix's m^2 dots at once, up to a bound on the partials' memory (more dots take
+  // more passes, with the same results).
+  return std::min(capacity * capacity, 64);
 }
 
 template <class T>
 DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<T>& P,
                                            const std::vector<T>& Q, double* gram,
                                            double& coupling, int& keep) const {
-  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction.
+  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. All m^2 dots p_i^T q_j in
+  // one multi-dot (each block of P and Q read once), each the value team.dot would give.
+  const T** x = operands_[team.thread()].data();
+  const T** y = x + m * m;
+  double* d = gram + m * m;  // scratch after the m x m Gram
   for (int i = 0; i < m; ++i)
-    for (int j = 0; j <= i; ++j) {
-      const T* pi = &P[i * n_];
-      const T* pj = &P[j * n_];
-      const T* qi = &Q[i * n_];
-      const T* qj = &Q[j * n_];
-      gram[i * m + j] = 0.5 * (team.dot(*k_, n_, pi, qj) + team.dot(*k_, n_, pj, qi));
+    for (int j = 0; j < m; ++j) {
+      x[i * m + j] = &P[i * n_];
+      y[i * m + j] = &Q[j * n_];
     }
+  team.dots(*k_, n_, m * m, x, y, d);
+  for (int i = 0; i < m; ++i)
+    for (int j = 0; j <= i; ++j) gram[i * m + j] = 0.5 * (d[i * m + j] + d[j * m + i]);
   // Loss of conjugacy, normalised: |G_ij| / sqrt(G_ii G_jj) is the cosine of the angle between
   // p_i and p_j in the M inner product (0 for exact conjugacy, 1 for parallel directions).
   coupling = 0;
@@ -116,9 +129,17 @@ DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<
 }
 
 template <class T>
+template <class Update>
 void AugmentedPcg<T>::project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x,
-                                           double* w, double* y) const {
-  for (int i = 0; i < m; ++i) w[i] = team.dot(*k_, n_, &B[i * n_], x);  // B^T x
+                                           double* w, double* y, Update&& update) const {
+  // B^T x, after `update` (the element-wise step that forms x), block by block in one pass.
+  const T** bs = operands_[team.thread()].data();
+  const T** xs = bs + m;
+  for (int i = 0; i < m; ++i) {
+    bs[i] = &B[i * n_];
+    xs[i] = x;
+  }
+  team.update_dots(*k_, n_, update, m, bs, xs, w);
   for (int i = 0; i < m; ++i) {                                          // L u = w
     double v = w[i];
     for (int k = 0; k < i; ++k) v -= chol_[i * m + k] * w[k];
@@ -175,8 +196,14 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   double* gram = y + capacity_;
   // The plain strategy neither uses nor replaces the stored directions.
   const bool augment = strategy == Strategy::augmented;
+  if (augment) factor_pending(team);  // a deferred factorisation not yet done between frames
   int stored = augment ? stored_ : 0;
   PcgStats stats;
+  if (augment && gram_stats_ready_) {  // the Gram statistics of the directions used here
+    stats.gram_coupling = gram_stats_.gram_coupling;
+    stats.directions_discarded = gram_stats_.directions_discarded;
+    if (gram_stats_.drop_reason != DirectionDrop::none) drop(stats, gram_stats_.drop_reason);
+  }
   const double r_initial = std::sqrt(team.dot(k, n_, r, r));
   stats.initial_residual = r_initial;
   stats.projected_residual = stats.final_residual = r_initial;
@@ -186,7 +213,11 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     stats.termination = PcgTermination::non_finite_residual;
     if (augment) {
       drop(stats, DirectionDrop::non_finite_residual);
-      if (team.leader()) stored_ = 0;
+      team.barrier();  // every thread has read gram_stats_
+      if (team.leader()) {
+        stored_ = 0;
+        gram_stats_ready_ = false;
+      }
     }
     team.barrier();
     return stats;
@@ -195,15 +226,18 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   // Projection onto span(P): c += P G^-1 P^T r, r -= Q G^-1 P^T r.
   double r_norm = r_initial;
   if (stored > 0) {
-    project_coefficients(team, stored, P_, r, w, y);
+    project_coefficients(team, stored, P_, r, w, y, [](std::size_t, std::size_t) {});
     bool finite = true;
     for (int i = 0; i < stored; ++i) finite = finite && std::isfinite(y[i]);
     if (finite) {
-      for (int i = 0; i < stored; ++i) {
-        team.axpy(k, n_, static_cast<T>(y[i]), &P_[i * n_], c);
-        team.axpy(k, n_, static_cast<T>(-y[i]), &Q_[i * n_], r);
-      }
-      r_norm = std::sqrt(team.dot(k, n_, r, r));
+      // c += P y, r -= Q y and then |r|^2, block by block.
+      auto project = [&](std::size_t i, std::size_t len) {
+        for (int j = 0; j < stored; ++j) {
+          k.axpy(len, static_cast<T>(y[j]), &P_[j * n_ + i], c + i);
+          k.axpy(len, static_cast<T>(-y[j]), &Q_[j * n_ + i], r + i);
+        }
+      };
+      r_norm = std::sqrt(team.update_dot(k, n_, project, r, r));
       stats.projection_growth = r_initial > 0 ? r_norm / r_initial : 0;
     }
     // The projection minimises the error in the M norm, which may raise |r| a little but never
@@ -244,19 +278,23 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   for (int it = 0; it < max_iterations && r_norm > target; ++it) {
     const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, z_.data());  // z = J^-1 r
     const double beta = it == 0 ? 0.0 : rz_new / rz;
-    if (it == 0) {
-      team.copy(k, n_, z_.data(), p_.data());                                   // p = z
-    } else {
-      team.xpay(k, n_, z_.data(), static_cast<T>(beta), p_.data());  // p = z + beta p
-    }
+    T* p = p_.data();
+    const T* z = z_.data();
+    auto next_direction = [&](std::size_t i, std::size_t len) {
+      if (it == 0)
+        k.copy(len, z + i, p + i);                         // p = z
+      else
+        k.xpay(len, z + i, static_cast<T>(beta), p + i);  // p = z + beta p
+    };
     rz = rz_new;
-    if (stored > 0) {                                   // p -= P G^-1 Q^T p
-      project_coefficients(team, stored, Q_, p_.data(), w, y);
-      for (int i = 0; i < stored; ++i)
-        team.axpy(k, n_, static_cast<T>(-y[i]), &P_[i * n_], p_.data());
+    if (stored > 0) {  // p -= P G^-1 Q^T p, with Q^T p in the pass that forms p
+      project_coefficients(team, stored, Q_, p, w, y, next_direction);
+      for (int i = 0; i < stored; ++i) team.axpy(k, n_, static_cast<T>(-y[i]), &P_[i * n_], p);
+    } else {
+      team.each_block(n_, next_direction);
     }
-    apply_M(p_.data(), q_.data());                      // q = M p (on the team)
-    const double pq = team.dot(k, n_, p_.data(), q_.data());
+    apply_M(p, q_.data());                              // q = M p (on the team)
+    const double pq = team.dot(k, n_, p, q_.data());
     if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
       // Zero or negative curvature (M not SPD: a broken configuration or operator) or an
       // overflow: stop before the step, so c and r keep the last good iterate.
@@ -266,9 +304,22 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
       break;
     }
     const double alpha = rz / pq;
-    team.axpy(k, n_, static_cast<T>(alpha), p_.data(), c);   // c += alpha p
-    team.axpy(k, n_, static_cast<T>(-alpha), q_.data(), r);  // r -= alpha q
-    r_norm = std::sqrt(team.dot(k, n_, r, r));
+    // c += alpha p, r -= alpha q, the new direction stored (P^(i+1), Q^(i+1)) and |r|^2, block
+    // by block.
+    const bool store = new_count < capacity_;
+    T* new_p = store ? &newP_[new_count * n_] : nullptr;
+    T* new_q = store ? &newQ_[new_count * n_] : nullptr;
+    const T* q = q_.data();
+    auto step = [&](std::size_t i, std::size_t len) {
+      k.axpy(len, static_cast<T>(alpha), p + i, c + i);
+      k.axpy(len, static_cast<T>(-alpha), q + i, r + i);
+      if (store) {
+        k.copy(len, p + i, new_p + i);
+        k.copy(len, q + i, new_q + i);
+      }
+    };
+    r_norm = std::sqrt(team.update_dot(k, n_, step, r, r));
+    if (store) ++new_count;
     ++stats.iterations;
     if (monitor && team.leader()) {
       seen.alpha = alpha;
@@ -276,11 +327,6 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
       seen.curvature = pq;
     }
     report(stats.iterations, r_norm);
-    if (new_count < capacity_) {
-      team.copy(k, n_, p_.data(), &newP_[new_count * n_]);
-      team.copy(k, n_, q_.data(), &newQ_[new_count * n_]);
-      ++new_count;
-    }
   }
   stats.final_residual = r_norm;
   if (stats.termination != PcgTermination::breakdown)
@@ -298,6 +344,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   } else if (augment && new_count > 0) {
     // This solve's directions replace the stored ones (Algorithm 1: P^(i+1), Q^(i+1)).
     replace = true;
+  }
+  if (replace && !defer_) {
     const DirectionDrop why =
         factor_gram(team, new_count, newP_, newQ_, gram, stats.gram_coupling, keep);
     if (why != DirectionDrop::none) {
@@ -309,17 +357,60 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   }
   team.barrier();  // every thread is done reading P_, Q_, chol_ and writing newP_, newQ_
   if (team.leader()) {
+    if (augment) gram_stats_ready_ = false;  // reported in this solve's stats
     if (replace) {
       std::swap(P_, newP_);
       std::swap(Q_, newQ_);
-      // The leading keep x keep block of the factor (row stride new_count) at stride keep.
-      for (int i = 0; i < keep; ++i)
-        for (int j = 0; j < keep; ++j) chol_[i * keep + j] = gram[i * new_count + j];
+      if (defer_) {
+        pending_ = new_count;  // factor_pending decides how many are kept
+        keep = 0;
+      } else {
+        install_factor(gram, new_count, keep);
+      }
     }
     stored_ = keep;
   }
   team.barrier();
   return stats;
+}
+
+template <class T>
+void AugmentedPcg<T>::install_factor(const double* gram, int m, int keep) {
+  // The leading keep x keep block of the factor (row stride m) at stride keep.
+  for (int i = 0; i < keep; ++i)
+    for (int j = 0; j < keep; ++j) chol_[i * keep + j] = gram[i * m + j];
+}
+
+template <class T>
+void AugmentedPcg<T>::factor_pending(Team& team) {
+  const int m = pending_;  // read by every thread before the leader clears it (after the dots)
+  if (m == 0) return;
+  double* gram = scratch_[team.thread()].data() + 2 * capacity_;
+  PcgStats g;
+  int keep = 0;
+  const DirectionDrop why = factor_gram(team, m, P_, Q_, gram, g.gram_coupling, keep);
+  if (why != DirectionDrop::none) {
+    g.drop_reason = why;
+    keep = 0;
+  } else {
+    g.directions_discarded = m - keep;
+  }
+  team.barrier();
+  if (team.leader()) {
+    install_factor(gram, m, keep);
+    stored_ = keep;
+    pending_ = 0;
+    gram_stats_ = g;
+    gram_stats_ready_ = true;
+  }
+  team.barrier();
+}
+
+template <class T>
+void AugmentedPcg<T>::forget_directions() {
+  stored_ = 0;
+  pending_ = 0;
+  gram_stats_ready_ = false;
 }
 
 template <class T>

@@ -169,15 +169,36 @@ class AugmentedPcg {
   void set_safeguards(const PcgSafeguards& g) { guards_ = g; }
   const PcgSafeguards& safeguards() const { return guards_; }
 
-  int stored_directions() const { return stored_; }
-  void forget_directions() { stored_ = 0; }
+  // Deferred factorisation (the reconstructor, docs/latency.md): the Gram matrix of a solve's new
+  // directions and its Cholesky factor only matter for the next solve, so with `on` a solve
+  // stores them unfactored and factor_pending forms them later (between frames, off the path
+  // from the slopes to the commands); the next augmented solve calls it itself if nobody did.
+  // The results (c, r, the directions kept) are bitwise the same either way; the Gram
+  // statistics (PcgStats::gram_coupling, directions_discarded, a gram_not_spd / gram_coupling
+  // drop) move to the stats of the next augmented solve, the one that uses the directions.
+  void set_deferred_factorisation(bool on) { defer_ = on; }
+  // Factors the directions a deferred solve left (nothing if none): every thread of the team
+  // calls it; prepare(team.size()) first.
+  void factor_pending(Team& team);
+  bool factorisation_pending() const { return pending_ > 0; }
+
+  // The stored directions (while a factorisation is pending: the new ones, of which it may
+  // keep fewer).
+  int stored_directions() const { return pending_ > 0 ? pending_ : stored_; }
+  void forget_directions();
+  // How many dots of n elements a TeamShared should hold at once for a solver of `capacity`
+  // directions (the Gram matrix's multi-dot).
+  static int multi_dots(int capacity);
   std::size_t bytes() const;
 
  private:
   // y = G^-1 (B^T x) for B = P or Q, m stored directions: the coefficients of the projections
   // above (w: m doubles of scratch).
+  // update(i, len) runs on each block just before its B^T x partials (Team::update_dots): the
+  // element-wise step that forms x, fused with the dots.
+  template <class Update>
   void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
-                            double* y) const;
+                            double* y, Update&& update) const;
   // Forms G = P^T Q of m directions and its Cholesky factor into `gram` (m x m); `coupling`
   // gets the largest normalised off-diagonal, `keep` the number of leading directions whose
   // relative pivots pass PcgSafeguards::min_relative_pivot (their factor is the leading block of
@@ -189,17 +210,26 @@ class AugmentedPcg {
                T* r, const StopRule& stop, const PcgMonitor& monitor);
   // Records that the stored directions are dropped (the caller sets its count to 0).
   static void drop(PcgStats& stats, DirectionDrop why);
+  // The leader: the leading keep x keep block of an m x m factor into chol_.
+  void install_factor(const double* gram, int m, int keep);
 
   std::size_t n_;
   int capacity_;
   const KernelTable<T>* k_;
   int stored_ = 0;
+  bool defer_ = false;
+  int pending_ = 0;                 // new directions in P_, Q_ awaiting factor_pending
+  PcgStats gram_stats_;             // factor_pending's Gram statistics, for the next solve
+  bool gram_stats_ready_ = false;
   PcgSafeguards guards_;
   std::vector<T> P_, Q_;          // stored directions, column i at i * n
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
   std::vector<T> newP_, newQ_;
   std::vector<T> z_, p_, q_;
-  std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each) and a Gram (m x m)
+  std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each), a Gram and its dots
+                                              // (m x m each)
+  // per thread: a multi-dot's operands (2 m^2; scratch, so written by const members)
+  mutable std::vector<std::vector<const T*>> operands_;
   TeamShared shared_;                         // for the serial solve
 };
 

@@ -31,10 +31,11 @@ int team_threads(ParallelStrategy strategy) {
   return std::max(1, thread_count());
 }
 
-void TeamShared::reserve(std::size_t max_n) {
-  if (max_n <= max_n_) return;
-  max_n_ = max_n;
-  for (auto& p : partials_) p.assign(blocks_of(max_n), 0.0);
+void TeamShared::reserve(std::size_t max_n, int dots) {
+  const std::size_t size = blocks_of(std::max(max_n, max_n_)) * std::max(1, dots);
+  max_n_ = std::max(max_n, max_n_);
+  for (auto& p : partials_)
+    if (p.size() < size) p.assign(size, 0.0);
 }
 
 void SpinBarrier::wait(int team_size) {
@@ -70,6 +71,23 @@ double Team::combine(std::size_t n) {
   double sum = 0.0;
   for (std::size_t blk = 0, blocks = blocks_of(n); blk < blocks; ++blk) sum += part[blk];
   return sum;
+}
+
+void Team::combine_many(std::size_t n, int count, double* out) {
+  barrier();
+  const double* part = shared_->partials(set_);
+  set_ ^= 1;
+  const std::size_t blocks = blocks_of(n);
+  for (int d = 0; d < count; ++d) {
+    double sum = 0.0;  // the same sum as combine's, dot by dot
+    for (std::size_t blk = 0; blk < blocks; ++blk) sum += part[d * blocks + blk];
+    out[d] = sum;
+  }
+}
+
+int Team::dots_per_pass(std::size_t n) const {
+  const std::size_t blocks = std::max<std::size_t>(1, blocks_of(n));
+  return static_cast<int>(std::max<std::size_t>(1, shared_->partials_per_set() / blocks));
 }
 
 }  // namespace fewha

@@ -44,11 +44,12 @@ class SpinBarrier {
 // alternately, so that a thread can start the next dot while another still reads the last one).
 class TeamShared {
  public:
-  // Room for dot products of up to max_n elements.
-  explicit TeamShared(std::size_t max_n = 0) { reserve(max_n); }
-  void reserve(std::size_t max_n);
+  // Room for dot products of up to max_n elements, and for `dots` of them at once (Team::dots).
+  explicit TeamShared(std::size_t max_n = 0, int dots = 1) { reserve(max_n, dots); }
+  void reserve(std::size_t max_n, int dots = 1);
   double* partials(int set) { return partials_[set].data(); }
   std::size_t max_n() const { return max_n_; }
+  std::size_t partials_per_set() const { return partials_[0].size(); }
   SpinBarrier& barrier() { return barrier_; }
 
  private:
@@ -117,8 +118,66 @@ class Team {
     return combine(n);
   }
 
+  // Fused operations, bitwise equal to the unfused sequence of team operations: on each block
+  // [i, i + len) of this thread's range, update(i, len) runs the element-wise operations of that
+  // block (kernel calls on the block, as the whole-range calls would compute each element), and
+  // the block's dot partials follow while the block is still in L1. The partials are the same
+  // k.dot calls on the same elements as in dot(), summed in the same block order.
+  //
+  // update_dot: update, then x^T y.
+  // each_block: the update alone (no dot, so no barrier).
+  template <class Update>
+  void each_block(std::size_t n, Update&& update) const {
+    const auto [b, e] = range(n);
+    for (std::size_t i = b; i < e; i += kVectorBlock) update(i, std::min(kVectorBlock, e - i));
+  }
+  template <class T, class Update>
+  double update_dot(const KernelTable<T>& k, std::size_t n, Update&& update, const T* x,
+                    const T* y) {
+    double* part = shared_->partials(set_);
+    const auto [b, e] = range(n);
+    for (std::size_t i = b; i < e; i += kVectorBlock) {
+      const std::size_t len = std::min(kVectorBlock, e - i);
+      update(i, len);
+      part[i / kVectorBlock] = k.dot(len, x + i, y + i);
+    }
+    return combine(n);
+  }
+  // update_dots: update, then out[d] = x[d]^T y[d] for d < count (a multi-dot: each block of
+  // each vector is read from memory once for all the dots that use it). As many dots per pass
+  // as TeamShared has room for (one barrier per pass); update runs in the first pass only.
+  template <class T, class Update>
+  void update_dots(const KernelTable<T>& k, std::size_t n, Update&& update, int count,
+                   const T* const* x, const T* const* y, double* out) {
+    if (count <= 0) return each_block(n, update);
+    const auto [b, e] = range(n);
+    const int per_pass = dots_per_pass(n);
+    const std::size_t blocks = blocks_of(n);
+    for (int first = 0; first < count; first += per_pass) {
+      const int last = std::min(count, first + per_pass);
+      double* part = shared_->partials(set_);
+      for (std::size_t i = b; i < e; i += kVectorBlock) {
+        const std::size_t len = std::min(kVectorBlock, e - i), blk = i / kVectorBlock;
+        if (first == 0) update(i, len);
+        for (int d = first; d < last; ++d)
+          part[(d - first) * blocks + blk] = k.dot(len, x[d] + i, y[d] + i);
+      }
+      combine_many(n, last - first, out + first);
+    }
+  }
+  // out[d] = x[d]^T y[d] for d < count.
+  template <class T>
+  void dots(const KernelTable<T>& k, std::size_t n, int count, const T* const* x,
+            const T* const* y, double* out) {
+    update_dots(k, n, [](std::size_t, std::size_t) {}, count, x, y, out);
+  }
+
  private:
   double combine(std::size_t n);  // barrier, then the block partials in block order
+  // barrier, then out[d] = the block partials of dot d (at d * blocks) in block order
+  void combine_many(std::size_t n, int count, double* out);
+  int dots_per_pass(std::size_t n) const;  // how many n-element dots the partials hold at once
+  static std::size_t blocks_of(std::size_t n) { return (n + kVectorBlock - 1) / kVectorBlock; }
 
   int thread_, size_;
   TeamShared* shared_;
