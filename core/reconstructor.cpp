@@ -94,7 +94,11 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   dm_slopes_ = s_pol_;
   a_fit_.assign(sys.n_actuators, 0.f);
   history_.assign(opt_.delay_frames, a_fit_);
-  team_shared_.reserve(std::max(sys.n_coeffs, sys.n_slopes));
+  team_shared_.reserve(std::max(sys.n_coeffs, sys.n_slopes),
+                       AugmentedPcg<float>::multi_dots(std::max(1, opt.iterations)));
+  // The Gram factorisation of a frame's new directions waits for the next frame's
+  // prepare_frame, off the path from the slopes to the commands (docs/latency.md).
+  pcg_.set_deferred_factorisation(true);
   // The operator's partitions (FLOP model, schedule) for the current thread count, here rather
   // than in the first frame; a frame at another thread count still builds its own, once.
   const int threads = team_threads(kernels.strategy);
@@ -239,6 +243,10 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
   return run_frame(slopes, commands, report);
 }
 
+void Reconstructor::prepare_frame(Team& team) {
+  pcg_.factor_pending(team);
+}
+
 void Reconstructor::one_shot_rhs(Team& team, const float* slopes, const FrameReport& report) {
   const std::size_t n_s = sys_.n_slopes;
   const KernelTable<float>& k = op_.kernels();
@@ -294,10 +302,12 @@ FrameReport Reconstructor::run_frame(const float* slopes, float* commands, Frame
   bool rhs_finite = true, line9_done = false, c_finite = true;
   run_team(threads, team_shared_, [&](Team& team) {
     // Lines 4 and 6: b into b_ (free: b_prev_ holds the last frame's b).
-    if (slopes)
+    if (slopes) {
+      prepare_frame(team);  // the streamed frame did it in begin_frame
       one_shot_rhs(team, slopes, report);
-    else
+    } else {
       finish_streamed_rhs(team);  // the streamed frame: add_wfs did most of it
+    }
     const double rhs_norm = std::sqrt(team.dot(k, n_c, b_.data(), b_.data()));
     if (team.leader()) report.rhs_norm = rhs_norm;
     if (!std::isfinite(rhs_norm)) {

@@ -73,6 +73,10 @@ struct ReconstructorOptions {
 };
 
 struct FrameReport {
+  // The frame's solve. Its Gram statistics (gram_coupling, directions_discarded, a
+  // gram_not_spd / gram_coupling drop) are those of the directions this solve used, built by the
+  // last frame's solve: the reconstructor factors them at the start of the next frame
+  // (AugmentedPcg::set_deferred_factorisation, docs/latency.md).
   PcgStats pcg;
   double rhs_norm = 0;
   // Bad frames (BadFramePolicy::predict): bit g (wfs_bit(g)) set when WFS g was replaced by the
@@ -191,6 +195,9 @@ class Reconstructor {
   // WFSs' predictions, P^T of the WFSs still waiting, W^-T).
   void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
   void finish_streamed_rhs(Team& team);
+  // The frame's work that needs no slope (begin_frame, or the start of the one-shot frame): the
+  // deferred factorisation of the last solve's directions.
+  void prepare_frame(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
   // Whether line 9 may follow the solve directly: c finite and no residual check due.

@@ -30,6 +30,12 @@ void Reconstructor::begin_frame() {
   stream_arrived_ = 0;
   stream_gathered_ = 0;
   stream_report_ = FrameReport{};
+  // What the frame needs from the last one before any slope (reconstruct_frame does the same at
+  // its start): off the critical path when begin_frame comes before the first packet.
+  const int threads = team_threads(op_.kernels().strategy);
+  op_.prepare(threads);
+  pcg_.prepare(threads);
+  run_team(threads, team_shared_, [&](Team& team) { prepare_frame(team); });
 }
 
 void Reconstructor::add_wfs(int g, const float* slopes_g) {
