@@ -99,6 +99,7 @@ Reconstructor::Reconstructor(const System& sys, const KernelTable<float>& kernel
   // The Gram factorisation of a frame's new directions waits for the next frame's
   // prepare_frame, off the path from the slopes to the commands (docs/latency.md).
   pcg_.set_deferred_factorisation(true);
+  r_minus_b_prev_ = c_;
   // The operator's partitions (FLOP model, schedule) for the current thread count, here rather
   // than in the first frame; a frame at another thread count still builds its own, once.
   const int threads = team_threads(kernels.strategy);
@@ -244,7 +245,15 @@ FrameReport Reconstructor::reconstruct_frame(const float* slopes, float* command
 }
 
 void Reconstructor::prepare_frame(Team& team) {
+  const KernelTable<float>& k = op_.kernels();
   pcg_.factor_pending(team);
+  const float* r = r_.data();
+  const float* b_prev = b_prev_.data();
+  float* d = r_minus_b_prev_.data();
+  team.each_block(sys_.n_coeffs, [&](std::size_t i, std::size_t len) {  // r_prev - b_prev
+    k.copy(len, r + i, d + i);
+    k.axpy(len, -1.f, b_prev + i, d + i);
+  });
 }
 
 void Reconstructor::one_shot_rhs(Team& team, const float* slopes, const FrameReport& report) {
@@ -315,9 +324,15 @@ FrameReport Reconstructor::run_frame(const float* slopes, float* commands, Frame
       if (team.leader()) rhs_finite = false;
       return;
     }
-    // Line 7: r0 = (b - b_prev) + r_prev.
-    team.axpy(k, n_c, 1.f, b_.data(), r_.data());
-    team.axpy(k, n_c, -1.f, b_prev_.data(), r_.data());
+    // Line 7: r0 = (b - b_prev) + r_prev, added as b + (r_prev - b_prev): prepare_frame formed
+    // the bracket before the slopes (the streamed frame: before the first packet).
+    const float* d = r_minus_b_prev_.data();
+    float* r = r_.data();
+    const float* b = b_.data();
+    team.each_block(n_c, [&](std::size_t i, std::size_t len) {
+      k.copy(len, d + i, r + i);
+      k.axpy(len, 1.f, b + i, r + i);
+    });
     // Line 8: augmented PCG from the warm start c.
     auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
     const StopRule stop = StopRule::relative_to_rhs(opt_.iterations, opt_.tolerance, rhs_norm);
@@ -417,8 +432,9 @@ MemoryReport Reconstructor::memory_report() const {
   m.emplace_back("Jacobi preconditioner (J^-1 and per-WFS diagonals)",
                  f * inv_jacobi_.size() + per_wfs);
   m.emplace_back("augmented PCG directions and vectors", pcg_.bytes());
-  m.emplace_back("solver state (c, b, r, W^-1 c)",
-                 f * (c_.size() + b_.size() + b_prev_.size() + r_.size() + nodal_.size()));
+  m.emplace_back("solver state (c, b, r, r - b_prev, W^-1 c)",
+                 f * (c_.size() + b_.size() + b_prev_.size() + r_.size() +
+                      r_minus_b_prev_.size() + nodal_.size()));
   m.emplace_back("slopes buffers", f * (s_pol_.size() + dm_slopes_.size()));
   m.emplace_back("DM commands (fit and the delay line)",
                  f * a_fit_.size() * (1 + history_.size()));

@@ -176,6 +176,7 @@ class Reconstructor {
   AugmentedPcg<float> pcg_;
   PcgMonitor monitor_;
   std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
+  std::vector<float> r_minus_b_prev_;           // r_prev - b_prev: line 7 before the slopes
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
   long long frames_ = 0;                        // frames since construction or reset()
@@ -196,7 +197,7 @@ class Reconstructor {
   void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
   void finish_streamed_rhs(Team& team);
   // The frame's work that needs no slope (begin_frame, or the start of the one-shot frame): the
-  // deferred factorisation of the last solve's directions.
+  // deferred factorisation of the last solve's directions, and r_prev - b_prev of line 7.
   void prepare_frame(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
