@@ -144,7 +144,9 @@ class Reconstructor {
   // frame; reconstruct_frame or check_residual with one open); std::invalid_argument for a bad
   // WFS index or a WFS added twice, and in strict mode for a non-finite slope (that WFS is then
   // not taken, the frame stays open) or a missing WFS at end_frame (the frame is dropped, the
-  // state unchanged). begin_frame drops a frame still open.
+  // state unchanged). begin_frame drops a frame still open; it does the frame's work that needs
+  // no slope (the last solve's Gram factorisation, r_prev - b_prev of line 7), so call it as the
+  // readout starts, before the first packet.
   void begin_frame();
   void add_wfs(int g, const float* slopes_g);
   FrameReport end_frame(float* commands);
