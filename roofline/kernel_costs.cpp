@@ -68,14 +68,15 @@ KernelCost projection_coefficients_cost(std::size_t n, int m) {
   return c;
 }
 
-// factor_gram: the m (m + 1) / 2 entries G_ij = (p_i^T q_j + p_j^T q_i) / 2 (two dots, an add
-// and a multiply each); the coupling |G_ij| / sqrt(G_ii G_jj) of the m (m - 1) / 2 pairs (a
+// factor_gram: the m (m + 1) / 2 entries G_ij = (p_i^T q_j + p_j^T q_i) / 2 (an add and a
+// multiply each) from one multi-dot of the m^2 products p_i^T q_j (a diagonal product serves
+// both terms of its entry); the coupling |G_ij| / sqrt(G_ii G_jj) of the m (m - 1) / 2 pairs (a
 // multiply, a sqrt and a division each); then Cholesky: column j subtracts j squares (2 j),
 // takes a sqrt, and each of the m - 1 - j rows below subtracts j products (2 j) and divides (1).
 KernelCost factor_gram_cost(std::size_t n, int m) {
   KernelCost c;
   const double entries = 0.5 * m * (m + 1);
-  c += (2 * entries) * dot_cost(n);
+  c += double(m) * m * dot_cost(n);
   c.flops += 2 * entries;
   c.flops += 3 * 0.5 * m * (m - 1);
   for (int j = 0; j < m; ++j) c.flops += 2.0 * j + 1 + (m - 1 - j) * (2.0 * j + 1);
@@ -295,7 +296,7 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
     c += dm_slopes_cost(sys) + copy_cost(n_s) + axpy_cost(n_s);
   c += rhs_cost(sys);                                  // line 6
   c += dot_cost(n_c) + KernelCost{1, 0};               // |b| (dot and sqrt)
-  c += 2.0 * axpy_cost(n_c);                           // line 7: r += b, r -= b_prev
+  c += 2.0 * (copy_cost(n_c) + axpy_cost(n_c));        // line 7: d = r - b_prev, r = d + b
   const KernelCost norm = dot_cost(n_c) + KernelCost{1, 0};
   c += norm;                                           // |r| on entry
   if (stored > 0) {                                    // c += P y, r -= Q y
