@@ -73,6 +73,10 @@ struct ReconstructorOptions {
 };
 
 struct FrameReport {
+  // The frame's solve. Its Gram statistics (gram_coupling, directions_discarded, a
+  // gram_not_spd / gram_coupling drop) are those of the directions this solve used, built by the
+  // last frame's solve: the reconstructor factors them at the start of the next frame
+  // (AugmentedPcg::set_deferred_factorisation, docs/latency.md).
   PcgStats pcg;
   double rhs_norm = 0;
   // Bad frames (BadFramePolicy::predict): bit g (wfs_bit(g)) set when WFS g was replaced by the
@@ -140,7 +144,9 @@ class Reconstructor {
   // frame; reconstruct_frame or check_residual with one open); std::invalid_argument for a bad
   // WFS index or a WFS added twice, and in strict mode for a non-finite slope (that WFS is then
   // not taken, the frame stays open) or a missing WFS at end_frame (the frame is dropped, the
-  // state unchanged). begin_frame drops a frame still open.
+  // state unchanged). begin_frame drops a frame still open; it does the frame's work that needs
+  // no slope (the last solve's Gram factorisation, r_prev - b_prev of line 7), so call it as the
+  // readout starts, before the first packet.
   void begin_frame();
   void add_wfs(int g, const float* slopes_g);
   FrameReport end_frame(float* commands);
@@ -172,6 +178,7 @@ class Reconstructor {
   AugmentedPcg<float> pcg_;
   PcgMonitor monitor_;
   std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
+  std::vector<float> r_minus_b_prev_;           // r_prev - b_prev: line 7 before the slopes
   std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
   std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
   long long frames_ = 0;                        // frames since construction or reset()
@@ -191,6 +198,9 @@ class Reconstructor {
   // WFSs' predictions, P^T of the WFSs still waiting, W^-T).
   void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
   void finish_streamed_rhs(Team& team);
+  // The frame's work that needs no slope (begin_frame, or the start of the one-shot frame): the
+  // deferred factorisation of the last solve's directions, and r_prev - b_prev of line 7.
+  void prepare_frame(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;
   // Whether line 9 may follow the solve directly: c finite and no residual check due.
