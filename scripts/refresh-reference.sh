@@ -13,6 +13,8 @@
 # STEPs (default: all, in this order):
 #   bench     bench_fewha --config maory (the default sweep)
 #   roofline  fewha_roofline, then fewha_roofline_report (MAORY)
+#   simd      bench_kernels: avx2 against highway-avx2 and avx512, one thread, per family
+#             (bench_kernels_simd.json and .md via bench/compare_variants.py; README table)
 #   mvm       fewha_mvm --config maory, and the two convergence runs of docs/mvm.md
 #   soak      fewha_soak: 100,000 MAORY frames clean, with --refresh-interval 1000, and with
 #             --fault-every 50, and 100,000 through the streaming frame API (--streaming)
@@ -26,9 +28,9 @@ cd "$(dirname "$0")/.."
 build=${1:-build-reference}
 shift $(( $# > 0 ? 1 : 0 ))
 steps=("$@")
-[ ${#steps[@]} -eq 0 ] && steps=(bench roofline mvm soak latency python sim)
+[ ${#steps[@]} -eq 0 ] && steps=(bench roofline simd mvm soak latency python sim)
 for s in "${steps[@]}"; do
-  case $s in bench|roofline|mvm|soak|latency|python|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
+  case $s in bench|roofline|simd|mvm|soak|latency|python|sim) ;; *) echo "unknown step '$s'" >&2; exit 2 ;; esac
 done
 
 host=$(hostname -s)
@@ -51,7 +53,7 @@ fi
 
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DFEWHA_BUILD_TESTS=OFF
 cmake --build "$build" -j"$cores" --target bench_fewha fewha_cli fewha_roofline \
-  fewha_roofline_report fewha_mvm fewha_soak bench_latency fewha_python
+  fewha_roofline_report fewha_mvm fewha_soak bench_latency fewha_python bench_kernels
 note "refresh in $ref, commit $(git rev-parse --short=12 HEAD)$(git diff --quiet HEAD -- || echo ' (dirty)'), steps ${steps[*]}"
 
 run_step() {
@@ -69,6 +71,13 @@ for s in "${steps[@]}"; do
     roofline)
       run_step roofline "$build/roofline/fewha_roofline" --out "$ref"
       run_step roofline_report "$build/roofline/fewha_roofline_report" --config maory --out "$ref" ;;
+    simd)
+      run_step simd "$build/bench/bench_kernels" \
+        --benchmark_filter='/(avx2|highway-avx2|avx512)/threads:1$' --benchmark_repetitions=3 \
+        --benchmark_min_time=0.1 --benchmark_out="$ref/bench_kernels_simd.json" \
+        --benchmark_out_format=json > /dev/null
+      /usr/bin/python3 bench/compare_variants.py "$ref/bench_kernels_simd.json" --reference avx2 \
+        --variants highway-avx2,avx512 > "$ref/bench_kernels_simd.md" ;;
     mvm)
       run_step mvm "$build/roofline/fewha_mvm" --config maory --out "$ref"
       run_step mvm_convergence "$build/roofline/fewha_mvm" --config maory --out "$ref" \
