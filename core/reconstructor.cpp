@@ -306,7 +306,7 @@ FrameReport Reconstructor::run_frame(const float* slopes, float* commands, Frame
   run_team(threads, team_shared_, [&](Team& team) {
     // Lines 4 and 6: b into b_ (free: b_prev_ holds the last frame's b).
     if (slopes) {
-      prepare_frame(team);  // the streamed frame did it in begin_frame
+      pcg_.factor_pending(team);  // the streamed frame did it in begin_frame
       one_shot_rhs(team, slopes, report);
     } else {
       finish_streamed_rhs(team);  // the streamed frame: add_wfs did most of it
@@ -318,13 +318,19 @@ FrameReport Reconstructor::run_frame(const float* slopes, float* commands, Frame
       if (team.leader()) rhs_finite = false;
       return;
     }
-    // Line 7: r0 = (b - b_prev) + r_prev, added as b + (r_prev - b_prev): prepare_frame formed
-    // the bracket before the slopes (the streamed frame: before the first packet).
-    const float* d = r_minus_b_prev_.data();
+    // Line 7: r0 = (b - b_prev) + r_prev, added as b + (r_prev - b_prev). The streamed frame
+    // formed the bracket in begin_frame, before the first packet (prepare_frame); the one-shot
+    // frame forms it here in place, with the same kernel calls on the same blocks (the same
+    // bits), and without the two copies, since nothing reads r_prev after it.
     float* r = r_.data();
     const float* b = b_.data();
+    const float* b_prev = b_prev_.data();
+    const float* d = r_minus_b_prev_.data();
     team.each_block(n_c, [&](std::size_t i, std::size_t len) {
-      k.copy(len, d + i, r + i);
+      if (slopes)
+        k.axpy(len, -1.f, b_prev + i, r + i);
+      else
+        k.copy(len, d + i, r + i);
       k.axpy(len, 1.f, b + i, r + i);
     });
     // Line 8: augmented PCG from the warm start c.

@@ -198,8 +198,9 @@ class Reconstructor {
   // WFSs' predictions, P^T of the WFSs still waiting, W^-T).
   void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
   void finish_streamed_rhs(Team& team);
-  // The frame's work that needs no slope (begin_frame, or the start of the one-shot frame): the
-  // deferred factorisation of the last solve's directions, and r_prev - b_prev of line 7.
+  // The streamed frame's work that needs no slope (begin_frame): the deferred factorisation of
+  // the last solve's directions, and r_prev - b_prev of line 7 (the one-shot frame factorises at
+  // its start and forms the bracket in place at line 7).
   void prepare_frame(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;

@@ -296,7 +296,7 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
     c += dm_slopes_cost(sys) + copy_cost(n_s) + axpy_cost(n_s);
   c += rhs_cost(sys);                                  // line 6
   c += dot_cost(n_c) + KernelCost{1, 0};               // |b| (dot and sqrt)
-  c += 2.0 * (copy_cost(n_c) + axpy_cost(n_c));        // line 7: d = r - b_prev, r = d + b
+  c += 2.0 * axpy_cost(n_c);                           // line 7 in place: r -= b_prev, r += b
   const KernelCost norm = dot_cost(n_c) + KernelCost{1, 0};
   c += norm;                                           // |r| on entry
   if (stored > 0) {                                    // c += P y, r -= Q y

@@ -362,7 +362,6 @@ TEST(KernelCosts, FrameByHand) {
   // 10240 B), 3 entries x (add + multiply) = 6; coupling of the one pair: multiply, sqrt,
   // division = 3; Cholesky 2 x 2: sqrt, division; subtract a square, sqrt = 5.
   f += 2574;    b += 10240;
-  f += 0;       b += 5120;       // line 7's two copies (d = r - b_prev and r = d + b)
   f += 640;     b += 2560;       // c^T c: is c finite?
   f += 10496;   b += 5120;       // W^-1 c
   f += 1060;    b += 1816;       // F
@@ -372,13 +371,13 @@ TEST(KernelCosts, FrameByHand) {
   expect_cost(frame_cost(sys, 2, 2, true), f, b, "frame tiny, 2 iterations, closed loop");
   // Open loop without stored directions and 1 iteration: no Gamma P_dm a, no projection (so no
   // second |r|), no orthogonalisation; control law (1 - g) a + g a~ reads 2 elements; Gram 1 x 1
-  // (1 dot, add, multiply, no pair, sqrt = 643 / 2560); line 7's two copies (5120 B).
+  // (1 dot, add, multiply, no pair, sqrt = 643 / 2560); line 7 in place (no copies).
   const double open_f = 26432 + 641 + 1280 + 641 +
                         (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 643 + 640 + 10496 +
                         1060 + 318;
   const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 +
-                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 2560 + 5120) + 2560 + 5120 + 2560 +
-                        5120 + 1816 + 1272 + 424 + 848;
+                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 2560 + 5120) + 2560 + 2560 + 5120 +
+                        1816 + 1272 + 424 + 848;
   expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
 }
 
