@@ -248,6 +248,13 @@ void Reconstructor::prepare_frame(Team& team) {
     k.copy(len, r + i, d + i);
     k.axpy(len, -1.f, b_prev + i, d + i);
   });
+  // Line 4's DM term Gamma P_DM a^(i+1-d) of every WFS: it reads only commands of past frames,
+  // so add_wfs is left with the addition onto the arrived slopes. The same operator as the
+  // one-shot frame's line 4, so the same bits.
+  if (opt_.loop == LoopMode::closed) {
+    FEWHA_REGION(markers::kPseudoOpenLoop);
+    op_.dm_slopes(oldest().data(), dm_slopes_.data());
+  }
 }
 
 void Reconstructor::one_shot_rhs(Team& team, const float* slopes, const FrameReport& report) {

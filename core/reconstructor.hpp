@@ -145,7 +145,8 @@ class Reconstructor {
   // WFS index or a WFS added twice, and in strict mode for a non-finite slope (that WFS is then
   // not taken, the frame stays open) or a missing WFS at end_frame (the frame is dropped, the
   // state unchanged). begin_frame drops a frame still open; it does the frame's work that needs
-  // no slope (the last solve's Gram factorisation, r_prev - b_prev of line 7), so call it as the
+  // no slope (the last solve's Gram factorisation, r_prev - b_prev of line 7, the DM slopes of
+  // line 4), so call it as the
   // readout starts, before the first packet.
   void begin_frame();
   void add_wfs(int g, const float* slopes_g);
@@ -199,8 +200,9 @@ class Reconstructor {
   void one_shot_rhs(Team& team, const float* slopes, const FrameReport& report);
   void finish_streamed_rhs(Team& team);
   // The streamed frame's work that needs no slope (begin_frame): the deferred factorisation of
-  // the last solve's directions, and r_prev - b_prev of line 7 (the one-shot frame factorises at
-  // its start and forms the bracket in place at line 7).
+  // the last solve's directions, r_prev - b_prev of line 7 and, in closed loop, line 4's DM
+  // slopes of every WFS (the one-shot frame factorises at its start, forms the bracket in place
+  // at line 7 and the DM slopes at line 4).
   void prepare_frame(Team& team);
   // Which WFSs of this frame are bad (into report); throws in strict mode.
   void check_frame(const float* slopes, const FrameValidity* validity, FrameReport& report) const;

@@ -96,9 +96,9 @@ void Reconstructor::add_wfs(int g, const float* slopes_g) {
       team.barrier();
       if (team.leader()) op_.tomography_wfs(g, nodal_.data(), s_g);
     } else if (opt_.loop == LoopMode::closed) {
-      // Line 4 for WFS g: s_g += Gamma_g sum_m P_{g,m} a^(i+1-d)_m.
+      // Line 4 for WFS g: s_g += Gamma_g sum_m P_{g,m} a^(i+1-d)_m, the DM term formed in
+      // begin_frame (prepare_frame).
       FEWHA_REGION(markers::kPseudoOpenLoop);
-      op_.dm_slopes_wfs(g, oldest().data(), dm_slopes_.data());
       team.axpy(k, n_g, 1.f, dm_slopes_.data() + off, s_g);
     }
     op_.rhs_wfs(g, s_pol_.data());  // line 6 up to the input of P^T

@@ -581,16 +581,6 @@ void Tomography<T>::rhs(const T* s, T* b) {
 // ---- the right-hand side one WFS at a time -----------------------------------------------------
 
 template <class T>
-void Tomography<T>::dm_slopes_wfs(int g, const T* a, T* s) {
-  run([&](Team& t, const OperatorSchedule& sc) {
-    t.barrier();
-    pupils_from(t, sc.dm_pupils, a, true, g);
-    slopes_from_pupils(t, sc, s, g);
-    bin_ngs(t, sc, s, g);
-  });
-}
-
-template <class T>
 void Tomography<T>::rhs_wfs(int g, const T* s) {
   run([&](Team& t, const OperatorSchedule& sc) {
     t.barrier();

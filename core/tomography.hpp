@@ -138,16 +138,14 @@ class Tomography {
 
   // The right-hand side one WFS at a time (the reconstructor's streaming frame). Each runs the
   // same tiles of the same phases as the whole-vector operators above, restricted to WFS g, so
-  // every value is bitwise the one dm_slopes / rhs give:
-  //   dm_slopes_wfs:   WFS g's range of s = Gamma sum_m P_{g,m} a_m;
+  // every value is bitwise the one rhs gives:
   //   rhs_wfs:         C_g^-1 s_g then Gamma_g^T into WFS g's pupil buffer (the input of P^T);
   //   rhs_gather_wfs:  the layers += P_g^T of that pupil (g = 0 overwrites them). rhs adds
   //                    the WFSs onto each layer row in ascending order, so this must be called
   //                    for g = 0, 1, ..., n-1 in turn (each after rhs_wfs(g)) to give its bits;
   //   rhs_from_layers: W^-T of the gathered layers: b.
   // No other operator may run between rhs_gather_wfs(0) and rhs_from_layers (they share the
-  // operator's buffers); dm_slopes_wfs, rhs_wfs and tomography_wfs may.
-  void dm_slopes_wfs(int g, const T* a, T* s);
+  // operator's buffers); rhs_wfs and tomography_wfs may.
   void rhs_wfs(int g, const T* s);
   void rhs_gather_wfs(int g);
   void rhs_from_layers(T* b);
