@@ -9,11 +9,16 @@
 // Bounds: |got - want|_2 / |want|_2 <= 1e-5 (the float result rounds a double computation once per
 // pass, ~1e-7 expected); every output element written (outputs start as NaN); in == out gives
 // bitwise the result of separate buffers; bitwise reproducible run to run and for 1, 2 and 3
-// threads (the openmp means use a partition fixed by the subaperture count alone).
+// threads (the openmp means use a partition fixed by the subaperture count alone). On inputs for
+// which every sum is exact (below), bitwise the reference for every subaperture count 1..40 and
+// beyond, so that a lane or tail of a vector pass summed twice, dropped or filled with garbage
+// shows as a wrong bit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstring>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -167,6 +172,66 @@ TEST_P(VariantNoiseWeight, BitwiseReproducibleAcrossRunsAndThreadCounts) {
             << np.name << ": " << t << " threads, run " << rep + 1 << " differs from 1 thread";
     }
   }
+}
+
+// Integer slopes, each block an integer mean c plus pairs +-v (and a 0 for odd n; |c| <= 5,
+// |v| <= 20), weights in eighths, inv_sigma2 = 1/2. Every intermediate is then a short dyadic
+// number: the first means are exactly c; the products, W's sums and the float outputs are exact;
+// the sums of the outputs are exact in double whatever their order. Only the second means and
+// the final subtraction round, the same operations in every variant. So each variant, whatever
+// its summation order, must give the float rounding of the double reference bit for bit (and a
+// vector lane summed twice, dropped or not zeroed beyond a tail shows).
+NoiseWeightPlan exact_plan(int n, bool with_weights, bool tip_tilt, std::mt19937& rng) {
+  std::uniform_int_distribution<int> diagonal(4, 8), off_diagonal(-3, 3);
+  NoiseWeightPlan p;
+  p.n_active = n;
+  p.inv_sigma2 = 0.5;
+  p.remove_tip_tilt = tip_tilt;
+  if (with_weights)
+    for (int i = 0; i < n; ++i) {
+      p.wxx.push_back(diagonal(rng) / 8.0);
+      p.wxy.push_back(off_diagonal(rng) / 8.0);
+      p.wyy.push_back(diagonal(rng) / 8.0);
+    }
+  return p;
+}
+
+std::vector<float> integer_mean_blocks(int n, std::mt19937& rng) {
+  std::uniform_int_distribution<int> value(-20, 20), mean(-5, 5);
+  std::vector<float> v;
+  for (int block = 0; block < 2; ++block) {
+    const int c = mean(rng);
+    std::vector<float> b;
+    for (int i = 0; i + 1 < n; i += 2) {
+      const int x = value(rng);
+      b.push_back(static_cast<float>(c + x));
+      b.push_back(static_cast<float>(c - x));
+    }
+    if (n % 2) b.push_back(static_cast<float>(c));
+    std::shuffle(b.begin(), b.end(), rng);
+    v.insert(v.end(), b.begin(), b.end());
+  }
+  return v;
+}
+
+TEST_P(VariantNoiseWeight, ExactSumsGiveTheReferenceBitsForEveryVectorTail) {
+  std::vector<int> sizes;
+  for (int n = 1; n <= 40; ++n) sizes.push_back(n);
+  for (int n : {127, 128, 129, 2047, 2051, 3836, 9001}) sizes.push_back(n);
+  std::mt19937 rng(7);
+  for (int n : sizes)
+    for (bool with_weights : {true, false})
+      for (bool tip_tilt : {true, false}) {
+        const NoiseWeightPlan plan = exact_plan(n, with_weights, tip_tilt, rng);
+        const std::vector<float> in = integer_mean_blocks(n, rng);
+        const std::vector<double> in_d(in.begin(), in.end());
+        std::vector<double> want_d(in.size());
+        fewha::kernels::noise_weight<double>(plan, in_d.data(), want_d.data());
+        const std::vector<float> want(want_d.begin(), want_d.end());
+        EXPECT_TRUE(bitwise_equal(weighted(k, plan, in), want))
+            << n << " subapertures, " << (with_weights ? "2 x 2 weights" : "identity")
+            << (tip_tilt ? ", tip-tilt removed" : "");
+      }
 }
 
 // openmp and avx2 carry their own noise weighting (hybrid avx2's), as their claims say.
