@@ -9,7 +9,7 @@
 // (the second means); the means subtracted from both blocks. Every sum keeps the order of one
 // block sum over a single block (two accumulators over groups of eight, then the horizontal sum,
 // then the scalar tail), so the bits are those of summing each block in a pass of its own.
-// What bounds the time are the float <-> double conversions (four per slope), which on the
+// What bounds the time are the float <-> double conversions (six per slope), which on the
 // reference VM (AMD Zen) share the two add pipes; the adds of the sums and of the final
 // subtraction therefore run as multiply-adds on the two multiply pipes (add_on_fma), except
 // W's x - mx, where the multiply pipes are the busier ones (measured).

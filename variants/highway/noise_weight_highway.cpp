@@ -49,7 +49,7 @@ HWY_INLINE void StoreNarrow(hn::VFromD<DD> v, float* p, std::size_t count) {
 
 // a + b and a - b as fused multiply-adds a * 1 +- b: one rounding of the exact sum, so bitwise
 // the add (signed zeros included), but issued to the multiply pipes. On the reference VM (AMD
-// Zen) the float <-> double conversions, four per slope and the bound of every pass here, share
+// Zen) the float <-> double conversions, six per slope and the bound of every pass here, share
 // the add pipes; the sums and the final subtraction move off them, W's x - mx stays (its
 // multiply pipes are the busier ones; measured at both AVX2 and AVX3).
 HWY_INLINE hn::VFromD<DD> AddOnFma(hn::VFromD<DD> a, hn::VFromD<DD> b) {
