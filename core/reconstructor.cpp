@@ -409,8 +409,13 @@ std::size_t plan_bytes(const kernels::BilinearPlan& p) { return plan_bytes(p.x) 
 
 // The geometry the frame path reads: interpolation plans, masks, noise weights.
 std::size_t system_plan_bytes(const System& sys) {
-  std::size_t bytes = sys.subap_active.size() + sys.sh.active.size() * sizeof(int);
-  for (const auto& members : sys.ngs_binning.members) bytes += members.size() * sizeof(int);
+  std::size_t bytes = sys.subap_active.size() + sys.sh.active.size() * sizeof(int) +
+                      sys.sh.runs.size() * sizeof(kernels::ActiveRun) +
+                      sys.sh.row_runs.size() * sizeof(int);
+  const kernels::NgsBinningPlan& ngs = sys.ngs_binning;
+  for (const auto& members : ngs.members) bytes += members.size() * sizeof(int);
+  bytes += ngs.member_runs.size() * sizeof(kernels::MemberRun) +
+           (ngs.big_runs.size() + ngs.unbinned.size()) * sizeof(int);
   for (const auto& per_wfs : sys.layer_to_pupil)
     for (const auto& p : per_wfs) bytes += plan_bytes(p);
   for (const auto& per_wfs : sys.dm_to_pupil)

@@ -128,7 +128,7 @@ void build_ngs_binning(System& sys) {
   sys.ngs_binning.members.clear();
   for (auto& m : per_big)  // row-major over big subapertures, active when not empty
     if (!m.empty()) sys.ngs_binning.members.push_back(std::move(m));
-  kernels::finalize_ngs_binning(sys.ngs_binning);  // the unbinned list for the variants' B^T
+  kernels::finalize_ngs_binning(sys.ngs_binning);  // member runs, unbinned list: the variants
 }
 
 void build_wavefront_sensors(System& sys) {

@@ -128,6 +128,18 @@ void finalize_ngs_binning(NgsBinningPlan& plan) {
     if (owners[m] > 1) plan.disjoint = false;
     if (owners[m] == 0) plan.unbinned.push_back(m);
   }
+  plan.member_runs.clear();
+  plan.big_runs.assign(1, 0);
+  for (const std::vector<int>& members : plan.members) {
+    for (std::size_t q = 0; q < members.size(); ++q) {
+      MemberRun* last = q == 0 ? nullptr : &plan.member_runs.back();
+      if (last && members[q] == last->first + last->length)
+        ++last->length;
+      else
+        plan.member_runs.push_back({members[q], 1});
+    }
+    plan.big_runs.push_back(static_cast<int>(plan.member_runs.size()));
+  }
   plan.derived_for_n_fine = plan.n_fine_active;
   plan.derived_for_n_big = plan.n_big_active();
 }

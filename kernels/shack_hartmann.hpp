@@ -49,6 +49,11 @@ template <class T>
 void shack_hartmann_adjoint_rows(const ShackHartmannPlan& plan, const T* slopes, T* phase, int r0,
                                  int r1);
 
+// Members first .. first + length - 1 of a big subaperture (consecutive fine active indices).
+struct MemberRun {
+  int first = 0, length = 0;
+};
+
 // The low-order NGS sensor: each of its slopes is the mean of the fine slopes of the active fine
 // subapertures inside its big subaperture. Fine slopes are [x of fine active; y of fine active];
 // coarse slopes are [x of big active; y of big active].
@@ -57,14 +62,20 @@ struct NgsBinningPlan {
   std::vector<std::vector<int>> members;  // per active big subaperture: fine active indices
   int n_big_active() const { return static_cast<int>(members.size()); }
 
-  // Derived by finalize_ngs_binning, for the variants' B^T that writes each fine slope once
-  // instead of zeroing and adding (valid while derived_for_n_fine == n_fine_active and
-  // derived_for_n_big == n_big_active(); otherwise they zero and add). Re-run after editing.
+  // Derived by finalize_ngs_binning for the variants: B and B^T over runs of members, B^T
+  // writing each fine slope once instead of zeroing and adding (valid while derived_ready();
+  // otherwise the variants take their general path). Re-run after editing.
   bool disjoint = false;     // no fine index in two big subapertures, none twice in one
   std::vector<int> unbinned; // fine active indices in no big subaperture, ascending
+  // The members of big subaperture b, in their order, as maximal runs of consecutive fine
+  // indices (one per fine row inside it): member_runs[big_runs[b] .. big_runs[b + 1]), so that
+  // the variants read and write fine slopes contiguously, without index loads or gathers.
+  std::vector<MemberRun> member_runs;
+  std::vector<int> big_runs;  // n_big_active() + 1 entries
   int derived_for_n_fine = -1, derived_for_n_big = -1;
   bool derived_ready() const {
-    return derived_for_n_fine == n_fine_active && derived_for_n_big == n_big_active();
+    return derived_for_n_fine == n_fine_active && derived_for_n_big == n_big_active() &&
+           big_runs.size() == members.size() + 1;
   }
 };
 

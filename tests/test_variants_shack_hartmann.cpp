@@ -1,7 +1,9 @@
 // Every available variant's Shack-Hartmann Gamma, Gamma^T and NGS binning B, B^T
 // (docs/mathematics.md, Shack-Hartmann Gamma) against the float64 reference: full, annular and
 // random-mask sensors of 8, 16, 37 and 74 subapertures across (9, 17, 38, 75 corners: not multiples
-// of 8), the MAORY sensor and its 2 x 2 NGS binning, and plans without the runs of finalize_plan.
+// of 8) and of 5 across (6 corners: less than a vector), the MAORY sensor and its 2 x 2 NGS
+// binning, a binning whose member lists are out of order and short runs, and plans without the
+// runs of finalize_plan or finalize_ngs_binning.
 // All four kernels overwrite, so outputs start as NaN. Results must not depend on the thread count,
 // and the table must hold its own kernels exactly where the registry claims them.
 #include <gtest/gtest.h>
@@ -74,7 +76,7 @@ ShackHartmannPlan sensor(int n_sub, Keep keep) {
 std::vector<NamedSensor> synthetic_sensors() {
   std::vector<NamedSensor> sensors;
   std::mt19937 rng(3);
-  for (int n_sub : {8, 16, 37, 74}) {
+  for (int n_sub : {8, 16, 37, 74, 5}) {
     const double c = 0.5 * n_sub;
     auto annulus = [&](int i, int j) {
       const double r = std::hypot(i + 0.5 - c, j + 0.5 - c);
@@ -101,9 +103,31 @@ NamedSensor maory_sensor() {
   return {"maory", sys.sh, sys.ngs_binning};
 }
 
+// The full 16 x 16 sensor with big subapertures whose members are no rows of consecutive fine
+// ones: one descending (runs of 1), one of ascending triples in shuffled order with a fine
+// subaperture twice (so not disjoint), one of pairs: blocks of 8 members cross many runs.
+NamedSensor scrambled_binning_sensor() {
+  NamedSensor s{"scrambled_binning16", sensor(16, [](int, int) { return true; }), {}};
+  NgsBinningPlan& plan = s.binning;
+  plan.n_fine_active = s.sh.n_active();
+  std::vector<int> descending, triples, pairs;
+  for (int a = 99; a >= 0; --a) descending.push_back(a);
+  std::vector<int> starts;
+  for (int a = 100; a + 3 <= 190; a += 3) starts.push_back(a);
+  std::shuffle(starts.begin(), starts.end(), std::mt19937(5));
+  for (int a : starts)
+    for (int d = 0; d < 3; ++d) triples.push_back(a + d);
+  triples.push_back(triples.front());
+  for (int a = 190; a + 2 <= s.sh.n_active(); a += 3) pairs.insert(pairs.end(), {a, a + 1});
+  plan.members = {descending, triples, pairs};
+  fewha::kernels::finalize_ngs_binning(plan);
+  return s;
+}
+
 std::vector<NamedSensor> all_sensors() {
   std::vector<NamedSensor> s = synthetic_sensors();
   s.push_back(maory_sensor());
+  s.push_back(scrambled_binning_sensor());
   return s;
 }
 
@@ -189,12 +213,18 @@ TEST_P(VariantShackHartmann, MatchesReferenceOnMaory) {
   expect_matches_reference(k, {maory}, GetParam());
 }
 
+TEST_P(VariantShackHartmann, MatchesReferenceOnScrambledBinning) {
+  expect_matches_reference(k, {scrambled_binning_sensor()}, GetParam());
+}
+
 // Without (or with stale) runs the variants must still be right (the reference path).
 TEST_P(VariantShackHartmann, PlanWithoutRunsStillCorrect) {
   std::vector<NamedSensor> sensors = all_sensors();
   for (NamedSensor& s : sensors) {
     s.sh.runs_for_n_active = -1;
     s.sh.row_runs.clear();
+    s.binning.derived_for_n_fine = -1;
+    s.binning.big_runs.clear();
   }
   expect_matches_reference(k, sensors, GetParam());
 }
@@ -272,12 +302,36 @@ TEST(NgsBinningPlan, FinalizeListsUnbinnedAndSharedMembers) {
   EXPECT_TRUE(p.disjoint);
   EXPECT_EQ(p.unbinned, (std::vector<int>{2, 5}));
   EXPECT_TRUE(p.derived_ready());
+  EXPECT_EQ(p.big_runs, (std::vector<int>{0, 1, 2}));
+  ASSERT_EQ(p.member_runs.size(), 2u);
+  EXPECT_EQ(p.member_runs[1].first, 3);
+  EXPECT_EQ(p.member_runs[1].length, 2);
   p.members[1].push_back(1);  // fine 1 now in both
   fewha::kernels::finalize_ngs_binning(p);
   EXPECT_FALSE(p.disjoint);
   p.members.push_back({7});
   EXPECT_FALSE(p.derived_ready());
   EXPECT_THROW(fewha::kernels::finalize_ngs_binning(p), std::invalid_argument);
+}
+
+// The member runs list every big subaperture's members in their order, each run maximal.
+TEST(NgsBinningPlan, MemberRunsSpellTheMembers) {
+  for (const NamedSensor& s : all_sensors()) {
+    const NgsBinningPlan& p = s.binning;
+    ASSERT_EQ(p.big_runs.size(), p.members.size() + 1) << s.name;
+    for (int b = 0; b < p.n_big_active(); ++b) {
+      std::vector<int> spelled;
+      for (int r = p.big_runs[b]; r < p.big_runs[b + 1]; ++r) {
+        const fewha::kernels::MemberRun run = p.member_runs[r];
+        ASSERT_GT(run.length, 0) << s.name;
+        if (r > p.big_runs[b])
+          EXPECT_NE(run.first, p.member_runs[r - 1].first + p.member_runs[r - 1].length)
+              << s.name << ": big subaperture " << b << " run " << r << " is not maximal";
+        for (int q = 0; q < run.length; ++q) spelled.push_back(run.first + q);
+      }
+      EXPECT_EQ(spelled, p.members[b]) << s.name << ": big subaperture " << b;
+    }
+  }
 }
 
 // A variant whose registration forgot Gamma, Gamma^T or the binning would silently test the

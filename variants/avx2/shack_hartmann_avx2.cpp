@@ -75,24 +75,22 @@ void shack_hartmann_rows_avx2(const ShackHartmannPlan& plan, const float* phase,
   }
 }
 
-// Entries [e0, e1) of a and b set to 0: exact, no store past e1.
-inline void zero_entries(float* a, float* b, int e0, int e1) {
+// Entries [from, to) of a and b set to 0, 8 at a time: the last stores may run up to 7 entries
+// past `to` (the caller stores those later, or has room for them).
+inline void zero_from(float* a, float* b, int from, int to) {
   const __m256 zero = _mm256_setzero_ps();
-  int j = e0;
-  for (; j + 8 <= e1; j += 8) {
+  for (int j = from; j < to; j += 8) {
     _mm256_storeu_ps(a + j, zero);
     _mm256_storeu_ps(b + j, zero);
-  }
-  if (j < e1) {
-    const __m256i lanes = first_lanes(e1 - j);
-    _mm256_maskstore_ps(a + j, lanes, zero);
-    _mm256_maskstore_ps(b + j, lanes, zero);
   }
 }
 
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
-// between the row's runs (ascending columns) are zeroed, the runs stored.
+// column j; 0 where inactive), likewise b, entries [0, padded) (and up to 7 more) written,
+// left to right with whole-vector stores only (masked stores are slow on the project's AMD
+// machines): each gap is zeroed from the end of the run before it, each run stored over that,
+// its last partial block from a masked load whose off lanes give half * 0 = +0 for the gap
+// after it.
 void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy, int padded,
                 float* a, float* b) {
   const __m256 half = _mm256_set1_ps(0.5f);
@@ -100,7 +98,7 @@ void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const flo
   int written = 0;  // entries [0, written) are done
   for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
     const ActiveRun run = runs[r];
-    zero_entries(a, b, written, run.col + 1);
+    zero_from(a, b, written, run.col + 1);
     written = run.col + 1 + run.length;
     const float* run_sx = sx + run.first;
     const float* run_sy = sy + run.first;
@@ -113,11 +111,11 @@ void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const flo
     }
     if (q < run.length) {
       const __m256i tail = first_lanes(run.length - q);
-      _mm256_maskstore_ps(run_a + q, tail, _mm256_mul_ps(half, _mm256_maskload_ps(run_sx + q, tail)));
-      _mm256_maskstore_ps(run_b + q, tail, _mm256_mul_ps(half, _mm256_maskload_ps(run_sy + q, tail)));
+      _mm256_storeu_ps(run_a + q, _mm256_mul_ps(half, _mm256_maskload_ps(run_sx + q, tail)));
+      _mm256_storeu_ps(run_b + q, _mm256_mul_ps(half, _mm256_maskload_ps(run_sy + q, tail)));
     }
   }
-  zero_entries(a, b, written, padded);
+  zero_from(a, b, written, padded);
 }
 
 // phase = Gamma^T slopes on corner rows [row_begin, row_end)
@@ -134,7 +132,7 @@ void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float
   const float* sy = slopes + plan.n_active();
   // Corner blocks read expanded entries up to index 8 * ceil(n_corner / 8); rows are zero beyond
   // n_sub + 1.
-  const int padded = (n_corner + 7) / 8 * 8 + 8;
+  const int padded = (n_corner + 7) / 8 * 8 + 1;
   alignas(32) float rows[4][kMaxSub + 16];
   float* prev_a = rows[0];  // subaperture row i - 1
   float* prev_b = rows[1];
@@ -160,23 +158,26 @@ void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float
       }
     }
     float* out_row = phase + i * stride;
-    for (int j = 0; j < n_corner; j += 8) {
-      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
-      const __m256 pa0 = _mm256_load_ps(prev_a + j), pb0 = _mm256_load_ps(prev_b + j);
+    // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
+    const auto corners = [&](int j) {
+      const __m256 pa0 = _mm256_loadu_ps(prev_a + j), pb0 = _mm256_loadu_ps(prev_b + j);
       const __m256 pa1 = _mm256_loadu_ps(prev_a + j + 1), pb1 = _mm256_loadu_ps(prev_b + j + 1);
-      const __m256 ca0 = _mm256_load_ps(cur_a + j), cb0 = _mm256_load_ps(cur_b + j);
+      const __m256 ca0 = _mm256_loadu_ps(cur_a + j), cb0 = _mm256_loadu_ps(cur_b + j);
       const __m256 ca1 = _mm256_loadu_ps(cur_a + j + 1), cb1 = _mm256_loadu_ps(cur_b + j + 1);
       const __m256 from_up_left = _mm256_add_ps(pa0, pb0);                           // a + b
       const __m256 from_up = _mm256_add_ps(_mm256_xor_ps(pa1, sign), pb1);           // -a + b
       const __m256 from_left = _mm256_sub_ps(ca0, cb0);                              // a - b
       const __m256 from_here = _mm256_sub_ps(_mm256_xor_ps(ca1, sign), cb1);         // -a - b
-      const __m256 sum =
-          _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(from_up_left, from_up), from_left), from_here);
-      if (j + 8 <= n_corner)
-        _mm256_storeu_ps(out_row + j, sum);
-      else
-        _mm256_maskstore_ps(out_row + j, first_lanes(n_corner - j), sum);
-    }
+      return _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(from_up_left, from_up), from_left),
+                           from_here);
+    };
+    int j = 0;
+    for (; j + 8 <= n_corner; j += 8) _mm256_storeu_ps(out_row + j, corners(j));
+    // The last partial block: whole, overlapping the one before (the same values again).
+    if (j < n_corner && n_corner >= 8)
+      _mm256_storeu_ps(out_row + n_corner - 8, corners(n_corner - 8));
+    else if (j < n_corner)
+      _mm256_maskstore_ps(out_row + j, first_lanes(n_corner - j), corners(j));
     float* t = prev_a;
     prev_a = cur_a;
     cur_a = t;
@@ -186,108 +187,129 @@ void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float
   }
 }
 
-// True when index[0 .. 8) = first, first + 1, ..., first + 7: members of one fine row (the
-// common case in a big subaperture) are consecutive active indices, so plain loads replace
-// gathers (slow on this project's machines).
-inline bool consecutive8(const int* index) {
-  const __m256i want = _mm256_add_epi32(_mm256_set1_epi32(index[0]),
-                                        _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-  const __m256i got = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index));
-  return _mm256_movemask_epi8(_mm256_cmpeq_epi32(got, want)) == -1;
+// Lanes [lane, lane + count) of a block set to v[0 .. count), the others 0 (lane + count <= 8):
+// block lane l takes loaded lane (l - lane) mod 8, which is masked off (0) outside the segment.
+inline __m256 segment(const float* v, int lane, int count) {
+  const __m256 loaded = _mm256_maskload_ps(v, first_lanes(count));
+  const __m256i from = _mm256_and_si256(
+      _mm256_sub_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(lane)),
+      _mm256_set1_epi32(7));
+  return _mm256_permutevar8x32_ps(loaded, from);
 }
 
-// Sum of v[index[0 .. n)]: 8 partial sums, then the rest.
-inline float member_sum(const float* v, const int* index, int n) {
+// Sum of v over big subaperture b's n members, read through its member runs
+// (finalize_ngs_binning): the members in blocks of 8 into 8 partial sums, then the last n % 8
+// one by one. A block inside one run is one load; a block across runs is put together from
+// their contiguous pieces (no gather, no index read); either holds the members' values in
+// member order, so the sums are those of the member list.
+inline float run_sum(const NgsBinningPlan& plan, int b, const float* v, int n) {
+  const kernels::MemberRun* run = plan.member_runs.data() + plan.big_runs[b];
+  int offset = 0;  // members of *run already read
   __m256 acc = _mm256_setzero_ps();
   int q = 0;
   for (; q + 8 <= n; q += 8) {
-    const int* at = index + q;
-    const __m256 block = consecutive8(at) ? _mm256_loadu_ps(v + at[0])
-                                          : _mm256_setr_ps(v[at[0]], v[at[1]], v[at[2]], v[at[3]],
-                                                           v[at[4]], v[at[5]], v[at[6]], v[at[7]]);
+    __m256 block;
+    if (run->length - offset >= 8) {
+      block = _mm256_loadu_ps(v + run->first + offset);
+      offset += 8;
+      if (offset == run->length) ++run, offset = 0;
+    } else {
+      block = _mm256_setzero_ps();
+      for (int lane = 0; lane < 8;) {
+        const int count = run->length - offset < 8 - lane ? run->length - offset : 8 - lane;
+        block = _mm256_or_ps(block, segment(v + run->first + offset, lane, count));
+        lane += count;
+        offset += count;
+        if (offset == run->length) ++run, offset = 0;
+      }
+    }
     acc = _mm256_add_ps(acc, block);
   }
   const __m128 half_sum = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
   const __m128 pair_sum = _mm_add_ps(half_sum, _mm_movehl_ps(half_sum, half_sum));
   float sum = _mm_cvtss_f32(_mm_add_ss(pair_sum, _mm_shuffle_ps(pair_sum, pair_sum, 1)));
-  for (; q < n; ++q) sum += v[index[q]];
+  for (; q < n; ++q) {
+    sum += v[run->first + offset];
+    if (++offset == run->length) ++run, offset = 0;
+  }
   return sum;
 }
 
 // coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
+// Plans without their derived runs go to the reference.
 void ngs_bin_avx2(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin<float>(plan, fine, coarse);
+    return;
+  }
   const int n_big = plan.n_big_active();
   const float* fine_y = fine + plan.n_fine_active;
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
-    const int* members = plan.members[b].data();
     const float inv = n == 0 ? 0.0f : 1.0f / static_cast<float>(n);
-    coarse[b] = member_sum(fine, members, n) * inv;
-    coarse[n_big + b] = member_sum(fine_y, members, n) * inv;
+    coarse[b] = run_sum(plan, b, fine, n) * inv;
+    coarse[n_big + b] = run_sum(plan, b, fine_y, n) * inv;
   }
 }
 
-// v[index[0 .. n)] += value (an index may in principle repeat: add, do not store).
-inline void member_add(float* v, const int* index, int n, float value) {
+// v[0 .. length) = value: 8 at a time, a last partial block stored overlapping the one before
+// (the same value again) or, in a run shorter than 8, one by one.
+inline void run_set(float* v, int length, float value) {
   const __m256 value8 = _mm256_set1_ps(value);
   int q = 0;
-  for (; q + 8 <= n; q += 8) {
-    const int* at = index + q;
-    if (consecutive8(at)) {
-      _mm256_storeu_ps(v + at[0], _mm256_add_ps(_mm256_loadu_ps(v + at[0]), value8));
-    } else {
-      for (int p = 0; p < 8; ++p) v[at[p]] += value;
-    }
+  for (; q + 8 <= length; q += 8) _mm256_storeu_ps(v + q, value8);
+  if (q == length) return;
+  if (length >= 8) {
+    _mm256_storeu_ps(v + length - 8, value8);
+  } else {
+    for (; q < length; ++q) v[q] = value;
   }
-  for (; q < n; ++q) v[index[q]] += value;
 }
 
-// v[index[0 .. n)] = value (distinct indices).
-inline void member_set(float* v, const int* index, int n, float value) {
+// v[0 .. length) += value (distinct entries).
+inline void run_add(float* v, int length, float value) {
   const __m256 value8 = _mm256_set1_ps(value);
   int q = 0;
-  for (; q + 8 <= n; q += 8) {
-    const int* at = index + q;
-    if (consecutive8(at)) {
-      _mm256_storeu_ps(v + at[0], value8);
-    } else {
-      for (int p = 0; p < 8; ++p) v[at[p]] = value;
-    }
-  }
-  for (; q < n; ++q) v[index[q]] = value;
+  for (; q + 8 <= length; q += 8) _mm256_storeu_ps(v + q, _mm256_add_ps(_mm256_loadu_ps(v + q), value8));
+  for (; q < length; ++q) v[q] += value;
 }
 
-// fine = B^T coarse: each member gets its big subaperture's slope / member count. With the
-// plan's derived data and disjoint big subapertures every fine slope is written once: members
-// take the value + 0 (so -0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0;
-// otherwise zero, then add.
+// fine = B^T coarse: each member gets its big subaperture's slope / member count, a member run
+// at a time. With disjoint big subapertures every fine slope is written once: members take the
+// value + 0 (so -0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0;
+// otherwise zero, then add. Plans without their derived runs go to the reference.
 void ngs_bin_adjoint_avx2(const NgsBinningPlan& plan, const float* coarse, float* fine) {
-  const int n_big = plan.n_big_active();
-  const int n_fine = plan.n_fine_active;
-  if (plan.derived_ready() && plan.disjoint) {
-    for (int b = 0; b < n_big; ++b) {
-      const int n = static_cast<int>(plan.members[b].size());
-      if (n == 0) continue;
-      const int* members = plan.members[b].data();
-      const float inv = 1.0f / static_cast<float>(n);
-      member_set(fine, members, n, coarse[b] * inv + 0.0f);
-      member_set(fine + n_fine, members, n, coarse[n_big + b] * inv + 0.0f);
-    }
-    for (int m : plan.unbinned) fine[m] = fine[n_fine + m] = 0.0f;
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin_adjoint<float>(plan, coarse, fine);
     return;
   }
-  const __m256 zero = _mm256_setzero_ps();
-  int q = 0;
-  for (; q + 8 <= 2 * n_fine; q += 8) _mm256_storeu_ps(fine + q, zero);
-  for (; q < 2 * n_fine; ++q) fine[q] = 0.0f;
+  const int n_big = plan.n_big_active();
+  const int n_fine = plan.n_fine_active;
+  const bool write_once = plan.disjoint;
+  if (!write_once) {
+    const __m256 zero = _mm256_setzero_ps();
+    int q = 0;
+    for (; q + 8 <= 2 * n_fine; q += 8) _mm256_storeu_ps(fine + q, zero);
+    for (; q < 2 * n_fine; ++q) fine[q] = 0.0f;
+  }
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
     if (n == 0) continue;
-    const int* members = plan.members[b].data();
     const float inv = 1.0f / static_cast<float>(n);
-    member_add(fine, members, n, coarse[b] * inv);
-    member_add(fine + n_fine, members, n, coarse[n_big + b] * inv);
+    const float cx = coarse[b] * inv, cy = coarse[n_big + b] * inv;
+    for (int r = plan.big_runs[b]; r < plan.big_runs[b + 1]; ++r) {
+      const kernels::MemberRun run = plan.member_runs[r];
+      if (write_once) {
+        run_set(fine + run.first, run.length, cx + 0.0f);
+        run_set(fine + n_fine + run.first, run.length, cy + 0.0f);
+      } else {
+        run_add(fine + run.first, run.length, cx);
+        run_add(fine + n_fine + run.first, run.length, cy);
+      }
+    }
   }
+  if (write_once)
+    for (int m : plan.unbinned) fine[m] = fine[n_fine + m] = 0.0f;
 }
 
 void shack_hartmann_avx2(const ShackHartmannPlan& plan, const float* phase, float* slopes) {

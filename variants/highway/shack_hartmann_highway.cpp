@@ -91,30 +91,37 @@ void ZeroRow(int padded, float* a) {
   for (int j = 0; j < padded; j += static_cast<int>(hn::Lanes(d))) hn::Store(hn::Zero(d), d, a + j);
 }
 
-// a[0 .. n) = 0, exactly (no store past n); nothing for n <= 0.
-void ZeroSpan(int n, float* a) {
-  ForBlocks(n, [&](int j, std::size_t count) { Store(hn::Zero(DF()), a + j, count); });
+// Entries [from, to) of a set to 0, a whole vector at a time: the last store may run up to
+// Lanes - 1 entries past `to` (the caller stores those later, or has room for them).
+HWY_INLINE void ZeroFrom(int from, int to, float* a) {
+  const DF d;
+  const int N = static_cast<int>(hn::Lanes(d));
+  for (int j = from; j < to; j += N) hn::StoreU(hn::Zero(d), d, a + j);
 }
 
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
-// between the row's runs (ascending columns) zeroed, the runs stored.
+// column j; 0 where inactive), likewise b, entries [0, padded) (and up to Lanes - 1 more)
+// written, left to right with whole-vector stores only (a masked store is slow on AMD and
+// emulated on several targets): each gap is zeroed from the end of the run before it, each run
+// stored over that, its last partial vector loaded with its off lanes 0, which gives
+// half * 0 = +0 for the gap after it.
 void ExpandRow(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy,
                int padded, float* a, float* b) {
-  const auto half = hn::Set(DF(), 0.5f);
+  const DF d;
+  const auto half = hn::Set(d, 0.5f);
   int written = 0;  // entries [0, written) are done
   for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
     const ActiveRun run = plan.runs[r];
-    ZeroSpan(run.col + 1 - written, a + written);
-    ZeroSpan(run.col + 1 - written, b + written);
+    ZeroFrom(written, run.col + 1, a);
+    ZeroFrom(written, run.col + 1, b);
     written = run.col + 1 + run.length;
     ForBlocks(run.length, [&](int q, std::size_t count) {
-      Store(hn::Mul(half, Load(sx + run.first + q, count)), a + run.col + 1 + q, count);
-      Store(hn::Mul(half, Load(sy + run.first + q, count)), b + run.col + 1 + q, count);
+      hn::StoreU(hn::Mul(half, Load(sx + run.first + q, count)), d, a + run.col + 1 + q);
+      hn::StoreU(hn::Mul(half, Load(sy + run.first + q, count)), d, b + run.col + 1 + q);
     });
   }
-  ZeroSpan(padded - written, a + written);
-  ZeroSpan(padded - written, b + written);
+  ZeroFrom(written, padded, a);
+  ZeroFrom(written, padded, b);
 }
 
 // phase = Gamma^T slopes on corner rows [row_begin, row_end)
@@ -131,9 +138,9 @@ void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes
   const std::size_t stride = static_cast<std::size_t>(n_corner);
   const float* sx = slopes;
   const float* sy = slopes + plan.n_active();
-  // Corner blocks read expanded entries up to N * ceil(n_corner / N) (+1 unaligned); the rows are
-  // zero beyond n_sub + 1.
-  const int padded = (n_corner + N - 1) / N * N + N;
+  // Corner blocks read expanded entries up to N * ceil(n_corner / N); the rows are zero beyond
+  // n_sub + 1.
+  const int padded = (n_corner + N - 1) / N * N + 1;
   HWY_ALIGN float rows[4][kMaxSub + 3 * kMaxLanes];
   float* prev_a = rows[0];  // subaperture row i - 1
   float* prev_b = rows[1];
@@ -153,19 +160,25 @@ void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes
       ZeroRow(padded, cur_b);
     }
     float* out_row = phase + i * stride;
-    ForBlocks(n_corner, [&](int j, std::size_t count) {
-      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
-      const auto pa0 = hn::Load(d, prev_a + j), pb0 = hn::Load(d, prev_b + j);
+    // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
+    const auto corners = [&](int j) {
+      const auto pa0 = hn::LoadU(d, prev_a + j), pb0 = hn::LoadU(d, prev_b + j);
       const auto pa1 = hn::LoadU(d, prev_a + j + 1), pb1 = hn::LoadU(d, prev_b + j + 1);
-      const auto ca0 = hn::Load(d, cur_a + j), cb0 = hn::Load(d, cur_b + j);
+      const auto ca0 = hn::LoadU(d, cur_a + j), cb0 = hn::LoadU(d, cur_b + j);
       const auto ca1 = hn::LoadU(d, cur_a + j + 1), cb1 = hn::LoadU(d, cur_b + j + 1);
       const auto from_up_left = hn::Add(pa0, pb0);         // a + b
       const auto from_up = hn::Add(hn::Neg(pa1), pb1);     // -a + b
       const auto from_left = hn::Sub(ca0, cb0);            // a - b
       const auto from_here = hn::Sub(hn::Neg(ca1), cb1);  // -a - b
-      Store(hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here), out_row + j,
-            count);
-    });
+      return hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here);
+    };
+    int j = 0;
+    for (; j + N <= n_corner; j += N) hn::StoreU(corners(j), d, out_row + j);
+    // The last partial vector: whole, overlapping the one before (the same values again).
+    if (j < n_corner && n_corner >= N)
+      hn::StoreU(corners(n_corner - N), d, out_row + n_corner - N);
+    else if (j < n_corner)
+      Store(corners(j), out_row + j, static_cast<std::size_t>(n_corner - j));
     float* t = prev_a;
     prev_a = cur_a;
     cur_a = t;
@@ -183,25 +196,14 @@ void ShackHartmannAdjoint(const ShackHartmannPlan& plan, const float* slopes, fl
   ShackHartmannAdjointRows(plan, slopes, phase, 0, plan.n_sub + 1);
 }
 
-// The members of a big subaperture are ascending fine indices, in runs of consecutive ones (one
-// run per fine row inside it). Calls f(first, length) for pieces of those runs of at most one
-// vector: the lanes of a block up to the first break of consecutiveness (found with a vector
-// compare), so every piece is a contiguous load and no gather is needed.
-// Pieces are at most Lanes(di) long.
-template <class DIdx, class F>
-HWY_INLINE void ForRunPieces(DIdx di, const int* index, int n, F f) {
-  const int N = static_cast<int>(hn::Lanes(di));
-  int q = 0;
-  while (q < n) {
-    const std::size_t count = static_cast<std::size_t>(n - q < N ? n - q : N);
-    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
-                                           : LoadFirst(di, index + q, count);
-    const auto breaks =
-        hn::And(hn::FirstN(di, count), hn::Ne(at, hn::Iota(di, index[q])));
-    const intptr_t first_break = hn::FindFirstTrue(di, breaks);
-    const std::size_t length = first_break < 0 ? count : static_cast<std::size_t>(first_break);
-    f(index[q], length);
-    q += static_cast<int>(length);
+// Calls f(first, count) for the pieces of big subaperture b's member runs (finalize_ngs_binning):
+// each run in blocks of N lanes from its start, the last one shorter. A piece is a contiguous
+// load or store, so no index is read and no gather is needed.
+template <class F>
+HWY_INLINE void ForRunPieces(const NgsBinningPlan& plan, int b, F f) {
+  for (int r = plan.big_runs[b]; r < plan.big_runs[b + 1]; ++r) {
+    const kernels::MemberRun run = plan.member_runs[r];
+    ForBlocks(run.length, [&](int q, std::size_t count) { f(run.first + q, count); });
   }
 }
 
@@ -219,15 +221,20 @@ HWY_INLINE void AddPiece(const float* v, int first, std::size_t length, hn::VFro
 
 // coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
 // A big subaperture has ~1000 members: the sums run in double lanes (a float sum would lose
-// digits to their count), the lanes added in a fixed order at the end.
+// digits to their count), the lanes added in a fixed order at the end. Plans without their
+// derived runs go to the reference.
 void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin<float>(plan, fine, coarse);
+    return;
+  }
   const DD dd;
   const int n_big = plan.n_big_active();
   const float* fine_y = fine + plan.n_fine_active;
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
     auto sum_x = hn::Zero(dd), sum_y = hn::Zero(dd);
-    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+    ForRunPieces(plan, b, [&](int first, std::size_t length) {
       AddPiece(fine, first, length, sum_x);
       AddPiece(fine_y, first, length, sum_y);
     });
@@ -237,23 +244,28 @@ void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
   }
 }
 
-// fine = B^T coarse: each member gets its big subaperture's slope / member count. With the
-// plan's derived data and disjoint big subapertures every fine slope is written once: members
-// take the value + 0 (-0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0.
-// Otherwise zero, then add (as the reference does; a run holds distinct indices).
+// fine = B^T coarse: each member gets its big subaperture's slope / member count. With disjoint
+// big subapertures every fine slope is written once: members take the value + 0 (-0 becomes +0,
+// bitwise the 0 + value of a zero pass), unbinned ones 0. Otherwise zero, then add (as the
+// reference does; a run holds distinct indices). Plans without their derived runs go to the
+// reference.
 void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine) {
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin_adjoint<float>(plan, coarse, fine);
+    return;
+  }
   const DF d;
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
   float* fine_y = fine + n_fine;
-  if (plan.derived_ready() && plan.disjoint) {
+  if (plan.disjoint) {
     for (int b = 0; b < n_big; ++b) {
       const int n = static_cast<int>(plan.members[b].size());
       if (n == 0) continue;
       const float inv = 1.0f / static_cast<float>(n);
       const auto cx = hn::Add(hn::Set(d, coarse[b] * inv), hn::Zero(d));
       const auto cy = hn::Add(hn::Set(d, coarse[n_big + b] * inv), hn::Zero(d));
-      ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+      ForRunPieces(plan, b, [&](int first, std::size_t length) {
         Store(cx, fine + first, length);
         Store(cy, fine_y + first, length);
       });
@@ -267,7 +279,7 @@ void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine)
     if (n == 0) continue;
     const float inv = 1.0f / static_cast<float>(n);
     const auto cx = hn::Set(d, coarse[b] * inv), cy = hn::Set(d, coarse[n_big + b] * inv);
-    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+    ForRunPieces(plan, b, [&](int first, std::size_t length) {
       Store(hn::Add(Load(fine + first, length), cx), fine + first, length);
       Store(hn::Add(Load(fine_y + first, length), cy), fine_y + first, length);
     });
