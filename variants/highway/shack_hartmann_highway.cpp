@@ -91,37 +91,30 @@ void ZeroRow(int padded, float* a) {
   for (int j = 0; j < padded; j += static_cast<int>(hn::Lanes(d))) hn::Store(hn::Zero(d), d, a + j);
 }
 
-// Entries [from, to) of a set to 0, a whole vector at a time: the last store may run up to
-// Lanes - 1 entries past `to` (the caller stores those later, or has room for them).
-HWY_INLINE void ZeroFrom(int from, int to, float* a) {
-  const DF d;
-  const int N = static_cast<int>(hn::Lanes(d));
-  for (int j = from; j < to; j += N) hn::StoreU(hn::Zero(d), d, a + j);
+// a[0 .. n) = 0, exactly (no store past n); nothing for n <= 0.
+void ZeroSpan(int n, float* a) {
+  ForBlocks(n, [&](int j, std::size_t count) { Store(hn::Zero(DF()), a + j, count); });
 }
 
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b, entries [0, padded) (and up to Lanes - 1 more)
-// written, left to right with whole-vector stores only (a masked store is slow on AMD and
-// emulated on several targets): each gap is zeroed from the end of the run before it, each run
-// stored over that, its last partial vector loaded with its off lanes 0, which gives
-// half * 0 = +0 for the gap after it.
+// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
+// between the row's runs (ascending columns) zeroed, the runs stored.
 void ExpandRow(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy,
                int padded, float* a, float* b) {
-  const DF d;
-  const auto half = hn::Set(d, 0.5f);
+  const auto half = hn::Set(DF(), 0.5f);
   int written = 0;  // entries [0, written) are done
   for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
     const ActiveRun run = plan.runs[r];
-    ZeroFrom(written, run.col + 1, a);
-    ZeroFrom(written, run.col + 1, b);
+    ZeroSpan(run.col + 1 - written, a + written);
+    ZeroSpan(run.col + 1 - written, b + written);
     written = run.col + 1 + run.length;
     ForBlocks(run.length, [&](int q, std::size_t count) {
-      hn::StoreU(hn::Mul(half, Load(sx + run.first + q, count)), d, a + run.col + 1 + q);
-      hn::StoreU(hn::Mul(half, Load(sy + run.first + q, count)), d, b + run.col + 1 + q);
+      Store(hn::Mul(half, Load(sx + run.first + q, count)), a + run.col + 1 + q, count);
+      Store(hn::Mul(half, Load(sy + run.first + q, count)), b + run.col + 1 + q, count);
     });
   }
-  ZeroFrom(written, padded, a);
-  ZeroFrom(written, padded, b);
+  ZeroSpan(padded - written, a + written);
+  ZeroSpan(padded - written, b + written);
 }
 
 // phase = Gamma^T slopes on corner rows [row_begin, row_end)
@@ -138,9 +131,9 @@ void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes
   const std::size_t stride = static_cast<std::size_t>(n_corner);
   const float* sx = slopes;
   const float* sy = slopes + plan.n_active();
-  // Corner blocks read expanded entries up to N * ceil(n_corner / N); the rows are zero beyond
-  // n_sub + 1.
-  const int padded = (n_corner + N - 1) / N * N + 1;
+  // Corner blocks read expanded entries up to N * ceil(n_corner / N) (+1 unaligned); the rows are
+  // zero beyond n_sub + 1.
+  const int padded = (n_corner + N - 1) / N * N + N;
   HWY_ALIGN float rows[4][kMaxSub + 3 * kMaxLanes];
   float* prev_a = rows[0];  // subaperture row i - 1
   float* prev_b = rows[1];
@@ -160,25 +153,19 @@ void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes
       ZeroRow(padded, cur_b);
     }
     float* out_row = phase + i * stride;
-    // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
-    const auto corners = [&](int j) {
-      const auto pa0 = hn::LoadU(d, prev_a + j), pb0 = hn::LoadU(d, prev_b + j);
+    ForBlocks(n_corner, [&](int j, std::size_t count) {
+      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
+      const auto pa0 = hn::Load(d, prev_a + j), pb0 = hn::Load(d, prev_b + j);
       const auto pa1 = hn::LoadU(d, prev_a + j + 1), pb1 = hn::LoadU(d, prev_b + j + 1);
-      const auto ca0 = hn::LoadU(d, cur_a + j), cb0 = hn::LoadU(d, cur_b + j);
+      const auto ca0 = hn::Load(d, cur_a + j), cb0 = hn::Load(d, cur_b + j);
       const auto ca1 = hn::LoadU(d, cur_a + j + 1), cb1 = hn::LoadU(d, cur_b + j + 1);
       const auto from_up_left = hn::Add(pa0, pb0);         // a + b
       const auto from_up = hn::Add(hn::Neg(pa1), pb1);     // -a + b
       const auto from_left = hn::Sub(ca0, cb0);            // a - b
       const auto from_here = hn::Sub(hn::Neg(ca1), cb1);  // -a - b
-      return hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here);
-    };
-    int j = 0;
-    for (; j + N <= n_corner; j += N) hn::StoreU(corners(j), d, out_row + j);
-    // The last partial vector: whole, overlapping the one before (the same values again).
-    if (j < n_corner && n_corner >= N)
-      hn::StoreU(corners(n_corner - N), d, out_row + n_corner - N);
-    else if (j < n_corner)
-      Store(corners(j), out_row + j, static_cast<std::size_t>(n_corner - j));
+      Store(hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here), out_row + j,
+            count);
+    });
     float* t = prev_a;
     prev_a = cur_a;
     cur_a = t;
