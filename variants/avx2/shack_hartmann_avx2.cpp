@@ -187,51 +187,43 @@ void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float
   }
 }
 
-// Lanes [lane, lane + count) of a block set to v[0 .. count), the others 0 (lane + count <= 8):
-// block lane l takes loaded lane (l - lane) mod 8, which is masked off (0) outside the segment.
-inline __m256 segment(const float* v, int lane, int count) {
-  const __m256 loaded = _mm256_maskload_ps(v, first_lanes(count));
-  const __m256i from = _mm256_and_si256(
-      _mm256_sub_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7), _mm256_set1_epi32(lane)),
-      _mm256_set1_epi32(7));
-  return _mm256_permutevar8x32_ps(loaded, from);
-}
-
-// Sum of v over big subaperture b's n members, read through its member runs
-// (finalize_ngs_binning): the members in blocks of 8 into 8 partial sums, then the last n % 8
-// one by one. A block inside one run is one load; a block across runs is put together from
-// their contiguous pieces (no gather, no index read); either holds the members' values in
-// member order, so the sums are those of the member list.
+// Sum of v over big subaperture b's n members, as blocks of 8 members in member order into 8
+// partial sums (member q into lane q % 8), then the last n % 8 members one by one; read through
+// the member runs (finalize_ngs_binning), so no index is loaded and nothing gathered. A run
+// starting at member s is loaded 8 at a time and its lanes rotated by s % 8 onto the lanes of
+// its members: each partial sum still adds its members one at a time in member order (a lane
+// a piece does not cover adds +0, which leaves a partial sum as it is: starting from +0, none is
+// ever -0), so the sums are bitwise those of blocks of 8 consecutive members.
 inline float run_sum(const NgsBinningPlan& plan, int b, const float* v, int n) {
-  const kernels::MemberRun* run = plan.member_runs.data() + plan.big_runs[b];
-  int offset = 0;  // members of *run already read
+  const kernels::MemberRun* runs = plan.member_runs.data();
+  const int r_end = plan.big_runs[b + 1];
+  const int blocked = n / 8 * 8;  // members [0, blocked) go to the partial sums
+  const __m256i iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   __m256 acc = _mm256_setzero_ps();
-  int q = 0;
-  for (; q + 8 <= n; q += 8) {
-    __m256 block;
-    if (run->length - offset >= 8) {
-      block = _mm256_loadu_ps(v + run->first + offset);
-      offset += 8;
-      if (offset == run->length) ++run, offset = 0;
-    } else {
-      block = _mm256_setzero_ps();
-      for (int lane = 0; lane < 8;) {
-        const int count = run->length - offset < 8 - lane ? run->length - offset : 8 - lane;
-        block = _mm256_or_ps(block, segment(v + run->first + offset, lane, count));
-        lane += count;
-        offset += count;
-        if (offset == run->length) ++run, offset = 0;
-      }
-    }
-    acc = _mm256_add_ps(acc, block);
+  int r = plan.big_runs[b];
+  int s = 0;  // member index of the start of run r
+  for (; r < r_end && s < blocked; s += runs[r].length, ++r) {
+    const float* run = v + runs[r].first;
+    const int length = runs[r].length < blocked - s ? runs[r].length : blocked - s;
+    const __m256i rotate = _mm256_and_si256(_mm256_sub_epi32(iota, _mm256_set1_epi32(s)),
+                                            _mm256_set1_epi32(7));
+    int t = 0;
+    for (; t + 8 <= length; t += 8)
+      acc = _mm256_add_ps(acc, _mm256_permutevar8x32_ps(_mm256_loadu_ps(run + t), rotate));
+    if (t < length)
+      acc = _mm256_add_ps(acc, _mm256_permutevar8x32_ps(
+                                   _mm256_maskload_ps(run + t, first_lanes(length - t)), rotate));
   }
   const __m128 half_sum = _mm_add_ps(_mm256_castps256_ps128(acc), _mm256_extractf128_ps(acc, 1));
   const __m128 pair_sum = _mm_add_ps(half_sum, _mm_movehl_ps(half_sum, half_sum));
   float sum = _mm_cvtss_f32(_mm_add_ss(pair_sum, _mm_shuffle_ps(pair_sum, pair_sum, 1)));
-  for (; q < n; ++q) {
-    sum += v[run->first + offset];
-    if (++offset == run->length) ++run, offset = 0;
+  // The members from `blocked` on: the rest of the run the loop stopped in, then whole runs.
+  if (s > blocked) {
+    --r;
+    s -= runs[r].length;
   }
+  for (; r < r_end; s += runs[r].length, ++r)
+    for (int t = blocked > s ? blocked - s : 0; t < runs[r].length; ++t) sum += v[runs[r].first + t];
   return sum;
 }
 
