@@ -6,7 +6,8 @@
 // the float results equal the scalar reference's). Gamma^T gathers instead of scattering: corner
 // (i, j) receives from subapertures (i-1, j-1), (i-1, j), (i, j-1), (i, j), added in the
 // reference's order from rows of half-slopes expanded onto the full n_sub grid (0 where
-// inactive). Plans without runs, or wider than kMaxSub, go to the reference.
+// inactive). Plans without runs, or wider than kMaxSub, go to the reference. The NGS binning
+// reads and writes the fine slopes a member run at a time (finalize_ngs_binning).
 // Raw pointers only (variants/README.md).
 #include <immintrin.h>
 
@@ -87,8 +88,8 @@ inline void zero_from(float* a, float* b, int from, int to) {
 
 // Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
 // column j; 0 where inactive), likewise b, entries [0, padded) (and up to 7 more) written,
-// left to right with whole-vector stores only (masked stores are slow on the project's AMD
-// machines): each gap is zeroed from the end of the run before it, each run stored over that,
+// left to right with whole-vector stores only (fewer instructions than exact masked tails):
+// each gap is zeroed from the end of the run before it, each run stored over that,
 // its last partial block from a masked load whose off lanes give half * 0 = +0 for the gap
 // after it.
 void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy, int padded,

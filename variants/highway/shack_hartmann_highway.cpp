@@ -8,7 +8,8 @@
 // gathers instead of scattering: corner (i, j) receives from subapertures (i-1, j-1), (i-1, j),
 // (i, j-1) and (i, j), added in the reference's order from rows of half-slopes expanded onto the
 // full n_sub grid (0 where inactive). Partial vectors run through the same formulas (tail-inl.h).
-// Plans without runs, or wider than kMaxSub, go to the reference.
+// Plans without runs, or wider than kMaxSub, go to the reference. The NGS binning reads and
+// writes the fine slopes a member run at a time (finalize_ngs_binning).
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "variants/highway/shack_hartmann_highway.cpp"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
