@@ -8,7 +8,8 @@
 // gathers instead of scattering: corner (i, j) receives from subapertures (i-1, j-1), (i-1, j),
 // (i, j-1) and (i, j), added in the reference's order from rows of half-slopes expanded onto the
 // full n_sub grid (0 where inactive). Partial vectors run through the same formulas (tail-inl.h).
-// Plans without runs, or wider than kMaxSub, go to the reference.
+// Plans without runs, or wider than kMaxSub, go to the reference. The NGS binning reads and
+// writes the fine slopes a member run at a time (finalize_ngs_binning).
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "variants/highway/shack_hartmann_highway.cpp"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
@@ -183,25 +184,14 @@ void ShackHartmannAdjoint(const ShackHartmannPlan& plan, const float* slopes, fl
   ShackHartmannAdjointRows(plan, slopes, phase, 0, plan.n_sub + 1);
 }
 
-// The members of a big subaperture are ascending fine indices, in runs of consecutive ones (one
-// run per fine row inside it). Calls f(first, length) for pieces of those runs of at most one
-// vector: the lanes of a block up to the first break of consecutiveness (found with a vector
-// compare), so every piece is a contiguous load and no gather is needed.
-// Pieces are at most Lanes(di) long.
-template <class DIdx, class F>
-HWY_INLINE void ForRunPieces(DIdx di, const int* index, int n, F f) {
-  const int N = static_cast<int>(hn::Lanes(di));
-  int q = 0;
-  while (q < n) {
-    const std::size_t count = static_cast<std::size_t>(n - q < N ? n - q : N);
-    const auto at = count == hn::Lanes(di) ? hn::LoadU(di, index + q)
-                                           : LoadFirst(di, index + q, count);
-    const auto breaks =
-        hn::And(hn::FirstN(di, count), hn::Ne(at, hn::Iota(di, index[q])));
-    const intptr_t first_break = hn::FindFirstTrue(di, breaks);
-    const std::size_t length = first_break < 0 ? count : static_cast<std::size_t>(first_break);
-    f(index[q], length);
-    q += static_cast<int>(length);
+// Calls f(first, count) for the pieces of big subaperture b's member runs (finalize_ngs_binning):
+// each run in blocks of N lanes from its start, the last one shorter. A piece is a contiguous
+// load or store, so no index is read and no gather is needed.
+template <class F>
+HWY_INLINE void ForRunPieces(const NgsBinningPlan& plan, int b, F f) {
+  for (int r = plan.big_runs[b]; r < plan.big_runs[b + 1]; ++r) {
+    const kernels::MemberRun run = plan.member_runs[r];
+    ForBlocks(run.length, [&](int q, std::size_t count) { f(run.first + q, count); });
   }
 }
 
@@ -219,15 +209,20 @@ HWY_INLINE void AddPiece(const float* v, int first, std::size_t length, hn::VFro
 
 // coarse = B fine: means of the members' fine slopes (0 for a big subaperture without members).
 // A big subaperture has ~1000 members: the sums run in double lanes (a float sum would lose
-// digits to their count), the lanes added in a fixed order at the end.
+// digits to their count), the lanes added in a fixed order at the end. Plans without their
+// derived runs go to the reference.
 void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin<float>(plan, fine, coarse);
+    return;
+  }
   const DD dd;
   const int n_big = plan.n_big_active();
   const float* fine_y = fine + plan.n_fine_active;
   for (int b = 0; b < n_big; ++b) {
     const int n = static_cast<int>(plan.members[b].size());
     auto sum_x = hn::Zero(dd), sum_y = hn::Zero(dd);
-    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+    ForRunPieces(plan, b, [&](int first, std::size_t length) {
       AddPiece(fine, first, length, sum_x);
       AddPiece(fine_y, first, length, sum_y);
     });
@@ -237,23 +232,28 @@ void NgsBin(const NgsBinningPlan& plan, const float* fine, float* coarse) {
   }
 }
 
-// fine = B^T coarse: each member gets its big subaperture's slope / member count. With the
-// plan's derived data and disjoint big subapertures every fine slope is written once: members
-// take the value + 0 (-0 becomes +0, bitwise the 0 + value of a zero pass), unbinned ones 0.
-// Otherwise zero, then add (as the reference does; a run holds distinct indices).
+// fine = B^T coarse: each member gets its big subaperture's slope / member count. With disjoint
+// big subapertures every fine slope is written once: members take the value + 0 (-0 becomes +0,
+// bitwise the 0 + value of a zero pass), unbinned ones 0. Otherwise zero, then add (as the
+// reference does; a run holds distinct indices). Plans without their derived runs go to the
+// reference.
 void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine) {
+  if (!plan.derived_ready()) {
+    kernels::ngs_bin_adjoint<float>(plan, coarse, fine);
+    return;
+  }
   const DF d;
   const int n_big = plan.n_big_active();
   const int n_fine = plan.n_fine_active;
   float* fine_y = fine + n_fine;
-  if (plan.derived_ready() && plan.disjoint) {
+  if (plan.disjoint) {
     for (int b = 0; b < n_big; ++b) {
       const int n = static_cast<int>(plan.members[b].size());
       if (n == 0) continue;
       const float inv = 1.0f / static_cast<float>(n);
       const auto cx = hn::Add(hn::Set(d, coarse[b] * inv), hn::Zero(d));
       const auto cy = hn::Add(hn::Set(d, coarse[n_big + b] * inv), hn::Zero(d));
-      ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+      ForRunPieces(plan, b, [&](int first, std::size_t length) {
         Store(cx, fine + first, length);
         Store(cy, fine_y + first, length);
       });
@@ -267,7 +267,7 @@ void NgsBinAdjoint(const NgsBinningPlan& plan, const float* coarse, float* fine)
     if (n == 0) continue;
     const float inv = 1.0f / static_cast<float>(n);
     const auto cx = hn::Set(d, coarse[b] * inv), cy = hn::Set(d, coarse[n_big + b] * inv);
-    ForRunPieces(DI(), plan.members[b].data(), n, [&](int first, std::size_t length) {
+    ForRunPieces(plan, b, [&](int first, std::size_t length) {
       Store(hn::Add(Load(fine + first, length), cx), fine + first, length);
       Store(hn::Add(Load(fine_y + first, length), cy), fine_y + first, length);
     });
