@@ -371,6 +371,57 @@ void set_shifted_block(const BilinearPlan& plan, const float* out, float* in, in
   }
 }
 
+// V[r][j] = sum over the taps t of row r of w_t out[sample_t][j], for j < n_out rounded up to
+// whole blocks (lanes past n_out read as 0): the first tap multiplies, the others fma in tap
+// order. The taps' weights and rows stay in registers over the row (kTaps of them; kTaps = 0:
+// any number, looped), so each block costs one fma per tap and one store.
+template <int kTaps>
+void y_adjoint_row_taps(const int* sample, const float* weight, std::size_t stride, int taps,
+                        const float* out, int n_out, __m256i out_tail, float* v_row) {
+  const int n = kTaps > 0 ? kTaps : taps;
+  __m256 w[kTaps > 0 ? kTaps : 1];
+  const float* src[kTaps > 0 ? kTaps : 1];
+  if (kTaps > 0)
+    for (int t = 0; t < kTaps; ++t) {
+      w[t] = _mm256_set1_ps(weight[t * stride]);
+      src[t] = out + static_cast<std::size_t>(sample[t * stride]) * n_out;
+    }
+  const auto block = [&](int j, bool tail) {
+    const auto load = [&](const float* row) {
+      return tail ? _mm256_maskload_ps(row + j, out_tail) : _mm256_loadu_ps(row + j);
+    };
+    __m256 acc = _mm256_setzero_ps();
+    if (kTaps > 0) {
+      acc = _mm256_mul_ps(w[0], load(src[0]));
+      for (int t = 1; t < kTaps; ++t) acc = _mm256_fmadd_ps(w[t], load(src[t]), acc);
+    } else {
+      for (int t = 0; t < n; ++t) {
+        const __m256 wt = _mm256_set1_ps(weight[t * stride]);
+        const __m256 o = load(out + static_cast<std::size_t>(sample[t * stride]) * n_out);
+        acc = t == 0 ? _mm256_mul_ps(wt, o) : _mm256_fmadd_ps(wt, o, acc);
+      }
+    }
+    _mm256_store_ps(v_row + j, acc);
+  };
+  const int full_end = n_out / 8 * 8;
+  for (int j = 0; j < full_end; j += 8) block(j, false);
+  if (full_end < n_out) block(full_end, true);
+}
+
+// The row's taps dispatched to a kernel that keeps them in registers (MAORY: up to 5).
+inline void y_adjoint_row(const int* sample, const float* weight, std::size_t stride, int taps,
+                          const float* out, int n_out, __m256i out_tail, float* v_row) {
+  switch (taps) {
+    case 1: return y_adjoint_row_taps<1>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    case 2: return y_adjoint_row_taps<2>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    case 3: return y_adjoint_row_taps<3>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    case 4: return y_adjoint_row_taps<4>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    case 5: return y_adjoint_row_taps<5>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    case 6: return y_adjoint_row_taps<6>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+    default: return y_adjoint_row_taps<0>(sample, weight, stride, taps, out, n_out, out_tail, v_row);
+  }
+}
+
 // in += P^T out (or in = P^T out, kOverwrite), input rows [row_begin, row_end)
 template <bool kOverwrite>
 void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
@@ -426,9 +477,8 @@ void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row
         zero_span(in + (r0 + p) * n_in, 0, ax.adj_begin);
         zero_span(in + (r0 + p) * n_in, ax.adj_end, plan.in_n);  // adj_end is 0 with no taps
       }
-    // y pass transposed, one input row at a time over whole output rows (a streaming run per
-    // tap: the first tap sets V, the others add, the same sums as fma from 0), then V^T by
-    // 8 x 8 blocks
+    // y pass transposed, one input row at a time over whole output rows, then V^T by 8 x 8
+    // blocks
     for (int p = 0; p < 8; ++p) {
       float* v_row = v + p * v_stride;
       const int taps = p < rows ? y_count[r0 + p] : 0;
@@ -436,17 +486,8 @@ void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row
         for (int j = 0; j < n_blocks; j += 8) _mm256_store_ps(v_row + j, _mm256_setzero_ps());
         continue;
       }
-      for (int t = 0; t < taps; ++t) {
-        const std::size_t at = t * y_stride + r0 + p;
-        const float* src = out + static_cast<std::size_t>(y_sample[at]) * n_out;
-        const __m256 w = _mm256_set1_ps(y_weight[at]);
-        for (int j = 0; j < n_blocks; j += 8) {
-          const __m256 o =
-              j + 8 > n_out ? _mm256_maskload_ps(src + j, out_tail) : _mm256_loadu_ps(src + j);
-          _mm256_store_ps(v_row + j, t == 0 ? _mm256_mul_ps(w, o)
-                                            : _mm256_fmadd_ps(w, o, _mm256_load_ps(v_row + j)));
-        }
-      }
+      y_adjoint_row(y_sample + r0 + p, y_weight + r0 + p, y_stride, taps, out, n_out, out_tail,
+                    v_row);
     }
     for (int j = 0; j < n_out; j += 8) {
       __m256 block[8];

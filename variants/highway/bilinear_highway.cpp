@@ -207,6 +207,48 @@ void ApplyRows(const BilinearPlan& plan, const float* in, float* out, int i0, in
 
 // ---- P^T -------------------------------------------------------------------------------------
 
+// V[r][j] = sum over the taps t of row r of w_t out[sample_t][j] for the blocks covering
+// [0, n_out) (lanes past n_out are 0), an fma per tap from 0 in tap order. The taps' weights
+// and rows stay in registers over the row (kTaps of them; kTaps = 0: any number, looped), so a
+// block costs one fma per tap and one store. No taps: V = 0.
+template <int kTaps>
+void YAdjointRowTaps(const int* sample, const float* weight, std::size_t stride, int taps,
+                     const float* out, int n_out, float* v_row) {
+  const DF d;
+  VF w[kTaps > 0 ? kTaps : 1];
+  const float* src[kTaps > 0 ? kTaps : 1];
+  for (int t = 0; t < kTaps; ++t) {
+    w[t] = hn::Set(d, weight[t * stride]);
+    src[t] = out + static_cast<std::size_t>(sample[t * stride]) * n_out;
+  }
+  ForBlocks(n_out, [&](int j, std::size_t count) {
+    VF v = hn::Zero(d);
+    if (kTaps > 0) {
+      for (int t = 0; t < kTaps; ++t) v = hn::MulAdd(w[t], Load(src[t] + j, count), v);
+    } else {
+      for (int t = 0; t < taps; ++t) {
+        const float* row = out + static_cast<std::size_t>(sample[t * stride]) * n_out;
+        v = hn::MulAdd(hn::Set(d, weight[t * stride]), Load(row + j, count), v);
+      }
+    }
+    hn::Store(v, d, v_row + j);
+  });
+}
+
+// The row's taps dispatched to a kernel that keeps them in registers (MAORY: up to 5).
+void YAdjointRow(const int* sample, const float* weight, std::size_t stride, int taps,
+                 const float* out, int n_out, float* v_row) {
+  switch (taps) {
+    case 1: return YAdjointRowTaps<1>(sample, weight, stride, taps, out, n_out, v_row);
+    case 2: return YAdjointRowTaps<2>(sample, weight, stride, taps, out, n_out, v_row);
+    case 3: return YAdjointRowTaps<3>(sample, weight, stride, taps, out, n_out, v_row);
+    case 4: return YAdjointRowTaps<4>(sample, weight, stride, taps, out, n_out, v_row);
+    case 5: return YAdjointRowTaps<5>(sample, weight, stride, taps, out, n_out, v_row);
+    case 6: return YAdjointRowTaps<6>(sample, weight, stride, taps, out, n_out, v_row);
+    default: return YAdjointRowTaps<0>(sample, weight, stride, taps, out, n_out, v_row);
+  }
+}
+
 // in += P^T out, input rows [row_begin, row_end). Four input rows r0 .. r0 + 3 at a time:
 // - y pass, vectorised over the samples j: V[p][j] = sum over the taps t of row r0 + p of
 //   wy_t out[sample_t][j], stored transposed, V^T[j][p], by StoreInterleaved4;
@@ -275,24 +317,22 @@ void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int 
   if (first >= end || width <= 0) return;
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
+  HWY_ALIGN float v_rows[4 * (kMaxOut + kMaxLanes)];  // V[r0 + p][j], rows kMaxOut + N apart
   HWY_ALIGN float vt[4 * (kMaxOut + kMaxLanes)];  // vt[4 j + p] = V[r0 + p][j]
   HWY_ALIGN float ut[4 * (kMaxIn + kMaxLanes)];   // ut[4 (c - xb) + p] = U[r0 + p][c]
   // The last column block reads up to a vector past the width: zeros, never stored.
   for (int q = 4 * width; q < 4 * (width + kMaxLanes); ++q) ut[q] = 0.0f;
   for (int r0 = first; r0 < end; r0 += 4) {
     const int rows = end - r0 < 4 ? end - r0 : 4;
-    ForBlocks(n_out, [&](int j, std::size_t count) {
-      VF v[4];
-      for (int p = 0; p < 4; ++p) {
-        v[p] = hn::Zero(d);
-        if (p >= rows) continue;
-        for (int t = 0; t < ay.adj_count[r0 + p]; ++t) {
-          const std::size_t at = t * y_stride + r0 + p;
-          const float* src = out + static_cast<std::size_t>(ay.adj_sample[at]) * n_out + j;
-          v[p] = hn::MulAdd(hn::Set(d, ay.adj_weight[at]), Load(src, count), v[p]);
-        }
-      }
-      hn::StoreInterleaved4(v[0], v[1], v[2], v[3], d, vt + 4 * j);
+    for (int p = 0; p < 4; ++p) {
+      float* v_row = v_rows + p * (kMaxOut + kMaxLanes);
+      const int taps = p < rows ? ay.adj_count[r0 + p] : 0;
+      YAdjointRow(ay.adj_sample.data() + r0 + p, ay.adj_weight.data() + r0 + p, y_stride, taps,
+                  out, n_out, v_row);
+    }
+    ForBlocks(n_out, [&](int j, std::size_t) {
+      const auto row = [&](int p) { return hn::Load(d, v_rows + p * (kMaxOut + kMaxLanes) + j); };
+      hn::StoreInterleaved4(row(0), row(1), row(2), row(3), d, vt + 4 * j);
     });
     for (int c = xb; c < xb + width; ++c) {
       // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
