@@ -249,6 +249,37 @@ void YAdjointRow(const int* sample, const float* weight, std::size_t stride, int
   }
 }
 
+// U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (4 rows in the lanes), an
+// fma from +0 in tap order; `weight` and `sample` point at node c's first tap, the others
+// `stride` apart.
+using D4 = hn::CappedTag<float, 4>;
+
+template <int kTaps>
+HWY_INLINE hn::VFromD<D4> XAdjointTaps(const float* weight, const int* sample,
+                                          std::size_t stride, int taps, const float* vt) {
+  const D4 d4;
+  auto acc = hn::Zero(d4);
+  const int n = kTaps > 0 ? kTaps : taps;
+  for (int t = 0; t < n; ++t)
+    acc = hn::MulAdd(hn::Set(d4, weight[t * stride]), hn::Load(d4, vt + 4 * sample[t * stride]),
+                     acc);
+  return acc;
+}
+
+// The same for any number of taps, unrolled up to 6 (MAORY: up to 5).
+HWY_INLINE hn::VFromD<D4> XAdjoint(const float* weight, const int* sample, std::size_t stride,
+                                   int taps, const float* vt) {
+  switch (taps) {
+    case 1: return XAdjointTaps<1>(weight, sample, stride, taps, vt);
+    case 2: return XAdjointTaps<2>(weight, sample, stride, taps, vt);
+    case 3: return XAdjointTaps<3>(weight, sample, stride, taps, vt);
+    case 4: return XAdjointTaps<4>(weight, sample, stride, taps, vt);
+    case 5: return XAdjointTaps<5>(weight, sample, stride, taps, vt);
+    case 6: return XAdjointTaps<6>(weight, sample, stride, taps, vt);
+    default: return XAdjointTaps<0>(weight, sample, stride, taps, vt);
+  }
+}
+
 // in += P^T out, input rows [row_begin, row_end). Four input rows r0 .. r0 + 3 at a time:
 // - y pass, vectorised over the samples j: V[p][j] = sum over the taps t of row r0 + p of
 //   wy_t out[sample_t][j], stored transposed, V^T[j][p], by StoreInterleaved4;
@@ -337,13 +368,9 @@ void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int 
     for (int c = xb; c < xb + width; ++c) {
       // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
       // and so is never -0, which changes nothing (finite data).
-      auto acc = hn::Zero(d4);
-      for (int t = 0; t < ax.adj_count[c]; ++t) {
-        const std::size_t at = t * x_stride + c;
-        acc = hn::MulAdd(hn::Set(d4, ax.adj_weight[at]), hn::Load(d4, vt + 4 * ax.adj_sample[at]),
-                         acc);
-      }
-      hn::Store(acc, d4, ut + 4 * (c - xb));
+      hn::Store(XAdjoint(ax.adj_weight.data() + c, ax.adj_sample.data() + c, x_stride,
+                         ax.adj_count[c], vt),
+                d4, ut + 4 * (c - xb));
     }
     ForBlocks(width, [&](int c, std::size_t count) {
       VF u[4];
