@@ -10,9 +10,10 @@
 //   P: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1]; consecutive output rows mostly read the
 //   same input rows, so the last two X rows are kept (rows up to kMaxOut samples; wider rows
 //   compute X block by block, with the same operations).
-// - P^T (the transpose of both passes): four input rows at a time, the y pass over the samples
-//   of a row, then the x pass with the four rows in the lanes (contiguous loads and broadcast
-//   weights; the transposes between the two by StoreInterleaved4 / LoadInterleaved4).
+// - P^T (the transpose of both passes): eight input rows at a time, the y pass over the samples
+//   of a row (its taps in registers), then the x pass with the eight rows in the lanes of an
+//   8-lane vector (contiguous loads and broadcast weights; 8 x 8 register transposes between
+//   the two). Targets without 8-lane vectors go to the reference.
 // A plan that only shifts (the ground layer on its own grid) is a block copy-add. Every element
 // is written by the same vector formula, partial vectors included (tail-inl.h). Plans without
 // the derived data of finalize_interp_1d, and P^T beyond the stack scratch, go to the reference.
@@ -249,26 +250,54 @@ void YAdjointRow(const int* sample, const float* weight, std::size_t stride, int
   }
 }
 
-// U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (4 rows in the lanes), an
+// Eight rows in the lanes of an 8-lane vector (256 bits on AVX2 and AVX-512).
+using D8 = hn::CappedTag<float, 8>;
+using V8 = hn::VFromD<D8>;
+
+// r[q] lane p  <-  r[p] lane q, for 8 lanes: pairs within 128-bit blocks, then 64-bit pairs,
+// then the 128-bit halves.
+HWY_INLINE void Transpose8x8(V8 r[8]) {
+#if HWY_TARGET == HWY_SCALAR  // one lane: never called (P^T goes to the reference)
+  (void)r;
+#else
+  const D8 d;
+  const hn::Repartition<uint64_t, D8> du;
+  V8 t[8], s[8];
+  for (int i = 0; i < 4; ++i) {
+    t[2 * i] = hn::InterleaveLower(d, r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = hn::InterleaveUpper(d, r[2 * i], r[2 * i + 1]);
+  }
+  for (int h = 0; h < 2; ++h)      // rows 0-3, 4-7
+    for (int i = 0; i < 2; ++i) {  // t lo / hi pairs
+      const auto a = hn::BitCast(du, t[4 * h + i]), b = hn::BitCast(du, t[4 * h + 2 + i]);
+      s[4 * h + 2 * i] = hn::BitCast(d, hn::InterleaveLower(du, a, b));
+      s[4 * h + 2 * i + 1] = hn::BitCast(d, hn::InterleaveUpper(du, a, b));
+    }
+  for (int q = 0; q < 4; ++q) {
+    r[q] = hn::ConcatLowerLower(d, s[4 + q], s[q]);
+    r[q + 4] = hn::ConcatUpperUpper(d, s[4 + q], s[q]);
+  }
+#endif
+}
+
+// U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (8 rows in the lanes), an
 // fma from +0 in tap order; `weight` and `sample` point at node c's first tap, the others
 // `stride` apart.
-using D4 = hn::CappedTag<float, 4>;
-
 template <int kTaps>
-HWY_INLINE hn::VFromD<D4> XAdjointTaps(const float* weight, const int* sample,
-                                          std::size_t stride, int taps, const float* vt) {
-  const D4 d4;
-  auto acc = hn::Zero(d4);
+HWY_INLINE V8 XAdjointTaps(const float* weight, const int* sample, std::size_t stride, int taps,
+                           const float* vt) {
+  const D8 d8;
+  V8 acc = hn::Zero(d8);
   const int n = kTaps > 0 ? kTaps : taps;
   for (int t = 0; t < n; ++t)
-    acc = hn::MulAdd(hn::Set(d4, weight[t * stride]), hn::Load(d4, vt + 4 * sample[t * stride]),
+    acc = hn::MulAdd(hn::Set(d8, weight[t * stride]), hn::Load(d8, vt + 8 * sample[t * stride]),
                      acc);
   return acc;
 }
 
 // The same for any number of taps, unrolled up to 6 (MAORY: up to 5).
-HWY_INLINE hn::VFromD<D4> XAdjoint(const float* weight, const int* sample, std::size_t stride,
-                                   int taps, const float* vt) {
+HWY_INLINE V8 XAdjoint(const float* weight, const int* sample, std::size_t stride, int taps,
+                       const float* vt) {
   switch (taps) {
     case 1: return XAdjointTaps<1>(weight, sample, stride, taps, vt);
     case 2: return XAdjointTaps<2>(weight, sample, stride, taps, vt);
@@ -280,12 +309,12 @@ HWY_INLINE hn::VFromD<D4> XAdjoint(const float* weight, const int* sample, std::
   }
 }
 
-// in += P^T out, input rows [row_begin, row_end). Four input rows r0 .. r0 + 3 at a time:
+// in += P^T out, input rows [row_begin, row_end). Eight input rows r0 .. r0 + 7 at a time:
 // - y pass, vectorised over the samples j: V[p][j] = sum over the taps t of row r0 + p of
-//   wy_t out[sample_t][j], stored transposed, V^T[j][p], by StoreInterleaved4;
-// - x pass with the 4 rows in the lanes of a 4-lane vector, contiguous loads and broadcast
+//   wy_t out[sample_t][j] (YAdjointRow), then V^T[j][p] by 8 x 8 register transposes;
+// - x pass with the 8 rows in the lanes of an 8-lane vector, contiguous loads and broadcast
 //   weights only: U^T[c][p] = sum over the taps t of column c of wx_t V^T[sample_t][p];
-// - back to rows by LoadInterleaved4, vectorised over the columns: in[r0 + p][c] += U[p][c].
+// - back to rows by 8 x 8 transposes, vectorised over the columns: in[r0 + p][c] += U[p][c].
 // Every input element gets one vector formula; no gathers, no scatter. A row's lane does the same
 // operations in every group, so the result does not depend on the row range.
 // With kOverwrite, in = P^T out instead: every element of the rows written once, U stored
@@ -295,10 +324,10 @@ template <bool kOverwrite>
 void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int row_begin,
                      int row_end) {
   const DF d;
-  const hn::CappedTag<float, 4> d4;
+  const D8 d8;
   const Interp1D& ax = plan.x;
   const Interp1D& ay = plan.y;
-  if (!PlanReady(plan) || plan.in_n > kMaxIn || plan.out_n > kMaxOut || hn::Lanes(d4) != 4) {
+  if (!PlanReady(plan) || plan.in_n > kMaxIn || plan.out_n > kMaxOut || hn::Lanes(d8) != 8) {
     if (kOverwrite)
       kernels::bilinear_adjoint_rows<float>(plan, out, in, row_begin, row_end);
     else
@@ -348,38 +377,47 @@ void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int 
   if (first >= end || width <= 0) return;
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
-  HWY_ALIGN float v_rows[4 * (kMaxOut + kMaxLanes)];  // V[r0 + p][j], rows kMaxOut + N apart
-  HWY_ALIGN float vt[4 * (kMaxOut + kMaxLanes)];  // vt[4 j + p] = V[r0 + p][j]
-  HWY_ALIGN float ut[4 * (kMaxIn + kMaxLanes)];   // ut[4 (c - xb) + p] = U[r0 + p][c]
-  // The last column block reads up to a vector past the width: zeros, never stored.
-  for (int q = 4 * width; q < 4 * (width + kMaxLanes); ++q) ut[q] = 0.0f;
-  for (int r0 = first; r0 < end; r0 += 4) {
-    const int rows = end - r0 < 4 ? end - r0 : 4;
-    for (int p = 0; p < 4; ++p) {
-      float* v_row = v_rows + p * (kMaxOut + kMaxLanes);
+  constexpr std::size_t kRow = kMaxOut + kMaxLanes;  // V's rows, whole vectors of any target
+  HWY_ALIGN float v_rows[8 * kRow];                  // V[r0 + p][j] at p kRow + j
+  HWY_ALIGN float vt[8 * kRow];                      // vt[8 j + p] = V[r0 + p][j]
+  HWY_ALIGN float ut[8 * (kMaxIn + 8)];              // ut[8 (c - xb) + p] = U[r0 + p][c]
+  // The last column block reads up to 7 columns past the width: zeros, never stored.
+  for (int q = 8 * width; q < 8 * (width + 8); ++q) ut[q] = 0.0f;
+  for (int r0 = first; r0 < end; r0 += 8) {
+    const int rows = end - r0 < 8 ? end - r0 : 8;
+    for (int p = 0; p < 8; ++p) {
       const int taps = p < rows ? ay.adj_count[r0 + p] : 0;
       YAdjointRow(ay.adj_sample.data() + r0 + p, ay.adj_weight.data() + r0 + p, y_stride, taps,
-                  out, n_out, v_row);
+                  out, n_out, v_rows + p * kRow);
     }
-    ForBlocks(n_out, [&](int j, std::size_t) {
-      const auto row = [&](int p) { return hn::Load(d, v_rows + p * (kMaxOut + kMaxLanes) + j); };
-      hn::StoreInterleaved4(row(0), row(1), row(2), row(3), d, vt + 4 * j);
-    });
+    for (int j = 0; j < n_out; j += 8) {
+      V8 block[8];
+      for (int p = 0; p < 8; ++p) block[p] = hn::Load(d8, v_rows + p * kRow + j);
+      Transpose8x8(block);
+      for (int q = 0; q < 8; ++q) hn::Store(block[q], d8, vt + 8 * (j + q));
+    }
     for (int c = xb; c < xb + width; ++c) {
       // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
       // and so is never -0, which changes nothing (finite data).
       hn::Store(XAdjoint(ax.adj_weight.data() + c, ax.adj_sample.data() + c, x_stride,
                          ax.adj_count[c], vt),
-                d4, ut + 4 * (c - xb));
+                d8, ut + 8 * (c - xb));
     }
-    ForBlocks(width, [&](int c, std::size_t count) {
-      VF u[4];
-      hn::LoadInterleaved4(d, ut + 4 * c, u[0], u[1], u[2], u[3]);
+    for (int c = 0; c < width; c += 8) {
+      const std::size_t count = width - c < 8 ? static_cast<std::size_t>(width - c) : 8;
+      V8 u[8];
+      for (int q = 0; q < 8; ++q) u[q] = hn::Load(d8, ut + 8 * (c + q));
+      Transpose8x8(u);  // u[p] lane q: row r0 + p, column xb + c + q
       for (int p = 0; p < rows; ++p) {
         float* dst = in + (r0 + p) * n_in + xb + c;
-        Store(kOverwrite ? u[p] : hn::Add(Load(dst, count), u[p]), dst, count);
+        if (count == 8) {
+          hn::StoreU(kOverwrite ? u[p] : hn::Add(hn::LoadU(d8, dst), u[p]), d8, dst);
+        } else {
+          const V8 sum = kOverwrite ? u[p] : hn::Add(LoadFirst(d8, dst, count), u[p]);
+          StoreFirst(sum, d8, dst, count);
+        }
       }
-    });
+    }
   }
 }
 
