@@ -151,12 +151,16 @@ void add_block(int n, int i0, int i1, const float* src, std::size_t src_stride, 
   for (int i = i0; i < i1; ++i) {
     const float* s = src + i * src_stride;
     float* d = dst + i * dst_stride;
-    for (int j = 0; j < full_end; j += 8) put<kOverwrite>(d + j, _mm256_loadu_ps(s + j));
-    if (full_end == n) continue;
-    if (last_block >= 0)
-      put_fresh<kOverwrite>(d + last_block, _mm256_loadu_ps(s + last_block), last_new_lanes);
-    else
+    if (full_end < n && last_block < 0) {
       put_masked<kOverwrite>(d + full_end, _mm256_maskload_ps(s + full_end, tail), tail);
+      continue;
+    }
+    // The overlapping last block first: its load then never waits for the store of the whole
+    // block it overlaps (a store-forwarding stall). Bitwise the same: (a + 0) + b = (a + b) + 0,
+    // signed zeros included.
+    if (full_end < n)
+      put_fresh<kOverwrite>(d + last_block, _mm256_loadu_ps(s + last_block), last_new_lanes);
+    for (int j = 0; j < full_end; j += 8) put<kOverwrite>(d + j, _mm256_loadu_ps(s + j));
   }
 }
 

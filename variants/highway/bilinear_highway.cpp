@@ -81,16 +81,31 @@ HWY_INLINE VF LoadWindow(const float* row, int base, int n) {
   return base + N <= n ? hn::LoadU(d, row + base) : LoadFirst(d, row + base, n - base);
 }
 
+// dst[j] += f(j, count)[lane] over [0, n), f giving the values of the block of `count` lanes at
+// j: the blocks of ForBlocks, the partial one first, so that the next row's first loads (rows
+// that follow each other in memory: P of the ground layer) do not wait for its masked store.
+// (Measured slower in BlendRow on AVX-512, so P's general path keeps ForBlocks.)
+template <class F>
+HWY_INLINE void AddToRow(int n, float* dst, F f) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  const int full_end = n / N * N;
+  if (full_end < n) {
+    const std::size_t count = static_cast<std::size_t>(n - full_end);
+    Store(hn::Add(Load(dst + full_end, count), f(full_end, count)), dst + full_end, count);
+  }
+  for (int j = 0; j < full_end; j += N) {
+    const std::size_t count = static_cast<std::size_t>(N);
+    Store(hn::Add(Load(dst + j, count), f(j, count)), dst + j, count);
+  }
+}
+
 // dst[i][j] += src[i][j] for rows [i0, i1) of an n-column block: P and P^T of a plan that is a
 // unit shift on both axes (w0 = 1, w1 = 0), exactly what the general path gives.
 void AddBlock(int n, int i0, int i1, const float* src, std::size_t src_stride, float* dst,
               std::size_t dst_stride) {
   for (int i = i0; i < i1; ++i) {
     const float* s = src + i * src_stride;
-    float* t = dst + i * dst_stride;
-    ForBlocks(n, [&](int j, std::size_t count) {
-      Store(hn::Add(Load(t + j, count), Load(s + j, count)), t + j, count);
-    });
+    AddToRow(n, dst + i * dst_stride, [&](int j, std::size_t count) { return Load(s + j, count); });
   }
 }
 
