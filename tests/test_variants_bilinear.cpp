@@ -2,8 +2,8 @@
 // against the float64 reference:
 // layer-to-pupil plans of several sizes (not multiples of 8, and fewer than 8), cone scales 1 and
 // 0.86, DM-like plans with zero weights (must_fit = false), sample steps longer than the node
-// spacing, pure unit shifts (the ground layer), plans without the derived data of
-// finalize_interp_1d, and every plan of the MAORY system. Both
+// spacing, many samples per node (P^T with up to 11 taps), pure unit shifts (the ground layer),
+// plans without the derived data of finalize_interp_1d, and every plan of the MAORY system. Both
 // kernels accumulate, so they start from random non-zero outputs. Results must not depend on the
 // thread count, and the table must hold its own P and P^T exactly where the registry claims them.
 #include <gtest/gtest-spi.h>
@@ -104,6 +104,15 @@ std::vector<NamedPlan> synthetic_plans() {
   wide.x = make_interp_1d(1030, -300.0, 0.58, 700, -349.0, 1.0, true);
   wide.y = make_interp_1d(1030, -301.3, 0.581, 700, -349.0, 1.0, true);
   plans.push_back({"wide1030_on_700", wide});
+  // Many samples per node (P^T's taps: up to 6, held in registers, and 11, looped).
+  for (double step : {0.34, 0.19}) {
+    BilinearPlan dense;
+    dense.in_n = 20;
+    dense.out_n = 45;
+    dense.x = make_interp_1d(45, 0.2, step, 20, 0.0, 1.0, true);
+    dense.y = make_interp_1d(45, 0.45, step * 1.03, 20, 0.0, 1.0, true);
+    plans.push_back({"dense45_on_20_step" + std::to_string(step), dense});
+  }
   // Ground-layer-like unit shifts (w0 = 1, w1 = 0), and one with only x a unit shift.
   plans.push_back({"unit_shift_pupil39_on_64", layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5)});
   BilinearPlan half = layer_to_pupil(39, 64, 0.5, 1.0, 2.0, -3.5);
@@ -360,6 +369,21 @@ TEST(FinalizeInterp1D, TransposeListsEveryNonZeroWeight) {
     EXPECT_EQ(a.derived_for_size, a.size()) << p.name;
     EXPECT_EQ(a.k_min, *std::min_element(a.k.begin(), a.k.end())) << p.name;
     EXPECT_EQ(a.k_max, *std::max_element(a.k.begin(), a.k.end())) << p.name;
+  }
+}
+
+// The synthetic plans reach every tap count the variants' P^T kernels unroll (1 to 6) and one
+// beyond, on both axes.
+TEST(FinalizeInterp1D, SyntheticPlansCoverTheTapCounts) {
+  std::vector<bool> seen_x(8, false), seen_y(8, false);
+  for (const NamedPlan& p : synthetic_plans())
+    for (int c = 0; c < p.plan.in_n; ++c) {
+      seen_x[std::min(p.plan.x.adj_count[c], 7)] = true;
+      seen_y[std::min(p.plan.y.adj_count[c], 7)] = true;
+    }
+  for (int taps = 1; taps <= 7; ++taps) {
+    EXPECT_TRUE(seen_x[taps]) << "no x node with " << taps << (taps == 7 ? "+" : "") << " taps";
+    EXPECT_TRUE(seen_y[taps]) << "no y node with " << taps << (taps == 7 ? "+" : "") << " taps";
   }
 }
 
