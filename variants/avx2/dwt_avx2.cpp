@@ -167,100 +167,187 @@ void analyse_columns(int m, const float* src, float* dst, int dst_stride, int i0
 
 // ---- synthesis (the adjoint, gather form) ----------------------------------------------------
 
-// Column synthesis: sample row y = 2p + s of dst (stride m) = sum over j = 0, 1, 2 of
-// lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows are
-// src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride).
-void synthesise_columns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+// The three coefficient rows of output rows 2p and 2p + 1 (a rows i_j = (p - 1 + j) mod m/2 and
+// the d rows m/2 + i_j, stride src_stride), shared by the even and the odd row.
+struct SynthesisRows {
+  const float* ar[3];
+  const float* dr[3];
+};
+
+SynthesisRows synthesis_rows(int m, const float* src, int src_stride, int p) {
   const int half = m / 2;
-  for (int y = y0; y < y1; ++y) {
-    const int p = y / 2, s = y % 2;
-    const float* ar[3];
-    const float* dr[3];
-    float cl[3], ch[3];
-    for (int j = 0; j < 3; ++j) {
-      const int i = dwt_wrap(p - 1 + j, half);
-      ar[j] = src + static_cast<std::size_t>(i) * src_stride;
-      dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
-      cl[j] = kLo[1 - s + 2 * j];
-      ch[j] = kHi[1 - s + 2 * j];
+  SynthesisRows r;
+  for (int j = 0; j < 3; ++j) {
+    const int i = dwt_wrap(p - 1 + j, half);
+    r.ar[j] = src + static_cast<std::size_t>(i) * src_stride;
+    r.dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+  }
+  return r;
+}
+
+// Output row 2p + s alone: sum over j of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j).
+void synthesise_column_row(int m, const SynthesisRows& r, int s, float* out) {
+  float cl[3], ch[3];
+  for (int j = 0; j < 3; ++j) {
+    cl[j] = kLo[1 - s + 2 * j];
+    ch[j] = kHi[1 - s + 2 * j];
+  }
+  int x = 0;
+  if (m >= kWidth) {
+    const __m256 l0 = _mm256_set1_ps(cl[0]), l1 = _mm256_set1_ps(cl[1]),
+                 l2 = _mm256_set1_ps(cl[2]);
+    const __m256 h0 = _mm256_set1_ps(ch[0]), h1 = _mm256_set1_ps(ch[1]),
+                 h2 = _mm256_set1_ps(ch[2]);
+    for (; x + kWidth <= m; x += kWidth) {
+      __m256 v = _mm256_mul_ps(l0, _mm256_loadu_ps(r.ar[0] + x));
+      v = _mm256_fmadd_ps(h0, _mm256_loadu_ps(r.dr[0] + x), v);
+      v = _mm256_fmadd_ps(l1, _mm256_loadu_ps(r.ar[1] + x), v);
+      v = _mm256_fmadd_ps(h1, _mm256_loadu_ps(r.dr[1] + x), v);
+      v = _mm256_fmadd_ps(l2, _mm256_loadu_ps(r.ar[2] + x), v);
+      v = _mm256_fmadd_ps(h2, _mm256_loadu_ps(r.dr[2] + x), v);
+      _mm256_storeu_ps(out + x, v);
     }
+  }
+  for (; x < m; ++x) {
+    out[x] = cl[0] * r.ar[0][x] + ch[0] * r.dr[0][x] + cl[1] * r.ar[1][x] + ch[1] * r.dr[1][x] +
+             cl[2] * r.ar[2][x] + ch[2] * r.dr[2][x];
+  }
+}
+
+// Output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each coefficient vector is
+// loaded once for 2 FMAs. Each row's sum keeps synthesise_column_row's order (the same bits).
+void synthesise_column_pair(int m, const SynthesisRows& r, float* even, float* odd) {
+  if (m < kWidth) {
+    synthesise_column_row(m, r, 0, even);
+    synthesise_column_row(m, r, 1, odd);
+    return;
+  }
+  const __m256 le0 = _mm256_set1_ps(kLo[1]), le1 = _mm256_set1_ps(kLo[3]),
+               le2 = _mm256_set1_ps(kLo[5]);
+  const __m256 he0 = _mm256_set1_ps(kHi[1]), he1 = _mm256_set1_ps(kHi[3]),
+               he2 = _mm256_set1_ps(kHi[5]);
+  const __m256 lo0 = _mm256_set1_ps(kLo[0]), lo1 = _mm256_set1_ps(kLo[2]),
+               lo2 = _mm256_set1_ps(kLo[4]);
+  const __m256 ho0 = _mm256_set1_ps(kHi[0]), ho1 = _mm256_set1_ps(kHi[2]),
+               ho2 = _mm256_set1_ps(kHi[4]);
+  for (int x = 0; x < m; x += kWidth) {  // m >= 8 is a power of two: whole vectors
+    const __m256 a0 = _mm256_loadu_ps(r.ar[0] + x), d0 = _mm256_loadu_ps(r.dr[0] + x);
+    const __m256 a1 = _mm256_loadu_ps(r.ar[1] + x), d1 = _mm256_loadu_ps(r.dr[1] + x);
+    const __m256 a2 = _mm256_loadu_ps(r.ar[2] + x), d2 = _mm256_loadu_ps(r.dr[2] + x);
+    __m256 ve = _mm256_mul_ps(le0, a0);
+    __m256 vo = _mm256_mul_ps(lo0, a0);
+    ve = _mm256_fmadd_ps(he0, d0, ve);
+    vo = _mm256_fmadd_ps(ho0, d0, vo);
+    ve = _mm256_fmadd_ps(le1, a1, ve);
+    vo = _mm256_fmadd_ps(lo1, a1, vo);
+    ve = _mm256_fmadd_ps(he1, d1, ve);
+    vo = _mm256_fmadd_ps(ho1, d1, vo);
+    ve = _mm256_fmadd_ps(le2, a2, ve);
+    vo = _mm256_fmadd_ps(lo2, a2, vo);
+    ve = _mm256_fmadd_ps(he2, d2, ve);
+    vo = _mm256_fmadd_ps(ho2, d2, vo);
+    _mm256_storeu_ps(even + x, ve);
+    _mm256_storeu_ps(odd + x, vo);
+  }
+}
+
+// Column synthesis: sample row y = 2p + s of dst (stride m), y in [y0, y1), = sum over
+// j = 0, 1, 2 of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2;
+// the a rows are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride). Rows 2p and
+// 2p + 1 inside the range go in pairs; a tile may start or end between them.
+void synthesise_columns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+  int y = y0;
+  while (y < y1) {
+    const SynthesisRows r = synthesis_rows(m, src, src_stride, y / 2);
     float* out = dst + static_cast<std::size_t>(y) * m;
-    int x = 0;
-    if (m >= kWidth) {
-      const __m256 l0 = _mm256_set1_ps(cl[0]), l1 = _mm256_set1_ps(cl[1]),
-                   l2 = _mm256_set1_ps(cl[2]);
-      const __m256 h0 = _mm256_set1_ps(ch[0]), h1 = _mm256_set1_ps(ch[1]),
-                   h2 = _mm256_set1_ps(ch[2]);
-      for (; x + kWidth <= m; x += kWidth) {
-        __m256 v = _mm256_mul_ps(l0, _mm256_loadu_ps(ar[0] + x));
-        v = _mm256_fmadd_ps(h0, _mm256_loadu_ps(dr[0] + x), v);
-        v = _mm256_fmadd_ps(l1, _mm256_loadu_ps(ar[1] + x), v);
-        v = _mm256_fmadd_ps(h1, _mm256_loadu_ps(dr[1] + x), v);
-        v = _mm256_fmadd_ps(l2, _mm256_loadu_ps(ar[2] + x), v);
-        v = _mm256_fmadd_ps(h2, _mm256_loadu_ps(dr[2] + x), v);
-        _mm256_storeu_ps(out + x, v);
-      }
-    }
-    for (; x < m; ++x) {
-      out[x] = cl[0] * ar[0][x] + ch[0] * dr[0][x] + cl[1] * ar[1][x] + ch[1] * dr[1][x] +
-               cl[2] * ar[2][x] + ch[2] * dr[2][x];
+    if (y % 2 == 0 && y + 1 < y1) {
+      synthesise_column_pair(m, r, out, out + m);
+      y += 2;
+    } else {
+      synthesise_column_row(m, r, y % 2, out);
+      ++y;
     }
   }
 }
 
+// A[q] = c[(q - 1) mod half] for q in [p, p + 8) (the row extension of the gather form), built
+// from the row c itself: direct unaligned loads inside the row, a lane rotation + the wrapped
+// sample at its two ends. a1 = c[p .. p + 8) is always inside (half >= 8).
+struct ExtendedBlock {
+  __m256 v0, v1, v2;  // A[p + j ..], j = 0, 1, 2
+};
+
+inline ExtendedBlock extended_block(const float* c, int half, int p) {
+  ExtendedBlock b;
+  b.v1 = _mm256_loadu_ps(c + p);
+  if (p >= 1) {
+    b.v0 = _mm256_loadu_ps(c + p - 1);
+  } else {  // {c[half - 1], c[0 .. 7)}
+    const __m256 right = _mm256_permutevar8x32_ps(b.v1, _mm256_setr_epi32(7, 0, 1, 2, 3, 4, 5, 6));
+    b.v0 = _mm256_blend_ps(right, _mm256_set1_ps(c[half - 1]), 0x01);
+  }
+  if (p + kWidth + 1 <= half) {
+    b.v2 = _mm256_loadu_ps(c + p + 1);
+  } else {  // {c[p + 1 .. half), c[0]}
+    const __m256 left = _mm256_permutevar8x32_ps(b.v1, _mm256_setr_epi32(1, 2, 3, 4, 5, 6, 7, 0));
+    b.v2 = _mm256_blend_ps(left, _mm256_set1_ps(c[0]), 0x80);
+  }
+  return b;
+}
+
 // Row synthesis: each row of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same row of dst
-// (stride dst_stride). `line` holds m + 4 floats for the extensions A and D.
+// (stride dst_stride). Rows with m/2 >= 8 read their coefficients in place (extended_block);
+// shorter ones go through the extensions A and D in `line` (m + 4 floats).
 void synthesise_rows(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
                      float* line) {
   const int half = m / 2;
-  float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
-  float* ext_d = line + half + 2;  // likewise for d
   __m256 lo[6], hi[6];
   for (int k = 0; k < 6; ++k) {
     lo[k] = _mm256_set1_ps(kLo[k]);
     hi[k] = _mm256_set1_ps(kHi[k]);
   }
-  const std::size_t half_bytes = static_cast<std::size_t>(half) * sizeof(float);
   for (int y = y0; y < y1; ++y) {
     const float* a = src + static_cast<std::size_t>(y) * m;
     const float* d = a + half;
-    std::memcpy(ext_a + 1, a, half_bytes);
-    std::memcpy(ext_d + 1, d, half_bytes);
-    ext_a[0] = a[half - 1];
-    ext_d[0] = d[half - 1];
-    ext_a[half + 1] = a[0];
-    ext_d[half + 1] = d[0];
     float* out = dst + static_cast<std::size_t>(y) * dst_stride;
-    int p = 0;
-    for (; p + kWidth <= half; p += kWidth) {
-      const __m256 a0 = _mm256_loadu_ps(ext_a + p), d0 = _mm256_loadu_ps(ext_d + p);
-      const __m256 a1 = _mm256_loadu_ps(ext_a + p + 1), d1 = _mm256_loadu_ps(ext_d + p + 1);
-      const __m256 a2 = _mm256_loadu_ps(ext_a + p + 2), d2 = _mm256_loadu_ps(ext_d + p + 2);
+    if (half < kWidth) {
+      float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
+      float* ext_d = line + half + 2;  // likewise for d
+      for (int q = 0; q < half + 2; ++q) {
+        const int i = dwt_wrap(q - 1, half);
+        ext_a[q] = a[i];
+        ext_d[q] = d[i];
+      }
+      for (int p = 0; p < half; ++p) {
+        out[2 * p] = kLo[1] * ext_a[p] + kHi[1] * ext_d[p] + kLo[3] * ext_a[p + 1] +
+                     kHi[3] * ext_d[p + 1] + kLo[5] * ext_a[p + 2] + kHi[5] * ext_d[p + 2];
+        out[2 * p + 1] = kLo[0] * ext_a[p] + kHi[0] * ext_d[p] + kLo[2] * ext_a[p + 1] +
+                         kHi[2] * ext_d[p + 1] + kLo[4] * ext_a[p + 2] + kHi[4] * ext_d[p + 2];
+      }
+      continue;
+    }
+    for (int p = 0; p < half; p += kWidth) {  // half >= 8 is a power of two: whole vectors
+      const ExtendedBlock ea = extended_block(a, half, p);
+      const ExtendedBlock ed = extended_block(d, half, p);
       // even samples 2p: taps 1, 3, 5; odd samples 2p + 1: taps 0, 2, 4.
-      __m256 ev = _mm256_mul_ps(lo[1], a0);
-      __m256 od = _mm256_mul_ps(lo[0], a0);
-      ev = _mm256_fmadd_ps(hi[1], d0, ev);
-      od = _mm256_fmadd_ps(hi[0], d0, od);
-      ev = _mm256_fmadd_ps(lo[3], a1, ev);
-      od = _mm256_fmadd_ps(lo[2], a1, od);
-      ev = _mm256_fmadd_ps(hi[3], d1, ev);
-      od = _mm256_fmadd_ps(hi[2], d1, od);
-      ev = _mm256_fmadd_ps(lo[5], a2, ev);
-      od = _mm256_fmadd_ps(lo[4], a2, od);
-      ev = _mm256_fmadd_ps(hi[5], d2, ev);
-      od = _mm256_fmadd_ps(hi[4], d2, od);
+      __m256 ev = _mm256_mul_ps(lo[1], ea.v0);
+      __m256 od = _mm256_mul_ps(lo[0], ea.v0);
+      ev = _mm256_fmadd_ps(hi[1], ed.v0, ev);
+      od = _mm256_fmadd_ps(hi[0], ed.v0, od);
+      ev = _mm256_fmadd_ps(lo[3], ea.v1, ev);
+      od = _mm256_fmadd_ps(lo[2], ea.v1, od);
+      ev = _mm256_fmadd_ps(hi[3], ed.v1, ev);
+      od = _mm256_fmadd_ps(hi[2], ed.v1, od);
+      ev = _mm256_fmadd_ps(lo[5], ea.v2, ev);
+      od = _mm256_fmadd_ps(lo[4], ea.v2, od);
+      ev = _mm256_fmadd_ps(hi[5], ed.v2, ev);
+      od = _mm256_fmadd_ps(hi[4], ed.v2, od);
       // Interleave: unpack gives {e0 o0 e1 o1 | e4 o4 e5 o5} and {e2 o2 e3 o3 | e6 o6 e7 o7};
       // the 128-bit permutes put the lanes in sample order.
       const __m256 first = _mm256_unpacklo_ps(ev, od);
       const __m256 second = _mm256_unpackhi_ps(ev, od);
       _mm256_storeu_ps(out + 2 * p, _mm256_permute2f128_ps(first, second, 0x20));
       _mm256_storeu_ps(out + 2 * p + 8, _mm256_permute2f128_ps(first, second, 0x31));
-    }
-    for (; p < half; ++p) {
-      out[2 * p] = kLo[1] * ext_a[p] + kHi[1] * ext_d[p] + kLo[3] * ext_a[p + 1] +
-                   kHi[3] * ext_d[p + 1] + kLo[5] * ext_a[p + 2] + kHi[5] * ext_d[p + 2];
-      out[2 * p + 1] = kLo[0] * ext_a[p] + kHi[0] * ext_d[p] + kLo[2] * ext_a[p + 1] +
-                       kHi[2] * ext_d[p + 1] + kLo[4] * ext_a[p + 2] + kHi[4] * ext_d[p + 2];
     }
   }
 }

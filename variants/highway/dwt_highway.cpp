@@ -156,43 +156,141 @@ void AnalyseColumns(int m, const float* src, float* dst, int dst_stride, int i0,
 
 // ---- synthesis (the adjoint, gather form) ----------------------------------------------------
 
+// The three coefficient rows of output rows 2p and 2p + 1 (a rows i_j = (p - 1 + j) mod m/2 and
+// the d rows m/2 + i_j, stride src_stride), shared by the even and the odd row.
+struct SynthesisRows {
+  const float* ar[3];
+  const float* dr[3];
+};
+
+SynthesisRows SynthesisRowsOf(int m, const float* src, int src_stride, int p) {
+  const int half = m / 2;
+  SynthesisRows r;
+  for (int j = 0; j < 3; ++j) {
+    const int i = dwt_wrap(p - 1 + j, half);
+    r.ar[j] = src + static_cast<std::size_t>(i) * src_stride;
+    r.dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+  }
+  return r;
+}
+
+// Output row 2p + s alone: sum over j of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j).
+void SynthesiseColumnRow(int m, const SynthesisRows& r, int s, float* out) {
+  const DF d;
+  VF cl[3], ch[3];
+  for (int j = 0; j < 3; ++j) {
+    cl[j] = hn::Set(d, kLo[1 - s + 2 * j]);
+    ch[j] = hn::Set(d, kHi[1 - s + 2 * j]);
+  }
+  ForBlocks(m, [&](int x, std::size_t count) {
+    VF v = hn::Mul(cl[0], Load(r.ar[0] + x, count));
+    v = hn::MulAdd(ch[0], Load(r.dr[0] + x, count), v);
+    v = hn::MulAdd(cl[1], Load(r.ar[1] + x, count), v);
+    v = hn::MulAdd(ch[1], Load(r.dr[1] + x, count), v);
+    v = hn::MulAdd(cl[2], Load(r.ar[2] + x, count), v);
+    v = hn::MulAdd(ch[2], Load(r.dr[2] + x, count), v);
+    Store(v, out + x, count);
+  });
+}
+
+// Output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each coefficient vector is
+// loaded once for 2 multiply-adds. Each row's sum keeps SynthesiseColumnRow's order (same bits).
+void SynthesiseColumnPair(int m, const SynthesisRows& r, float* even, float* odd) {
+  const DF d;
+  const VF le0 = hn::Set(d, kLo[1]), le1 = hn::Set(d, kLo[3]), le2 = hn::Set(d, kLo[5]);
+  const VF he0 = hn::Set(d, kHi[1]), he1 = hn::Set(d, kHi[3]), he2 = hn::Set(d, kHi[5]);
+  const VF lo0 = hn::Set(d, kLo[0]), lo1 = hn::Set(d, kLo[2]), lo2 = hn::Set(d, kLo[4]);
+  const VF ho0 = hn::Set(d, kHi[0]), ho1 = hn::Set(d, kHi[2]), ho2 = hn::Set(d, kHi[4]);
+  ForBlocks(m, [&](int x, std::size_t count) {
+    const VF a0 = Load(r.ar[0] + x, count), d0 = Load(r.dr[0] + x, count);
+    const VF a1 = Load(r.ar[1] + x, count), d1 = Load(r.dr[1] + x, count);
+    const VF a2 = Load(r.ar[2] + x, count), d2 = Load(r.dr[2] + x, count);
+    VF ve = hn::Mul(le0, a0), vo = hn::Mul(lo0, a0);
+    ve = hn::MulAdd(he0, d0, ve);
+    vo = hn::MulAdd(ho0, d0, vo);
+    ve = hn::MulAdd(le1, a1, ve);
+    vo = hn::MulAdd(lo1, a1, vo);
+    ve = hn::MulAdd(he1, d1, ve);
+    vo = hn::MulAdd(ho1, d1, vo);
+    ve = hn::MulAdd(le2, a2, ve);
+    vo = hn::MulAdd(lo2, a2, vo);
+    ve = hn::MulAdd(he2, d2, ve);
+    vo = hn::MulAdd(ho2, d2, vo);
+    Store(ve, even + x, count);
+    Store(vo, odd + x, count);
+  });
+}
+
 // Column synthesis: row y = 2p + s of dst (stride m), y in [y0, y1), = sum over j = 0, 1, 2 of
 // lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows
-// are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride).
+// are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride). Rows 2p and 2p + 1
+// inside the range go in pairs; a tile may start or end between them.
 void SynthesiseColumns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
-  const DF d;
-  const int half = m / 2;
-  for (int y = y0; y < y1; ++y) {
-    const int p = y / 2, s = y % 2;
-    const float* ar[3];
-    const float* dr[3];
-    VF cl[3], ch[3];
-    for (int j = 0; j < 3; ++j) {
-      const int i = dwt_wrap(p - 1 + j, half);
-      ar[j] = src + static_cast<std::size_t>(i) * src_stride;
-      dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
-      cl[j] = hn::Set(d, kLo[1 - s + 2 * j]);
-      ch[j] = hn::Set(d, kHi[1 - s + 2 * j]);
-    }
+  int y = y0;
+  while (y < y1) {
+    const SynthesisRows r = SynthesisRowsOf(m, src, src_stride, y / 2);
     float* out = dst + static_cast<std::size_t>(y) * m;
-    ForBlocks(m, [&](int x, std::size_t count) {
-      VF v = hn::Mul(cl[0], Load(ar[0] + x, count));
-      v = hn::MulAdd(ch[0], Load(dr[0] + x, count), v);
-      v = hn::MulAdd(cl[1], Load(ar[1] + x, count), v);
-      v = hn::MulAdd(ch[1], Load(dr[1] + x, count), v);
-      v = hn::MulAdd(cl[2], Load(ar[2] + x, count), v);
-      v = hn::MulAdd(ch[2], Load(dr[2] + x, count), v);
-      Store(v, out + x, count);
-    });
+    if (y % 2 == 0 && y + 1 < y1) {
+      SynthesiseColumnPair(m, r, out, out + m);
+      y += 2;
+    } else {
+      SynthesiseColumnRow(m, r, y % 2, out);
+      ++y;
+    }
   }
 }
 
+// A[q] = c[(q - 1) mod half] for q in [p, p + N), the row extension of the gather form, read from
+// the row c itself (half >= N): unaligned loads inside the row, a lane rotation + the wrapped
+// sample at its two ends.
+struct ExtendedBlock {
+  VF v0, v1, v2;  // A[p + j ..], j = 0, 1, 2
+};
+
+using IndicesF = decltype(hn::SetTableIndices(DF(), static_cast<const int32_t*>(nullptr)));
+using MaskF = decltype(hn::FirstN(DF(), 1));
+
+struct RowEnds {  // the rotations and lanes of ExtendedBlockOf's two ends, set once per call
+  IndicesF right, left;
+  MaskF first, last;
+};
+
+RowEnds RowEndsOf() {
+  const DF d;
+  const int n = static_cast<int>(hn::Lanes(d));
+  HWY_ALIGN int32_t right[kMaxLanes], left[kMaxLanes];
+  for (int i = 0; i < n; ++i) {
+    right[i] = (i + n - 1) % n;
+    left[i] = (i + 1) % n;
+  }
+  const hn::RebindToSigned<DF> di;
+  const auto lane = hn::Iota(di, 0);
+  return {hn::SetTableIndices(d, right), hn::SetTableIndices(d, left), hn::FirstN(d, 1),
+          hn::RebindMask(d, hn::Eq(lane, hn::Set(di, n - 1)))};
+}
+
+HWY_INLINE ExtendedBlock ExtendedBlockOf(const RowEnds& ends, const float* c, int half, int p) {
+  const DF d;
+  const int n = static_cast<int>(hn::Lanes(d));
+  ExtendedBlock b;
+  b.v1 = hn::LoadU(d, c + p);
+  b.v0 = p >= 1 ? hn::LoadU(d, c + p - 1)  // else {c[half - 1], c[0 .. N - 1)}
+                : hn::IfThenElse(ends.first, hn::Set(d, c[half - 1]),
+                                 hn::TableLookupLanes(b.v1, ends.right));
+  b.v2 = p + n + 1 <= half ? hn::LoadU(d, c + p + 1)  // else {c[p + 1 .. half), c[0]}
+                           : hn::IfThenElse(ends.last, hn::Set(d, c[0]),
+                                            hn::TableLookupLanes(b.v1, ends.left));
+  return b;
+}
+
 // Row synthesis: rows [y0, y1) of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same rows
-// of dst (stride dst_stride). `line` holds m + 4 floats for the extensions A and D.
+// of dst (stride dst_stride). Rows with m/2 >= N read their coefficients in place
+// (ExtendedBlockOf); shorter ones go through extensions A and D in `line` (m + 4 floats).
 void SynthesiseRows(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
                     float* line) {
   const DF d;
   const int half = m / 2;
+  const bool in_place = half >= static_cast<int>(hn::Lanes(d));
   float* ext_a = line;             // ext_a[q] = a[(q - 1) mod half], q in [0, half + 2)
   float* ext_d = line + half + 2;  // likewise for d
   VF lo[6], hi[6];
@@ -200,21 +298,30 @@ void SynthesiseRows(int m, const float* src, float* dst, int dst_stride, int y0,
     lo[k] = hn::Set(d, kLo[k]);
     hi[k] = hn::Set(d, kHi[k]);
   }
-  const std::size_t half_bytes = static_cast<std::size_t>(half) * sizeof(float);
+  const RowEnds ends = RowEndsOf();
   for (int y = y0; y < y1; ++y) {
     const float* a = src + static_cast<std::size_t>(y) * m;
     const float* dc = a + half;
-    std::memcpy(ext_a + 1, a, half_bytes);
-    std::memcpy(ext_d + 1, dc, half_bytes);
-    ext_a[0] = a[half - 1];
-    ext_d[0] = dc[half - 1];
-    ext_a[half + 1] = a[0];
-    ext_d[half + 1] = dc[0];
+    if (!in_place) {
+      for (int q = 0; q < half + 2; ++q) {
+        const int i = dwt_wrap(q - 1, half);
+        ext_a[q] = a[i];
+        ext_d[q] = dc[i];
+      }
+    }
     float* out = dst + static_cast<std::size_t>(y) * dst_stride;
     ForBlocks(half, [&](int p, std::size_t count) {
-      const VF a0 = Load(ext_a + p, count), d0 = Load(ext_d + p, count);
-      const VF a1 = Load(ext_a + p + 1, count), d1 = Load(ext_d + p + 1, count);
-      const VF a2 = Load(ext_a + p + 2, count), d2 = Load(ext_d + p + 2, count);
+      VF a0, a1, a2, d0, d1, d2;
+      if (in_place) {  // whole vectors: half >= N, both powers of two
+        const ExtendedBlock ea = ExtendedBlockOf(ends, a, half, p);
+        const ExtendedBlock ed = ExtendedBlockOf(ends, dc, half, p);
+        a0 = ea.v0, a1 = ea.v1, a2 = ea.v2;
+        d0 = ed.v0, d1 = ed.v1, d2 = ed.v2;
+      } else {
+        a0 = Load(ext_a + p, count), d0 = Load(ext_d + p, count);
+        a1 = Load(ext_a + p + 1, count), d1 = Load(ext_d + p + 1, count);
+        a2 = Load(ext_a + p + 2, count), d2 = Load(ext_d + p + 2, count);
+      }
       // even samples 2p: taps 1, 3, 5; odd samples 2p + 1: taps 0, 2, 4.
       VF ev = hn::Mul(lo[1], a0), od = hn::Mul(lo[0], a0);
       ev = hn::MulAdd(hi[1], d0, ev);
