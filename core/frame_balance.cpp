@@ -20,7 +20,6 @@ void add(FrameBalance& f, const PhasePartition& p, int calls) {
 }
 
 void add_inverse_dwt(FrameBalance& f, const OperatorSchedule& s, int calls) {
-  add(f, s.copy_in, calls);
   add(f, s.inverse_coarse, calls);
   for (std::size_t i = 0; i < s.fine_levels.size(); ++i) {
     add(f, s.inverse_columns[i], calls);

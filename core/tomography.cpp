@@ -10,13 +10,6 @@ namespace fewha {
 
 namespace {
 
-// Copies rows [r0, r1) of an n x n block (stride n) in place of a DWT level pass.
-template <class T>
-void copy_rows(int n, int r0, int r1, const T* in, T* out) {
-  const std::size_t b = static_cast<std::size_t>(r0) * n, e = static_cast<std::size_t>(r1) * n;
-  std::copy(in + b, in + e, out + b);
-}
-
 template <class T>
 void scale_rows(int n, int r0, int r1, T factor, T* out) {
   const std::size_t b = static_cast<std::size_t>(r0) * n, e = static_cast<std::size_t>(r1) * n;
@@ -62,9 +55,6 @@ OperatorSchedule Tomography<T>::build_schedule(int threads) const {
   int max_n = 1;
   for (const LayerGrid& l : sys_.layers) max_n = std::max(max_n, l.n);
   for (int m = kSplitFrom; m <= max_n; m *= 2) s.fine_levels.push_back(m);
-  for (int l = 0; l < n_layers; ++l)
-    for (int y = 0; y < sys_.layers[l].n; ++y) u.push_back({l, y, 0.0 + sys_.layers[l].n});
-  s.copy_in = phase("W^-1 copy", rows);
   for (int l = 0; l < n_layers; ++l) {
     double flops = 0;
     for (int m = std::min(sys_.layers[l].n, kSplitFrom / 2); m >= 2; m /= 2) flops += 24.0 * m * m;
@@ -202,19 +192,17 @@ void Tomography<T>::run(Body&& body) {
 template <class T>
 void Tomography<T>::inverse_dwt(const Team& t, const OperatorSchedule& s, const T* c, T* f) {
   FEWHA_REGION(markers::kWaveletInverse);
-  // The finer levels' details wait in f until their level is synthesised.
-  for (const Tile& tile : s.copy_in.tiles[t.thread()]) {
-    const LayerGrid& g = sys_.layers[tile.item];
-    copy_rows(g.n, tile.begin, tile.end, c + g.offset, f + g.offset);
-  }
-  t.barrier();
+  // Level m reads its details straight from c and its approximation from the level m/2's output
+  // in f (at m = 2 from c): nothing is copied into f first.
   T* line = lines_[t.thread()].data();
   for (const Tile& tile : s.inverse_coarse.tiles[t.thread()]) {
     const LayerGrid& g = sys_.layers[tile.item];
+    const T* in = c + g.offset;
     T* out = f + g.offset;
     T* work = dwt_work_[tile.item].data();
+    if (g.n == 1) out[0] = in[0];
     for (int m = 2; m <= std::min(g.n, kSplitFrom / 2); m *= 2) {
-      k_.dwt_synthesise_columns(m, out, g.n, work, 0, m);
+      k_.dwt_synthesise_columns(m, m == 2 ? in : out, in, g.n, work, 0, m);
       k_.dwt_synthesise_rows(m, work, out, g.n, 0, m, line);
     }
     if (g.n < kSplitFrom) scale_rows(g.n, 0, g.n, static_cast<T>(1.0 / g.spacing), out);
@@ -224,8 +212,8 @@ void Tomography<T>::inverse_dwt(const Team& t, const OperatorSchedule& s, const 
     const int m = s.fine_levels[level];
     for (const Tile& tile : s.inverse_columns[level].tiles[t.thread()]) {
       const LayerGrid& g = sys_.layers[tile.item];
-      k_.dwt_synthesise_columns(m, f + g.offset, g.n, dwt_work_[tile.item].data(), tile.begin,
-                                tile.end);
+      k_.dwt_synthesise_columns(m, f + g.offset, c + g.offset, g.n, dwt_work_[tile.item].data(),
+                                tile.begin, tile.end);
     }
     t.barrier();
     for (const Tile& tile : s.inverse_rows[level].tiles[t.thread()]) {

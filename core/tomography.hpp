@@ -41,7 +41,6 @@ namespace fewha {
 // The static partitions of every phase of the operators for one thread count.
 struct OperatorSchedule {
   int threads = 0;
-  PhasePartition copy_in;                  // W^-1: out = c (row units of every layer)
   PhasePartition inverse_coarse;           // W^-1: levels below kSplitFrom, one unit per layer
   std::vector<PhasePartition> inverse_columns, inverse_rows;  // [fine level index]
   std::vector<PhasePartition> forward_rows, forward_columns;  // [fine level index]

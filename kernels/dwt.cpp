@@ -80,7 +80,8 @@ void analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1
 // m): sample row y = 2p + s received tap k = 2j + 1 - s of coefficient rows i = p - 1 + j
 // (mod m/2), j = 0, 1, 2 (solve 2i + 3 - k = y for the taps that reach y).
 template <class T>
-void synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1) {
+void synthesise_columns(int m, const T* approx, const T* details, int src_stride, T* dst, int y0,
+                        int y1) {
   const T* lo = kDb3Lo<T>;  // kernels/dwt_filters.hpp
   const T* hi = kDb3Hi<T>;
   const int half = m / 2;
@@ -91,9 +92,11 @@ void synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int
     for (int j = 0; j < 3; ++j) {
       const int i = dwt_wrap(p - 1 + j, half);
       const int k = 2 * j + 1 - s;
-      const T* a = src + static_cast<std::size_t>(i) * src_stride;
-      const T* d = src + static_cast<std::size_t>(half + i) * src_stride;
-      for (int x = 0; x < m; ++x) row[x] += lo[k] * a[x] + hi[k] * d[x];
+      const std::size_t a_row = static_cast<std::size_t>(i) * src_stride;
+      const T* a = approx + a_row;  // the approximation half of an a row ...
+      const T* a_details = details + a_row;  // ... and its detail half
+      const T* d = details + static_cast<std::size_t>(half + i) * src_stride;
+      for (int x = 0; x < m; ++x) row[x] += lo[k] * (x < half ? a : a_details)[x] + hi[k] * d[x];
     }
   }
 }
@@ -126,8 +129,9 @@ void dwt_analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, in
   analyse_columns(m, src, dst, dst_stride, i0, i1);
 }
 template <class T>
-void dwt_synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1) {
-  synthesise_columns(m, src, src_stride, dst, y0, y1);
+void dwt_synthesise_columns(int m, const T* approx, const T* details, int src_stride, T* dst,
+                            int y0, int y1) {
+  synthesise_columns(m, approx, details, src_stride, dst, y0, y1);
 }
 template <class T>
 void dwt_synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1, T*) {
@@ -160,7 +164,7 @@ void dwt2_inverse(int n, int levels, const T* in, T* out, T* work) {
   check_size(n, levels, "dwt2_inverse");
   std::copy(in, in + static_cast<std::size_t>(n) * n, out);
   for (int m = 2; m <= n; m *= 2) {
-    dwt_synthesise_columns(m, out, n, work, 0, m);
+    dwt_synthesise_columns(m, out, out, n, work, 0, m);
     dwt_synthesise_rows<T>(m, work, out, n, 0, m, nullptr);
   }
 }
@@ -178,7 +182,7 @@ int dwt2_scale_of(int row, int col) {
 #define FEWHA_DWT_PASSES(T)                                                                 \
   template void dwt_analyse_rows<T>(int, const T*, int, T*, int, int, T*);                     \
   template void dwt_analyse_columns<T>(int, const T*, T*, int, int, int);                      \
-  template void dwt_synthesise_columns<T>(int, const T*, int, T*, int, int);                   \
+  template void dwt_synthesise_columns<T>(int, const T*, const T*, int, T*, int, int);         \
   template void dwt_synthesise_rows<T>(int, const T*, T*, int, int, int, T*);
 FEWHA_DWT_PASSES(float)
 FEWHA_DWT_PASSES(double)

@@ -25,13 +25,17 @@ inline std::size_t dwt_line_size(int m) { return static_cast<std::size_t>(m) + 4
 // (kernels/kernel_table.hpp). dwt2_forward is, for m = n, n/2, ..., 2: analyse_rows (block of
 // the source -> work), analyse_columns (work -> the block of out); dwt2_inverse, for
 // m = 2, 4, ..., n: synthesise_columns (block of out -> work), synthesise_rows (work -> out).
-// `work` blocks have stride m, the others the stride given.
+// `work` blocks have stride m, the others the stride given. synthesise_columns reads the level's
+// approximation (rows and columns [0, m/2) of the block) from `approx` and the details from
+// `details` (same stride; they may be the same array): the details need not be copied to where
+// the coarser level left the approximation.
 template <class T>
 void dwt_analyse_rows(int m, const T* src, int src_stride, T* dst, int r0, int r1, T* line);
 template <class T>
 void dwt_analyse_columns(int m, const T* src, T* dst, int dst_stride, int i0, int i1);
 template <class T>
-void dwt_synthesise_columns(int m, const T* src, int src_stride, T* dst, int y0, int y1);
+void dwt_synthesise_columns(int m, const T* approx, const T* details, int src_stride, T* dst,
+                            int y0, int y1);
 template <class T>
 void dwt_synthesise_rows(int m, const T* src, T* dst, int dst_stride, int y0, int y1, T* line);
 

@@ -10,7 +10,6 @@
 #pragma once
 
 #include <cstddef>
-#include <cstring>
 
 #include "kernels/dwt.hpp"
 #include "kernels/dwt_filters.hpp"
@@ -51,11 +50,15 @@ static void dwt2_inverse_by_levels(int n, int levels, const float* in, float* ou
     dwt2_inverse<float>(n, levels, in, out, work);  // throws the reference's error
     return;
   }
-  // The finer levels' details wait in out until their level is synthesised.
-  std::memcpy(out, in, static_cast<std::size_t>(n) * n * sizeof(float));
+  if (n == 1) {
+    out[0] = in[0];
+    return;
+  }
+  // Level m reads the approximation the level m/2 left in out (at m = 2: in's) and its details
+  // straight from in: nothing is copied into out first.
   float small_line[6];
   for (int m = 2; m <= n; m *= 2) {
-    synthesise_columns(m, out, n, work, 0, m);
+    synthesise_columns(m, m == 2 ? in : out, in, n, work, 0, m);
     synthesise_rows(m, work, out, n, 0, m, dwt_line_scratch(m, work, small_line));
   }
 }

@@ -58,8 +58,10 @@ struct KernelTable {
                            T* line) = nullptr;  // rows [r0, r1) of src -> dst (stride m)
   void (*dwt_analyse_columns)(int m, const T* src, T* dst, int dst_stride, int i0,
                               int i1) = nullptr;  // output row pairs (i, m/2 + i), i in [i0, i1)
-  void (*dwt_synthesise_columns)(int m, const T* src, int src_stride, T* dst, int y0,
-                                 int y1) = nullptr;  // output rows [y0, y1) of dst (stride m)
+  // The level's coefficients: its approximation (rows and columns [0, m/2)) from `approx`, the
+  // details from `details` (both the block's origin, stride src_stride; they may be the same).
+  void (*dwt_synthesise_columns)(int m, const T* approx, const T* details, int src_stride, T* dst,
+                                 int y0, int y1) = nullptr;  // output rows [y0, y1) of dst (stride m)
   void (*dwt_synthesise_rows)(int m, const T* src, T* dst, int dst_stride, int y0, int y1,
                               T* line) = nullptr;  // rows [y0, y1) of src (stride m) -> dst
   // P on output rows [i0, i1); P^T on input rows [r0, r1).

@@ -97,8 +97,9 @@ void rec_dwt_analyse_rows(int m, const float* src, int stride, float* dst, int r
 void rec_dwt_analyse_columns(int m, const float* src, float* dst, int stride, int i0, int i1) {
   g_inner->dwt_analyse_columns(m, src, dst, stride, i0, i1);
 }
-void rec_dwt_synthesise_columns(int m, const float* src, int stride, float* dst, int y0, int y1) {
-  g_inner->dwt_synthesise_columns(m, src, stride, dst, y0, y1);
+void rec_dwt_synthesise_columns(int m, const float* approx, const float* details, int stride,
+                                float* dst, int y0, int y1) {
+  g_inner->dwt_synthesise_columns(m, approx, details, stride, dst, y0, y1);
 }
 void rec_dwt_synthesise_rows(int m, const float* src, float* dst, int stride, int y0, int y1,
                              float* line) {

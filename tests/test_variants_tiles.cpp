@@ -144,11 +144,24 @@ TEST_P(VariantTiles, DwtPassTilesComposeToTheWholeTransform) {
       for (int m = 2; m <= n; m *= 2) {
         const std::vector<int> r = cuts(m, std::min(pieces, m));
         for (std::size_t i = 0; i + 1 < r.size(); ++i)
-          k.dwt_synthesise_columns(m, got.data(), n, work.data(), r[i], r[i + 1]);
+          k.dwt_synthesise_columns(m, got.data(), got.data(), n, work.data(), r[i], r[i + 1]);
         for (std::size_t i = 0; i + 1 < r.size(); ++i)
           k.dwt_synthesise_rows(m, work.data(), got.data(), n, r[i], r[i + 1], line.data());
       }
       EXPECT_TRUE(bitwise_equal(got, want)) << GetParam() << ": inverse DWT " << n << ", " << pieces << " tiles";
+      // The same with the details read where they are (in) and each level's approximation from
+      // the coarser level's output (the schedules' W^-1, which copies nothing into got first).
+      got = testing::poisoned(nn);
+      for (int m = 2; m <= n; m *= 2) {
+        const std::vector<int> r = cuts(m, std::min(pieces, m));
+        for (std::size_t i = 0; i + 1 < r.size(); ++i)
+          k.dwt_synthesise_columns(m, m == 2 ? in.data() : got.data(), in.data(), n, work.data(),
+                                   r[i], r[i + 1]);
+        for (std::size_t i = 0; i + 1 < r.size(); ++i)
+          k.dwt_synthesise_rows(m, work.data(), got.data(), n, r[i], r[i + 1], line.data());
+      }
+      EXPECT_TRUE(bitwise_equal(got, want))
+          << GetParam() << ": inverse DWT " << n << ", " << pieces << " tiles, details in place";
     }
   }
 }

@@ -11,24 +11,26 @@
 //     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
 //   is 6 unaligned loads and 6 FMAs per 8 outputs, with no modulo in the loop.
 // - Row pass, synthesis (the exact adjoint, in gather form): sample 2p + s gets the three taps
-//   k = 1 - s, 3 - s, 5 - s of the coefficients p - 1, p, p + 1 (mod m/2). The coefficient row is
-//   copied into extensions A[q] = a[(q - 1) mod m/2] (and D likewise); 8 even and 8 odd samples
+//   k = 1 - s, 3 - s, 5 - s of the coefficients p - 1, p, p + 1 (mod m/2), read as the extension
+//   A[q] = a[(q - 1) mod m/2] (and D likewise) straight from the row: unaligned loads, and at the
+//   row's two ends a lane rotation with the wrapped sample blended in. 8 even and 8 odd samples
 //   are computed with FMAs and interleaved with unpack + permute2f128 into 16 outputs.
-// The column synthesis uses the same gather form across whole rows, so every output element is
-// written exactly once (no zero fill, no scatter).
+// The column synthesis uses the same gather form across whole rows, output rows 2p and 2p + 1
+// together (they combine the same 6 coefficient rows: 6 loads for 12 FMAs), so every output
+// element is written exactly once (no zero fill, no scatter). It reads the level's approximation
+// and its details from two arrays, so W^-1 never copies its input.
 // Lengths below the vector width (row halves of 1, 2, 4; rows of 2, 4) finish with scalar code
-// on the same extended arrays, so every m >= 2 is exact.
+// on extended arrays, so every m >= 2 is exact.
 //
 // Scratch: the caller's work (dwt2_work_size(n) = n*n + 2n floats) holds the m x m intermediate
 // and, after it, one extended line of m + 4 floats (fits for m >= 4; for m = 2 a 6-float stack
-// array is used). Nothing is allocated.
+// array is used). Nothing is allocated, nothing is copied.
 //
 // variants/README.md: raw pointers only, no standard containers or inline std templates here;
 // every helper has internal linkage. Invalid sizes are handed to the reference, which throws.
 #include <immintrin.h>
 
 #include <cstddef>
-#include <cstring>
 
 #include "kernels/dwt.hpp"
 #include "kernels/dwt_filters.hpp"
@@ -167,61 +169,64 @@ void analyse_columns(int m, const float* src, float* dst, int dst_stride, int i0
 
 // ---- synthesis (the adjoint, gather form) ----------------------------------------------------
 
-// The three coefficient rows of output rows 2p and 2p + 1 (a rows i_j = (p - 1 + j) mod m/2 and
-// the d rows m/2 + i_j, stride src_stride), shared by the even and the odd row.
+// The three coefficient rows of output rows 2p and 2p + 1, shared by the even and the odd row:
+// a rows i_j = (p - 1 + j) mod m/2, whose approximation half [0, m/2) comes from `approx` and
+// detail half from `details`, and the d rows m/2 + i_j (all from `details`, stride src_stride).
 struct SynthesisRows {
-  const float* ar[3];
+  const float* ar[3];  // a rows in approx: samples [0, m/2)
+  const float* ad[3];  // a rows in details: samples [m/2, m)
   const float* dr[3];
 };
 
-SynthesisRows synthesis_rows(int m, const float* src, int src_stride, int p) {
+SynthesisRows synthesis_rows(int m, const float* approx, const float* details, int src_stride,
+                             int p) {
   const int half = m / 2;
   SynthesisRows r;
   for (int j = 0; j < 3; ++j) {
     const int i = dwt_wrap(p - 1 + j, half);
-    r.ar[j] = src + static_cast<std::size_t>(i) * src_stride;
-    r.dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+    r.ar[j] = approx + static_cast<std::size_t>(i) * src_stride;
+    r.ad[j] = details + static_cast<std::size_t>(i) * src_stride;
+    r.dr[j] = details + static_cast<std::size_t>(half + i) * src_stride;
   }
   return r;
 }
 
-// Output row 2p + s alone: sum over j of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j).
-void synthesise_column_row(int m, const SynthesisRows& r, int s, float* out) {
+// Samples [x0, x1) of output row 2p + s alone: sum over j of lo[1 - s + 2j] a_j + hi[1 - s + 2j]
+// d_j, the a rows a_j taken from ar.
+void synthesise_column_row_part(const float* const ar[3], const float* const dr[3], int s,
+                                int x0, int x1, float* out) {
   float cl[3], ch[3];
   for (int j = 0; j < 3; ++j) {
     cl[j] = kLo[1 - s + 2 * j];
     ch[j] = kHi[1 - s + 2 * j];
   }
-  int x = 0;
-  if (m >= kWidth) {
+  int x = x0;
+  if (x1 - x0 >= kWidth) {
     const __m256 l0 = _mm256_set1_ps(cl[0]), l1 = _mm256_set1_ps(cl[1]),
                  l2 = _mm256_set1_ps(cl[2]);
     const __m256 h0 = _mm256_set1_ps(ch[0]), h1 = _mm256_set1_ps(ch[1]),
                  h2 = _mm256_set1_ps(ch[2]);
-    for (; x + kWidth <= m; x += kWidth) {
-      __m256 v = _mm256_mul_ps(l0, _mm256_loadu_ps(r.ar[0] + x));
-      v = _mm256_fmadd_ps(h0, _mm256_loadu_ps(r.dr[0] + x), v);
-      v = _mm256_fmadd_ps(l1, _mm256_loadu_ps(r.ar[1] + x), v);
-      v = _mm256_fmadd_ps(h1, _mm256_loadu_ps(r.dr[1] + x), v);
-      v = _mm256_fmadd_ps(l2, _mm256_loadu_ps(r.ar[2] + x), v);
-      v = _mm256_fmadd_ps(h2, _mm256_loadu_ps(r.dr[2] + x), v);
+    for (; x + kWidth <= x1; x += kWidth) {
+      __m256 v = _mm256_mul_ps(l0, _mm256_loadu_ps(ar[0] + x));
+      v = _mm256_fmadd_ps(h0, _mm256_loadu_ps(dr[0] + x), v);
+      v = _mm256_fmadd_ps(l1, _mm256_loadu_ps(ar[1] + x), v);
+      v = _mm256_fmadd_ps(h1, _mm256_loadu_ps(dr[1] + x), v);
+      v = _mm256_fmadd_ps(l2, _mm256_loadu_ps(ar[2] + x), v);
+      v = _mm256_fmadd_ps(h2, _mm256_loadu_ps(dr[2] + x), v);
       _mm256_storeu_ps(out + x, v);
     }
   }
-  for (; x < m; ++x) {
-    out[x] = cl[0] * r.ar[0][x] + ch[0] * r.dr[0][x] + cl[1] * r.ar[1][x] + ch[1] * r.dr[1][x] +
-             cl[2] * r.ar[2][x] + ch[2] * r.dr[2][x];
+  for (; x < x1; ++x) {
+    out[x] = cl[0] * ar[0][x] + ch[0] * dr[0][x] + cl[1] * ar[1][x] + ch[1] * dr[1][x] +
+             cl[2] * ar[2][x] + ch[2] * dr[2][x];
   }
 }
 
-// Output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each coefficient vector is
-// loaded once for 2 FMAs. Each row's sum keeps synthesise_column_row's order (the same bits).
-void synthesise_column_pair(int m, const SynthesisRows& r, float* even, float* odd) {
-  if (m < kWidth) {
-    synthesise_column_row(m, r, 0, even);
-    synthesise_column_row(m, r, 1, odd);
-    return;
-  }
+// Samples [x0, x1) of output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each
+// coefficient vector is loaded once for 2 FMAs. Each row's sum keeps synthesise_column_row_part's
+// order (the same bits).
+void synthesise_column_pair_part(const float* const ar[3], const float* const dr[3], int x0,
+                                 int x1, float* even, float* odd) {
   const __m256 le0 = _mm256_set1_ps(kLo[1]), le1 = _mm256_set1_ps(kLo[3]),
                le2 = _mm256_set1_ps(kLo[5]);
   const __m256 he0 = _mm256_set1_ps(kHi[1]), he1 = _mm256_set1_ps(kHi[3]),
@@ -230,10 +235,11 @@ void synthesise_column_pair(int m, const SynthesisRows& r, float* even, float* o
                lo2 = _mm256_set1_ps(kLo[4]);
   const __m256 ho0 = _mm256_set1_ps(kHi[0]), ho1 = _mm256_set1_ps(kHi[2]),
                ho2 = _mm256_set1_ps(kHi[4]);
-  for (int x = 0; x < m; x += kWidth) {  // m >= 8 is a power of two: whole vectors
-    const __m256 a0 = _mm256_loadu_ps(r.ar[0] + x), d0 = _mm256_loadu_ps(r.dr[0] + x);
-    const __m256 a1 = _mm256_loadu_ps(r.ar[1] + x), d1 = _mm256_loadu_ps(r.dr[1] + x);
-    const __m256 a2 = _mm256_loadu_ps(r.ar[2] + x), d2 = _mm256_loadu_ps(r.dr[2] + x);
+  int x = x0;
+  for (; x + kWidth <= x1; x += kWidth) {
+    const __m256 a0 = _mm256_loadu_ps(ar[0] + x), d0 = _mm256_loadu_ps(dr[0] + x);
+    const __m256 a1 = _mm256_loadu_ps(ar[1] + x), d1 = _mm256_loadu_ps(dr[1] + x);
+    const __m256 a2 = _mm256_loadu_ps(ar[2] + x), d2 = _mm256_loadu_ps(dr[2] + x);
     __m256 ve = _mm256_mul_ps(le0, a0);
     __m256 vo = _mm256_mul_ps(lo0, a0);
     ve = _mm256_fmadd_ps(he0, d0, ve);
@@ -249,22 +255,49 @@ void synthesise_column_pair(int m, const SynthesisRows& r, float* even, float* o
     _mm256_storeu_ps(even + x, ve);
     _mm256_storeu_ps(odd + x, vo);
   }
+  if (x < x1) {
+    synthesise_column_row_part(ar, dr, 0, x, x1, even);
+    synthesise_column_row_part(ar, dr, 1, x, x1, odd);
+  }
+}
+
+// Output row 2p + s of an m = 8 level as one vector (the a rows' approximation in lanes 0-3,
+// their details in lanes 4-7), the same sum as synthesise_column_row_part's vectors.
+void synthesise_column_row8(const SynthesisRows& r, int s, float* out) {
+  __m256 a[3];
+  for (int j = 0; j < 3; ++j)
+    a[j] = _mm256_blend_ps(_mm256_loadu_ps(r.ar[j]), _mm256_loadu_ps(r.ad[j]), 0xF0);
+  __m256 v = _mm256_mul_ps(_mm256_set1_ps(kLo[1 - s]), a[0]);
+  v = _mm256_fmadd_ps(_mm256_set1_ps(kHi[1 - s]), _mm256_loadu_ps(r.dr[0]), v);
+  v = _mm256_fmadd_ps(_mm256_set1_ps(kLo[3 - s]), a[1], v);
+  v = _mm256_fmadd_ps(_mm256_set1_ps(kHi[3 - s]), _mm256_loadu_ps(r.dr[1]), v);
+  v = _mm256_fmadd_ps(_mm256_set1_ps(kLo[5 - s]), a[2], v);
+  v = _mm256_fmadd_ps(_mm256_set1_ps(kHi[5 - s]), _mm256_loadu_ps(r.dr[2]), v);
+  _mm256_storeu_ps(out, v);
 }
 
 // Column synthesis: sample row y = 2p + s of dst (stride m), y in [y0, y1), = sum over
 // j = 0, 1, 2 of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2;
-// the a rows are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride). Rows 2p and
-// 2p + 1 inside the range go in pairs; a tile may start or end between them.
-void synthesise_columns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+// the a rows are rows [0, m/2), the d rows rows [m/2, m) of the block (stride src_stride), the
+// approximation from approx and the rest from details. Rows 2p and 2p + 1 inside the range go in
+// pairs; a tile may start or end between them.
+void synthesise_columns(int m, const float* approx, const float* details, int src_stride,
+                        float* dst, int y0, int y1) {
+  const int half = m / 2;
   int y = y0;
   while (y < y1) {
-    const SynthesisRows r = synthesis_rows(m, src, src_stride, y / 2);
+    const SynthesisRows r = synthesis_rows(m, approx, details, src_stride, y / 2);
     float* out = dst + static_cast<std::size_t>(y) * m;
-    if (y % 2 == 0 && y + 1 < y1) {
-      synthesise_column_pair(m, r, out, out + m);
+    if (m == kWidth) {  // one vector per row: its a rows blended from the two halves
+      synthesise_column_row8(r, y % 2, out);
+      ++y;
+    } else if (y % 2 == 0 && y + 1 < y1) {
+      synthesise_column_pair_part(r.ar, r.dr, 0, half, out, out + m);
+      synthesise_column_pair_part(r.ad, r.dr, half, m, out, out + m);
       y += 2;
     } else {
-      synthesise_column_row(m, r, y % 2, out);
+      synthesise_column_row_part(r.ar, r.dr, y % 2, 0, half, out);
+      synthesise_column_row_part(r.ad, r.dr, y % 2, half, m, out);
       ++y;
     }
   }

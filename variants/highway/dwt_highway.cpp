@@ -8,8 +8,11 @@
 //     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
 //   is 6 unaligned loads and 6 fused multiply-adds per vector of outputs.
 // - Synthesis row pass (the exact adjoint, gather form): sample 2p + s gets taps 1 - s, 3 - s,
-//   5 - s of the coefficients p - 1, p, p + 1 (mod m/2), from extensions A[q] = a[(q - 1) mod m/2]
-//   (and D); even and odd samples are interleaved on the store (StoreInterleaved2).
+//   5 - s of the coefficients p - 1, p, p + 1 (mod m/2), the extension A[q] = a[(q - 1) mod m/2]
+//   (and D) read in place (a lane rotation at the row ends) when m/2 fills a vector, else copied
+//   to `line`; even and odd samples are interleaved on the store (StoreInterleaved2).
+// - Synthesis column pass: output rows 2p and 2p + 1 together (the same 6 coefficient rows), the
+//   level's approximation and its details read from two arrays (W^-1 copies nothing).
 // Every output element is written exactly once. Rows shorter than a vector and the last partial
 // vector of a row go through the same formulas (tail-inl.h; the interleaving steps of a partial
 // vector pass through a stack copy). Scratch: the m x m intermediate in `work`, the extended
@@ -156,55 +159,65 @@ void AnalyseColumns(int m, const float* src, float* dst, int dst_stride, int i0,
 
 // ---- synthesis (the adjoint, gather form) ----------------------------------------------------
 
-// The three coefficient rows of output rows 2p and 2p + 1 (a rows i_j = (p - 1 + j) mod m/2 and
-// the d rows m/2 + i_j, stride src_stride), shared by the even and the odd row.
+// The three coefficient rows of output rows 2p and 2p + 1, shared by the even and the odd row:
+// a rows i_j = (p - 1 + j) mod m/2, whose approximation half [0, m/2) comes from `approx` and
+// detail half from `details`, and the d rows m/2 + i_j (all from `details`, stride src_stride).
 struct SynthesisRows {
-  const float* ar[3];
+  const float* ar[3];  // a rows in approx: samples [0, m/2)
+  const float* ad[3];  // a rows in details: samples [m/2, m)
   const float* dr[3];
 };
 
-SynthesisRows SynthesisRowsOf(int m, const float* src, int src_stride, int p) {
+SynthesisRows SynthesisRowsOf(int m, const float* approx, const float* details, int src_stride,
+                              int p) {
   const int half = m / 2;
   SynthesisRows r;
   for (int j = 0; j < 3; ++j) {
     const int i = dwt_wrap(p - 1 + j, half);
-    r.ar[j] = src + static_cast<std::size_t>(i) * src_stride;
-    r.dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+    r.ar[j] = approx + static_cast<std::size_t>(i) * src_stride;
+    r.ad[j] = details + static_cast<std::size_t>(i) * src_stride;
+    r.dr[j] = details + static_cast<std::size_t>(half + i) * src_stride;
   }
   return r;
 }
 
-// Output row 2p + s alone: sum over j of lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j).
-void SynthesiseColumnRow(int m, const SynthesisRows& r, int s, float* out) {
+// Samples [x0, x0 + n) of output row 2p + s alone: sum over j of lo[1 - s + 2j] a_j +
+// hi[1 - s + 2j] d_j, the a rows a_j taken from ar.
+void SynthesiseColumnRowPart(const float* const ar[3], const float* const dr[3], int s, int x0,
+                             int n, float* out) {
   const DF d;
   VF cl[3], ch[3];
   for (int j = 0; j < 3; ++j) {
     cl[j] = hn::Set(d, kLo[1 - s + 2 * j]);
     ch[j] = hn::Set(d, kHi[1 - s + 2 * j]);
   }
-  ForBlocks(m, [&](int x, std::size_t count) {
-    VF v = hn::Mul(cl[0], Load(r.ar[0] + x, count));
-    v = hn::MulAdd(ch[0], Load(r.dr[0] + x, count), v);
-    v = hn::MulAdd(cl[1], Load(r.ar[1] + x, count), v);
-    v = hn::MulAdd(ch[1], Load(r.dr[1] + x, count), v);
-    v = hn::MulAdd(cl[2], Load(r.ar[2] + x, count), v);
-    v = hn::MulAdd(ch[2], Load(r.dr[2] + x, count), v);
+  ForBlocks(n, [&](int i, std::size_t count) {
+    const int x = x0 + i;
+    VF v = hn::Mul(cl[0], Load(ar[0] + x, count));
+    v = hn::MulAdd(ch[0], Load(dr[0] + x, count), v);
+    v = hn::MulAdd(cl[1], Load(ar[1] + x, count), v);
+    v = hn::MulAdd(ch[1], Load(dr[1] + x, count), v);
+    v = hn::MulAdd(cl[2], Load(ar[2] + x, count), v);
+    v = hn::MulAdd(ch[2], Load(dr[2] + x, count), v);
     Store(v, out + x, count);
   });
 }
 
-// Output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each coefficient vector is
-// loaded once for 2 multiply-adds. Each row's sum keeps SynthesiseColumnRow's order (same bits).
-void SynthesiseColumnPair(int m, const SynthesisRows& r, float* even, float* odd) {
+// Samples [x0, x0 + n) of output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each
+// coefficient vector is loaded once for 2 multiply-adds. Each row's sum keeps
+// SynthesiseColumnRowPart's order (the same bits).
+void SynthesiseColumnPairPart(const float* const ar[3], const float* const dr[3], int x0, int n,
+                              float* even, float* odd) {
   const DF d;
   const VF le0 = hn::Set(d, kLo[1]), le1 = hn::Set(d, kLo[3]), le2 = hn::Set(d, kLo[5]);
   const VF he0 = hn::Set(d, kHi[1]), he1 = hn::Set(d, kHi[3]), he2 = hn::Set(d, kHi[5]);
   const VF lo0 = hn::Set(d, kLo[0]), lo1 = hn::Set(d, kLo[2]), lo2 = hn::Set(d, kLo[4]);
   const VF ho0 = hn::Set(d, kHi[0]), ho1 = hn::Set(d, kHi[2]), ho2 = hn::Set(d, kHi[4]);
-  ForBlocks(m, [&](int x, std::size_t count) {
-    const VF a0 = Load(r.ar[0] + x, count), d0 = Load(r.dr[0] + x, count);
-    const VF a1 = Load(r.ar[1] + x, count), d1 = Load(r.dr[1] + x, count);
-    const VF a2 = Load(r.ar[2] + x, count), d2 = Load(r.dr[2] + x, count);
+  ForBlocks(n, [&](int i, std::size_t count) {
+    const int x = x0 + i;
+    const VF a0 = Load(ar[0] + x, count), d0 = Load(dr[0] + x, count);
+    const VF a1 = Load(ar[1] + x, count), d1 = Load(dr[1] + x, count);
+    const VF a2 = Load(ar[2] + x, count), d2 = Load(dr[2] + x, count);
     VF ve = hn::Mul(le0, a0), vo = hn::Mul(lo0, a0);
     ve = hn::MulAdd(he0, d0, ve);
     vo = hn::MulAdd(ho0, d0, vo);
@@ -223,18 +236,23 @@ void SynthesiseColumnPair(int m, const SynthesisRows& r, float* even, float* odd
 
 // Column synthesis: row y = 2p + s of dst (stride m), y in [y0, y1), = sum over j = 0, 1, 2 of
 // lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows
-// are src rows [0, m/2), the d rows src rows [m/2, m) (stride src_stride). Rows 2p and 2p + 1
-// inside the range go in pairs; a tile may start or end between them.
-void SynthesiseColumns(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
+// are rows [0, m/2), the d rows rows [m/2, m) of the block (stride src_stride), the approximation
+// from approx and the rest from details. Rows 2p and 2p + 1 inside the range go in pairs; a tile
+// may start or end between them.
+void SynthesiseColumns(int m, const float* approx, const float* details, int src_stride,
+                       float* dst, int y0, int y1) {
+  const int half = m / 2;
   int y = y0;
   while (y < y1) {
-    const SynthesisRows r = SynthesisRowsOf(m, src, src_stride, y / 2);
+    const SynthesisRows r = SynthesisRowsOf(m, approx, details, src_stride, y / 2);
     float* out = dst + static_cast<std::size_t>(y) * m;
     if (y % 2 == 0 && y + 1 < y1) {
-      SynthesiseColumnPair(m, r, out, out + m);
+      SynthesiseColumnPairPart(r.ar, r.dr, 0, half, out, out + m);
+      SynthesiseColumnPairPart(r.ad, r.dr, half, half, out, out + m);
       y += 2;
     } else {
-      SynthesiseColumnRow(m, r, y % 2, out);
+      SynthesiseColumnRowPart(r.ar, r.dr, y % 2, 0, half, out);
+      SynthesiseColumnRowPart(r.ad, r.dr, y % 2, half, half, out);
       ++y;
     }
   }

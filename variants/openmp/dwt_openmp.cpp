@@ -100,23 +100,30 @@ void synthesise_row(int m, const float* c, float* x) {
 }
 
 // Sample row y of the column synthesis (dst stride m) from coefficient rows of src.
-void synthesise_column_row(int m, int y, const float* src, int src_stride, float* dst) {
+void synthesise_column_row(int m, int y, const float* approx, const float* details,
+                           int src_stride, float* dst) {
   const int half = m / 2;
   const int p = y / 2, s = y % 2;
-  const float* ar[3];
+  const float* ar[3];  // the a rows' approximation halves
+  const float* ad[3];  // and their detail halves
   const float* dr[3];
   float cl[3], ch[3];
   for (int j = 0; j < 3; ++j) {
     const int i = dwt_wrap(p - 1 + j, half);
-    ar[j] = src + static_cast<std::size_t>(i) * src_stride;
-    dr[j] = src + static_cast<std::size_t>(half + i) * src_stride;
+    ar[j] = approx + static_cast<std::size_t>(i) * src_stride;
+    ad[j] = details + static_cast<std::size_t>(i) * src_stride;
+    dr[j] = details + static_cast<std::size_t>(half + i) * src_stride;
     cl[j] = kLo[1 - s + 2 * j];
     ch[j] = kHi[1 - s + 2 * j];
   }
   float* out = dst + static_cast<std::size_t>(y) * m;
-  for (int x = 0; x < m; ++x) {
+  for (int x = 0; x < half; ++x) {
     out[x] = cl[0] * ar[0][x] + ch[0] * dr[0][x] + cl[1] * ar[1][x] + ch[1] * dr[1][x] +
              cl[2] * ar[2][x] + ch[2] * dr[2][x];
+  }
+  for (int x = half; x < m; ++x) {
+    out[x] = cl[0] * ad[0][x] + ch[0] * dr[0][x] + cl[1] * ad[1][x] + ch[1] * dr[1][x] +
+             cl[2] * ad[2][x] + ch[2] * dr[2][x];
   }
 }
 
@@ -149,14 +156,14 @@ void forward_level(int n, int m, const float* src, float* out, float* work) {
 void inverse_level(int n, int m, float* out, float* work) {
   if (m >= kParallelFrom) {
 #pragma omp for schedule(static)
-    for (int y = 0; y < m; ++y) synthesise_column_row(m, y, out, n, work);
+    for (int y = 0; y < m; ++y) synthesise_column_row(m, y, out, out, n, work);
 #pragma omp for schedule(static)
     for (int y = 0; y < m; ++y)
       synthesise_row(m, work + static_cast<std::size_t>(y) * m, out + static_cast<std::size_t>(y) * n);
   } else {
 #pragma omp single
     {
-      for (int y = 0; y < m; ++y) synthesise_column_row(m, y, out, n, work);
+      for (int y = 0; y < m; ++y) synthesise_column_row(m, y, out, out, n, work);
       for (int y = 0; y < m; ++y)
         synthesise_row(m, work + static_cast<std::size_t>(y) * m,
                        out + static_cast<std::size_t>(y) * n);
@@ -212,8 +219,9 @@ void analyse_columns_tile(int m, const float* src, float* dst, int dst_stride, i
   for (int i = i0; i < i1; ++i) analyse_column_pair(m, i, src, dst, dst_stride);
 }
 
-void synthesise_columns_tile(int m, const float* src, int src_stride, float* dst, int y0, int y1) {
-  for (int y = y0; y < y1; ++y) synthesise_column_row(m, y, src, src_stride, dst);
+void synthesise_columns_tile(int m, const float* approx, const float* details, int src_stride,
+                             float* dst, int y0, int y1) {
+  for (int y = y0; y < y1; ++y) synthesise_column_row(m, y, approx, details, src_stride, dst);
 }
 
 void synthesise_rows_tile(int m, const float* src, float* dst, int dst_stride, int y0, int y1,
