@@ -5,11 +5,13 @@
 // Data layout, per level m (an m x m block, m = n, n/2, ..., 2):
 // - Column pass (along y): an output row is a combination of 6 whole input rows, so it is
 //   vectorised across x, 8 columns per __m256, with FMAs (no transpose needed).
-// - Row pass (along x), analysis: a[i] = sum_k h[k] x[(2i + 3 - k) mod m]. Each row is first
-//   copied into its periodic extension e[j] = x[(j - 2) mod m], j in [0, m + 4), split into
-//   even[p] = e[2p] and odd[p] = e[2p + 1] (one shuffle + one permute per 8 samples). Then
-//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
-//   is 6 unaligned loads and 6 FMAs per 8 outputs, with no modulo in the loop.
+// - Row pass (along x), analysis: a[i] = sum_k h[k] x[(2i + 3 - k) mod m], in terms of the
+//   periodic extension e[j] = x[(j - 2) mod m] split into even[p] = e[2p], odd[p] = e[2p + 1]:
+//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2].
+//   Rows of m >= 16 compute a and d together in registers: 4 (a, d) pairs per vector, each
+//   sample x[2i - 2 + s] duplicated into its lane pair (moveldup / movehdup of 3 loads), times
+//   alternating {lo, hi} taps; two such vectors are de-interleaved into 8 a and 8 d (shuffle +
+//   permute). Shorter rows are copied into the split extension and filtered from there.
 // - Row pass, synthesis (the exact adjoint, in gather form): sample 2p + s gets the three taps
 //   k = 1 - s, 3 - s, 5 - s of the coefficients p - 1, p, p + 1 (mod m/2), read as the extension
 //   A[q] = a[(q - 1) mod m/2] (and D likewise) straight from the row: unaligned loads, and at the
@@ -113,17 +115,73 @@ void analyse_extended_row(int half, const float* even, const float* odd, float* 
   }
 }
 
+// x[off .. off + 8) of a periodic row of length m >= 16, for the offsets the row pass loads:
+// inside the row, or off = -2 (x[m - 2], x[m - 1] first) or off = m - 6 (x[0], x[1] last).
+inline __m256 load_periodic(const float* x, int m, int off) {
+  if (off < 0) {  // {x[m-2], x[m-1], x[0 .. 6)}: rotate {x[0 .. 6), x[m-2], x[m-1]} right by 2
+    const __m256 v = _mm256_blend_ps(_mm256_loadu_ps(x), _mm256_loadu_ps(x + m - 8), 0xC0);
+    return _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(6, 7, 0, 1, 2, 3, 4, 5));
+  }
+  if (off + kWidth > m) {  // {x[m-6 .. m), x[0], x[1]}: rotate {x[0], x[1], x[m-6 .. m)} left
+    const __m256 v = _mm256_blend_ps(_mm256_loadu_ps(x + m - 8), _mm256_loadu_ps(x), 0x03);
+    return _mm256_permutevar8x32_ps(v, _mm256_setr_epi32(2, 3, 4, 5, 6, 7, 0, 1));
+  }
+  return _mm256_loadu_ps(x + off);
+}
+
+// a[i + q] and d[i + q], q = 0..3, interleaved {a, d, a, d, ...}, straight from the row x:
+// step s = 0..5 of both sums takes sample x[2(i + q) - 2 + s] (even[] and odd[] of the split
+// extension in turn), duplicated into the lane pair (a, d) by moveldup / movehdup of the loads
+// at 2i - 2, 2i, 2i + 2, times {lo[5 - s], hi[5 - s], ...}: the same products in the same order
+// as analyse_extended_row.
+inline __m256 analyse_quad(const float* x, int m, int i, const __m256 coef[6]) {
+  const __m256 v0 = load_periodic(x, m, 2 * i - 2);
+  const __m256 v2 = load_periodic(x, m, 2 * i);
+  const __m256 v4 = load_periodic(x, m, 2 * i + 2);
+  __m256 acc = _mm256_mul_ps(coef[0], _mm256_moveldup_ps(v0));
+  acc = _mm256_fmadd_ps(coef[1], _mm256_movehdup_ps(v0), acc);
+  acc = _mm256_fmadd_ps(coef[2], _mm256_moveldup_ps(v2), acc);
+  acc = _mm256_fmadd_ps(coef[3], _mm256_movehdup_ps(v2), acc);
+  acc = _mm256_fmadd_ps(coef[4], _mm256_moveldup_ps(v4), acc);
+  return _mm256_fmadd_ps(coef[5], _mm256_movehdup_ps(v4), acc);
+}
+
 // Row pass: each of the m rows of src (stride src_stride) -> the same row of dst (stride m),
-// low-pass half first. `line` holds m + 4 floats.
+// low-pass half first. Rows of m >= 16 are filtered in registers (analyse_quad: no split copy,
+// whose stores the filter's straddling loads would wait for); shorter ones through their split
+// extension in `line` (m + 4 floats).
 void analyse_rows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
                   float* line) {
   const int half = m / 2;
-  float* even = line;
-  float* odd = line + half + 2;
+  if (m < 2 * kWidth) {
+    float* even = line;
+    float* odd = line + half + 2;
+    for (int y = r0; y < r1; ++y) {
+      split_periodic_extension(m, src + static_cast<std::size_t>(y) * src_stride, even, odd);
+      float* out = dst + static_cast<std::size_t>(y) * m;
+      analyse_extended_row(half, even, odd, out, out + half);
+    }
+    return;
+  }
+  __m256 coef[6];
+  for (int s = 0; s < 6; ++s)
+    coef[s] = _mm256_setr_ps(kLo[5 - s], kHi[5 - s], kLo[5 - s], kHi[5 - s], kLo[5 - s],
+                             kHi[5 - s], kLo[5 - s], kHi[5 - s]);
   for (int y = r0; y < r1; ++y) {
-    split_periodic_extension(m, src + static_cast<std::size_t>(y) * src_stride, even, odd);
-    float* out = dst + static_cast<std::size_t>(y) * m;
-    analyse_extended_row(half, even, odd, out, out + half);
+    const float* x = src + static_cast<std::size_t>(y) * src_stride;
+    float* a = dst + static_cast<std::size_t>(y) * m;
+    float* d = a + half;
+    for (int i = 0; i < half; i += kWidth) {  // half >= 8 is a power of two: whole vectors
+      const __m256 first = analyse_quad(x, m, i, coef);
+      const __m256 second = analyse_quad(x, m, i + 4, coef);
+      // {a d a d | a d a d} x 2 -> a[i .. i+8), d[i .. i+8) (as split_periodic_extension).
+      const __m256 va = _mm256_shuffle_ps(first, second, _MM_SHUFFLE(2, 0, 2, 0));
+      const __m256 vd = _mm256_shuffle_ps(first, second, _MM_SHUFFLE(3, 1, 3, 1));
+      _mm256_storeu_ps(a + i, _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(va),
+                                                                     _MM_SHUFFLE(3, 1, 2, 0))));
+      _mm256_storeu_ps(d + i, _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(vd),
+                                                                     _MM_SHUFFLE(3, 1, 2, 0))));
+    }
   }
 }
 
