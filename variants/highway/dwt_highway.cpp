@@ -3,10 +3,12 @@
 // as the reference; only the order of the float additions differs. The algorithm is the avx2
 // variant's (variants/avx2/dwt_avx2.cpp), in width-agnostic form:
 // - Column passes combine whole rows (6 for analysis, 3 + 3 for synthesis), vectorised over x.
-// - Analysis row pass: a row's periodic extension e[j] = x[(j - 2) mod m] is split into its even
-//   and odd samples (LoadInterleaved2), then
-//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2]
-//   is 6 unaligned loads and 6 fused multiply-adds per vector of outputs.
+// - Analysis row pass: in terms of the periodic extension e[j] = x[(j - 2) mod m] split into its
+//   even and odd samples,
+//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2].
+//   Rows with m/2 >= N compute a and d together in registers (N/2 pairs per vector, each sample
+//   duplicated into its lane pair, alternating taps; ConcatEven/ConcatOdd separate a and d);
+//   shorter rows are split into `line` (LoadInterleaved2) and filtered from there.
 // - Synthesis row pass (the exact adjoint, gather form): sample 2p + s gets taps 1 - s, 3 - s,
 //   5 - s of the coefficients p - 1, p, p + 1 (mod m/2), the extension A[q] = a[(q - 1) mod m/2]
 //   (and D) read in place (a lane rotation at the row ends) when m/2 fills a vector, else copied
@@ -37,6 +39,8 @@ namespace {
 namespace hn = hwy::HWY_NAMESPACE;
 using DF = hn::ScalableTag<float>;
 using VF = hn::VFromD<DF>;
+using IndicesF = decltype(hn::SetTableIndices(DF(), static_cast<const int32_t*>(nullptr)));
+using MaskF = decltype(hn::FirstN(DF(), 1));
 constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
 
 // db3 filters in float (kernels/dwt_filters.hpp): lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
@@ -89,9 +93,9 @@ void SplitPeriodicExtension(int m, const float* x, float* even, float* odd) {
   odd[half + 1] = x[1];
 }
 
-// Row pass: rows [r0, r1) of src (stride src_stride) -> the same rows of dst (stride m), low-pass
-// half first. `line` holds m + 4 floats.
-void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+// Row pass through the split extension in `line` (m + 4 floats): rows [r0, r1) of src (stride
+// src_stride) -> the same rows of dst (stride m), low-pass half first.
+void AnalyseRowsSplit(int m, const float* src, int src_stride, float* dst, int r0, int r1,
                  float* line) {
   const DF d;
   const int half = m / 2;
@@ -126,6 +130,78 @@ void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, in
     });
   }
 }
+
+#if HWY_TARGET != HWY_SCALAR
+// a[i + q] and d[i + q], q in [0, N/2), interleaved {a, d, a, d, ...}, from v_t = x[2i - 2 + t ..]
+// (t = 0, 2, 4): step s = 0..5 of both sums takes sample x[2(i + q) - 2 + s] (even[] and odd[]
+// of the split extension in turn), duplicated into the lane pair (a, d) by DupEven / DupOdd,
+// times {lo[5 - s], hi[5 - s], ...}: the same products in the same order as AnalyseRowsSplit.
+HWY_INLINE VF AnalysePairs(VF v0, VF v2, VF v4, const VF coef[6]) {
+  VF acc = hn::Mul(coef[0], hn::DupEven(v0));
+  acc = hn::MulAdd(coef[1], hn::DupOdd(v0), acc);
+  acc = hn::MulAdd(coef[2], hn::DupEven(v2), acc);
+  acc = hn::MulAdd(coef[3], hn::DupOdd(v2), acc);
+  acc = hn::MulAdd(coef[4], hn::DupEven(v4), acc);
+  return hn::MulAdd(coef[5], hn::DupOdd(v4), acc);
+}
+
+// Row pass: rows [r0, r1) of src (stride src_stride) -> the same rows of dst (stride m), low-pass
+// half first. Rows with m/2 >= N are filtered in registers (AnalysePairs: no split copy, whose
+// stores the filter's straddling loads would wait for); the two loads that wrap around the row,
+// x[-2 ..] and x[m - N + 2 ..], are blends of two loads rotated by 2 lanes. Shorter rows go
+// through AnalyseRowsSplit.
+void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+                 float* line) {
+  const DF d;
+  const int n = static_cast<int>(hn::Lanes(d));
+  const int half = m / 2;
+  if (half < n) {
+    AnalyseRowsSplit(m, src, src_stride, dst, r0, r1, line);
+    return;
+  }
+  VF coef[6];
+  HWY_ALIGN float taps[kMaxLanes];
+  for (int s = 0; s < 6; ++s) {
+    for (int q = 0; q < n; ++q) taps[q] = q % 2 == 0 ? kLo[5 - s] : kHi[5 - s];
+    coef[s] = hn::Load(d, taps);
+  }
+  HWY_ALIGN int32_t right[kMaxLanes], left[kMaxLanes];
+  for (int q = 0; q < n; ++q) {
+    right[q] = (q + n - 2) % n;
+    left[q] = (q + 2) % n;
+  }
+  const IndicesF rotate_right = hn::SetTableIndices(d, right);
+  const IndicesF rotate_left = hn::SetTableIndices(d, left);
+  const MaskF head_lanes = hn::FirstN(d, static_cast<std::size_t>(n - 2));
+  const MaskF tail_lanes = hn::FirstN(d, 2);
+  const int last = half - n;
+  for (int y = r0; y < r1; ++y) {
+    const float* x = src + static_cast<std::size_t>(y) * src_stride;
+    float* a = dst + static_cast<std::size_t>(y) * m;
+    float* dd = a + half;
+    const VF row_start = hn::LoadU(d, x), row_end = hn::LoadU(d, x + m - n);
+    // {x[m-2], x[m-1], x[0 .. N-2)} and {x[m-N+2 .. m), x[0], x[1]}
+    const VF head = hn::TableLookupLanes(hn::IfThenElse(head_lanes, row_start, row_end),
+                                         rotate_right);
+    const VF tail = hn::TableLookupLanes(hn::IfThenElse(tail_lanes, row_start, row_end),
+                                         rotate_left);
+    for (int i = 0; i < half; i += n) {  // half >= N, both powers of two: whole vectors
+      const float* e = x + 2 * i - 2;
+      const VF first = AnalysePairs(i == 0 ? head : hn::LoadU(d, e), hn::LoadU(d, e + 2),
+                                    hn::LoadU(d, e + 4), coef);
+      const VF second = AnalysePairs(hn::LoadU(d, e + n), hn::LoadU(d, e + n + 2),
+                                     i == last ? tail : hn::LoadU(d, e + n + 4), coef);
+      hn::StoreU(hn::ConcatEven(d, second, first), d, a + i);
+      hn::StoreU(hn::ConcatOdd(d, second, first), d, dd + i);
+    }
+  }
+}
+#else
+void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, int r1,
+                 float* line) {
+  AnalyseRowsSplit(m, src, src_stride, dst, r0, r1, line);
+}
+#endif
 
 // Column pass: output row i = sum_k h[k] src row (2i + 3 - k) mod m (src stride m), written to
 // dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride; i in [i0, i1).
@@ -264,9 +340,6 @@ void SynthesiseColumns(int m, const float* approx, const float* details, int src
 struct ExtendedBlock {
   VF v0, v1, v2;  // A[p + j ..], j = 0, 1, 2
 };
-
-using IndicesF = decltype(hn::SetTableIndices(DF(), static_cast<const int32_t*>(nullptr)));
-using MaskF = decltype(hn::FirstN(DF(), 1));
 
 struct RowEnds {  // the rotations and lanes of ExtendedBlockOf's two ends, set once per call
   IndicesF right, left;
