@@ -93,10 +93,11 @@ void synthesise_columns(int m, const T* approx, const T* details, int src_stride
       const int i = dwt_wrap(p - 1 + j, half);
       const int k = 2 * j + 1 - s;
       const std::size_t a_row = static_cast<std::size_t>(i) * src_stride;
-      const T* a = approx + a_row;  // the approximation half of an a row ...
+      const T* a = approx + a_row;           // the approximation half of an a row ...
       const T* a_details = details + a_row;  // ... and its detail half
       const T* d = details + static_cast<std::size_t>(half + i) * src_stride;
-      for (int x = 0; x < m; ++x) row[x] += lo[k] * (x < half ? a : a_details)[x] + hi[k] * d[x];
+      for (int x = 0; x < half; ++x) row[x] += lo[k] * a[x] + hi[k] * d[x];
+      for (int x = half; x < m; ++x) row[x] += lo[k] * a_details[x] + hi[k] * d[x];
     }
   }
 }
