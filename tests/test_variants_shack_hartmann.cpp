@@ -324,9 +324,10 @@ TEST(NgsBinningPlan, MemberRunsSpellTheMembers) {
       for (int r = p.big_runs[b]; r < p.big_runs[b + 1]; ++r) {
         const fewha::kernels::MemberRun run = p.member_runs[r];
         ASSERT_GT(run.length, 0) << s.name;
-        if (r > p.big_runs[b])
+        if (r > p.big_runs[b]) {
           EXPECT_NE(run.first, p.member_runs[r - 1].first + p.member_runs[r - 1].length)
               << s.name << ": big subaperture " << b << " run " << r << " is not maximal";
+        }
         for (int q = 0; q < run.length; ++q) spelled.push_back(run.first + q);
       }
       EXPECT_EQ(spelled, p.members[b]) << s.name << ": big subaperture " << b;
