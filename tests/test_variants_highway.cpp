@@ -79,8 +79,9 @@ TEST(HighwayVariants, EveryEntryIsTheVariantsOwn) {
     for (std::size_t i = 0; i < own.size(); ++i) {
       ASSERT_NE(own[i], nullptr) << name << " entry " << i;
       EXPECT_NE(own[i], reference[i]) << name << " entry " << i << " is the reference's";
-      if (avx2.available)
+      if (avx2.available) {
         EXPECT_NE(own[i], entries(*avx2.kernels)[i]) << name << " entry " << i << " is avx2's";
+      }
     }
   }
   EXPECT_GT(checked, 0) << "no Highway variant runs on this CPU";
