@@ -86,7 +86,8 @@ DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<
                                            const std::vector<T>& Q, double* gram,
                                            double& coupling, int& keep) const {
   // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. All m^2 dots p_i^T q_j in
-  // one multi-dot (each block of P and Q read once), each the value team.dot would give.
+  // one multi-dot (each block of P and Q read once, p_i widened once for its m dots), each the
+  // value team.dot would give.
   const T** x = operands_[team.thread()].data();
   const T** y = x + m * m;
   double* d = gram + m * m;  // scratch after the m x m Gram
@@ -132,14 +133,15 @@ template <class T>
 template <class Update>
 void AugmentedPcg<T>::project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x,
                                            double* w, double* y, Update&& update) const {
-  // B^T x, after `update` (the element-wise step that forms x), block by block in one pass.
-  const T** bs = operands_[team.thread()].data();
-  const T** xs = bs + m;
+  // B^T x, after `update` (the element-wise step that forms x), block by block in one pass;
+  // as x^T b_i (the products commute: the same bits), x shared by all m dots.
+  const T** xs = operands_[team.thread()].data();
+  const T** bs = xs + m;
   for (int i = 0; i < m; ++i) {
-    bs[i] = &B[i * n_];
     xs[i] = x;
+    bs[i] = &B[i * n_];
   }
-  team.update_dots(*k_, n_, update, m, bs, xs, w);
+  team.update_dots(*k_, n_, update, m, xs, bs, w);
   for (int i = 0; i < m; ++i) {                                          // L u = w
     double v = w[i];
     for (int k = 0; k < i; ++k) v -= chol_[i * m + k] * w[k];

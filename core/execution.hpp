@@ -22,6 +22,9 @@
 namespace fewha {
 
 inline constexpr std::size_t kVectorBlock = 256;  // elements per dot partial and per vector tile
+// Elements per kernel call of the fused operations (whole blocks): fewer calls than one per
+// block, while the step's six vectors of a run (24 KiB) still fit in L1 for the dot after it.
+inline constexpr std::size_t kFusedRun = 4 * kVectorBlock;
 
 // The team's barrier: a counter and a generation number, spinning briefly and then yielding.
 // OpenMP's own barrier (libgomp) costs 1.5 us between the two cores of this project's machines
@@ -96,56 +99,53 @@ class Team {
   // x^T y over the team: one barrier; the same value on every thread, for any team size.
   template <class T>
   double dot(const KernelTable<T>& k, std::size_t n, const T* x, const T* y) {
-    double* part = shared_->partials(set_);
     const auto [b, e] = range(n);
-    for (std::size_t i = b; i < e; i += kVectorBlock) {
-      const std::size_t len = std::min(kVectorBlock, e - i);
-      part[i / kVectorBlock] = k.dot(len, x + i, y + i);
-    }
+    if (e > b) k.block_dots(b, e, kVectorBlock, x, 1, &y, partials_at(b), blocks_of(n));
     return combine(n);
   }
-  // z = d .* r and r^T z in one pass, block by block so that z is still in L1 when the dot reads
-  // it back (the PCG's z = J^-1 r).
+  // z = d .* r and r^T z in one pass, a run of blocks at a time so that z is still in L1 when
+  // the dot reads it back (the PCG's z = J^-1 r).
   template <class T>
   double precondition_dot(const KernelTable<T>& k, std::size_t n, const T* d, const T* r, T* z) {
-    double* part = shared_->partials(set_);
+    const T* zs[1] = {z};
     const auto [b, e] = range(n);
-    for (std::size_t i = b; i < e; i += kVectorBlock) {
-      const std::size_t len = std::min(kVectorBlock, e - i);
+    for (std::size_t i = b; i < e; i += kFusedRun) {
+      const std::size_t len = std::min(kFusedRun, e - i);
       k.pointwise_mult(len, d + i, r + i, z + i);
-      part[i / kVectorBlock] = k.dot(len, r + i, z + i);
+      k.block_dots(i, i + len, kVectorBlock, r, 1, zs, partials_at(i), blocks_of(n));
     }
     return combine(n);
   }
 
-  // Fused operations, bitwise equal to the unfused sequence of team operations: on each block
-  // [i, i + len) of this thread's range, update(i, len) runs the element-wise operations of that
-  // block (kernel calls on the block, as the whole-range calls would compute each element), and
-  // the block's dot partials follow while the block is still in L1. The partials are the same
-  // k.dot calls on the same elements as in dot(), summed in the same block order.
+  // Fused operations, bitwise equal to the unfused sequence of team operations: on each run
+  // [i, i + len) of up to kFusedRun elements (whole blocks) of this thread's range,
+  // update(i, len) runs the element-wise operations of that run (kernel calls on the run, as the
+  // whole-range calls would compute each element), and the run's dot partials follow while it
+  // is still in L1. The partials are the same block_dots on the same blocks as in dot(), summed
+  // in the same block order.
   //
   // update_dot: update, then x^T y.
   // each_block: the update alone (no dot, so no barrier).
   template <class Update>
   void each_block(std::size_t n, Update&& update) const {
     const auto [b, e] = range(n);
-    for (std::size_t i = b; i < e; i += kVectorBlock) update(i, std::min(kVectorBlock, e - i));
+    for (std::size_t i = b; i < e; i += kFusedRun) update(i, std::min(kFusedRun, e - i));
   }
   template <class T, class Update>
   double update_dot(const KernelTable<T>& k, std::size_t n, Update&& update, const T* x,
                     const T* y) {
-    double* part = shared_->partials(set_);
     const auto [b, e] = range(n);
-    for (std::size_t i = b; i < e; i += kVectorBlock) {
-      const std::size_t len = std::min(kVectorBlock, e - i);
+    for (std::size_t i = b; i < e; i += kFusedRun) {
+      const std::size_t len = std::min(kFusedRun, e - i);
       update(i, len);
-      part[i / kVectorBlock] = k.dot(len, x + i, y + i);
+      k.block_dots(i, i + len, kVectorBlock, x, 1, &y, partials_at(i), blocks_of(n));
     }
     return combine(n);
   }
   // update_dots: update, then out[d] = x[d]^T y[d] for d < count (a multi-dot: each block of
-  // each vector is read from memory once for all the dots that use it). As many dots per pass
-  // as TeamShared has room for (one barrier per pass); update runs in the first pass only.
+  // each vector is read from memory once for all the dots that use it, and consecutive dots with
+  // the same x share one block_dots call, which widens x once for all their y). As many dots
+  // per pass as TeamShared has room for (one barrier per pass); update runs in the first pass.
   template <class T, class Update>
   void update_dots(const KernelTable<T>& k, std::size_t n, Update&& update, int count,
                    const T* const* x, const T* const* y, double* out) {
@@ -155,12 +155,14 @@ class Team {
     const std::size_t blocks = blocks_of(n);
     for (int first = 0; first < count; first += per_pass) {
       const int last = std::min(count, first + per_pass);
-      double* part = shared_->partials(set_);
-      for (std::size_t i = b; i < e; i += kVectorBlock) {
-        const std::size_t len = std::min(kVectorBlock, e - i), blk = i / kVectorBlock;
+      for (std::size_t i = b; i < e; i += kFusedRun) {
+        const std::size_t len = std::min(kFusedRun, e - i);
         if (first == 0) update(i, len);
-        for (int d = first; d < last; ++d)
-          part[(d - first) * blocks + blk] = k.dot(len, x[d] + i, y[d] + i);
+        for (int d = first, next = first; d < last; d = next) {
+          while (next < last && x[next] == x[d]) ++next;  // the run of dots sharing x[d]
+          k.block_dots(i, i + len, kVectorBlock, x[d], next - d, y + d,
+                       partials_at(i) + (d - first) * blocks, blocks);
+        }
       }
       combine_many(n, last - first, out + first);
     }
@@ -178,6 +180,8 @@ class Team {
   void combine_many(std::size_t n, int count, double* out);
   int dots_per_pass(std::size_t n) const;  // how many n-element dots the partials hold at once
   static std::size_t blocks_of(std::size_t n) { return (n + kVectorBlock - 1) / kVectorBlock; }
+  // The current partial set from the block holding element i on.
+  double* partials_at(std::size_t i) { return shared_->partials(set_) + i / kVectorBlock; }
 
   int thread_, size_;
   TeamShared* shared_;

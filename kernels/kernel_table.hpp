@@ -48,6 +48,12 @@ struct KernelTable {
   void (*xpay)(std::size_t n, const T* x, T a, T* y) = nullptr;
   void (*pointwise_mult)(std::size_t n, const T* d, const T* x, T* y) = nullptr;
   void (*copy)(std::size_t n, const T* x, T* y) = nullptr;
+  // Block-wise dots of one vector against several (the team's dot partials, core/execution.hpp):
+  // for each block [i, i + len) of `block` elements of [begin, end) (the last may be shorter),
+  // b-th from begin, and d < count, out[d * stride + b] = dot(len, x + i, y[d] + i), bitwise.
+  // One call for many blocks and dots, so a kernel can widen x once for all y.
+  void (*block_dots)(std::size_t begin, std::size_t end, std::size_t block, const T* x,
+                     int count, const T* const* y, double* out, std::size_t stride) = nullptr;
 
   // Row ranges ("tiles") of the kernels above: the pieces that core/schedule.hpp hands to the
   // threads. A tile writes only the rows it names, so tiles of one call may run concurrently,

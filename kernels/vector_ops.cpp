@@ -2,6 +2,8 @@
 // float vectors still give accurate residual norms and PCG step lengths.
 #include "kernels/vector_ops.hpp"
 
+#include <algorithm>
+
 namespace fewha::kernels {
 
 template <class T>
@@ -9,6 +11,15 @@ double dot(std::size_t n, const T* x, const T* y) {
   double sum = 0;
   for (std::size_t i = 0; i < n; ++i) sum += static_cast<double>(x[i]) * static_cast<double>(y[i]);
   return sum;
+}
+
+template <class T>
+void block_dots(std::size_t begin, std::size_t end, std::size_t block, const T* x, int count,
+                const T* const* y, double* out, std::size_t stride) {
+  for (std::size_t i = begin, b = 0; i < end; i += block, ++b) {
+    const std::size_t len = std::min(block, end - i);
+    for (int d = 0; d < count; ++d) out[d * stride + b] = dot(len, x + i, y[d] + i);
+  }
 }
 
 template <class T>
@@ -38,6 +49,8 @@ void fill(std::size_t n, T value, T* y) {
 
 #define FEWHA_INSTANTIATE_VECTOR_OPS(T)                               \
   template double dot<T>(std::size_t, const T*, const T*);            \
+  template void block_dots<T>(std::size_t, std::size_t, std::size_t, const T*, int, \
+                              const T* const*, double*, std::size_t);  \
   template void axpy<T>(std::size_t, T, const T*, T*);                \
   template void xpay<T>(std::size_t, const T*, T, T*);                \
   template void pointwise_mult<T>(std::size_t, const T*, const T*, T*); \

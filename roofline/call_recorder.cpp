@@ -1,5 +1,6 @@
 #include "roofline/call_recorder.hpp"
 
+#include <algorithm>
 #include <stdexcept>
 
 namespace fewha::roofline {
@@ -51,6 +52,14 @@ void rec_noise_weight(const kernels::NoiseWeightPlan& p, const float* in, float*
 double rec_dot(std::size_t n, const float* x, const float* y) {
   record("dot", dot_cost(n));
   return g_inner->dot(n, x, y);
+}
+// Recorded as the dot of each block it computes, as the team's dots were before they ran
+// through block_dots: the same calls, the same costs.
+void rec_block_dots(std::size_t begin, std::size_t end, std::size_t block, const float* x,
+                    int count, const float* const* y, double* out, std::size_t stride) {
+  for (std::size_t i = begin; i < end; i += block)
+    for (int d = 0; d < count; ++d) record("dot", dot_cost(std::min(block, end - i)));
+  g_inner->block_dots(begin, end, block, x, count, y, out, stride);
 }
 void rec_axpy(std::size_t n, float a, const float* x, float* y) {
   record("axpy", axpy_cost(n));
@@ -152,6 +161,7 @@ KernelTable<float> make_recording_table() {
   t.ngs_bin_adjoint = rec_ngs_bin_adjoint;
   t.noise_weight = rec_noise_weight;
   t.dot = rec_dot;
+  t.block_dots = rec_block_dots;
   t.axpy = rec_axpy;
   t.xpay = rec_xpay;
   t.pointwise_mult = rec_pointwise_mult;

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -149,6 +150,12 @@ const KernelTable<float>& tallying_kernels() {
     k.dot = [](std::size_t n, const float* x, const float* y) {
       tally += dot_cost(n);
       return ref().dot(n, x, y);
+    };
+    k.block_dots = [](std::size_t b, std::size_t e, std::size_t block, const float* x, int count,
+                      const float* const* y, double* out, std::size_t stride) {
+      for (std::size_t i = b; i < e; i += block)
+        for (int d = 0; d < count; ++d) tally += dot_cost(std::min(block, e - i));
+      ref().block_dots(b, e, block, x, count, y, out, stride);
     };
     k.axpy = [](std::size_t n, float a, const float* x, float* y) {
       tally += axpy_cost(n);

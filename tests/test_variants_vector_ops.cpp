@@ -1,7 +1,8 @@
-// Every available variant's PCG vector operations (dot, axpy, xpay, pointwise_mult, copy) against
-// the float64 reference of kernels/vector_ops.hpp, on fresh random inputs of sizes around the
-// vector widths and the MAORY problem (24576 unknowns, ~46000 slopes), plus 300007, above the
-// sizes from which the openmp variant starts threads (16384 for dot, 2^18 for the others).
+// Every available variant's PCG vector operations (dot, block_dots, axpy, xpay, pointwise_mult,
+// copy) against the float64 reference of kernels/vector_ops.hpp, on fresh random inputs of sizes
+// around the vector widths and the MAORY problem (24576 unknowns, ~46000 slopes), plus 300007,
+// above the sizes from which the openmp variant starts threads (16384 for dot, 2^18 for the
+// others).
 //
 // Bounds (u = 2^-24, the float unit roundoff):
 //   dot             |got - want| <= 1e-6 sum_i |x_i y_i|  (want: double dot of the same floats)
@@ -77,6 +78,45 @@ TEST_P(VariantVectorOps, DotMatchesDoubleReference) {
   }
   std::printf("[ %-7s ] dot: worst error %.3g (relative to sum |x_i y_i|, bound 1e-6)\n",
               GetParam().c_str(), worst);
+}
+
+// block_dots: every block's dot bitwise what the variant's own dot gives on that block, for one
+// to five y (the kernels group them by twos and threes), blocks shorter than a SIMD step, a
+// team's 256 and a block longer than the range, ranges starting inside and at a block; written
+// exactly at out[d * stride + b], nothing else of out touched.
+TEST_P(VariantVectorOps, BlockDotsAreEachBlocksDot) {
+  constexpr double kUntouched = -7.25;
+  for (std::size_t n : {std::size_t{1}, std::size_t{7}, std::size_t{255}, std::size_t{257},
+                        std::size_t{1000}, std::size_t{24576}, std::size_t{46010}}) {
+    std::vector<std::vector<float>> ys;
+    for (int d = 0; d < 5; ++d) ys.push_back(guarded_random(n, 1000 + 10 * d + n));
+    const std::vector<float> x = guarded_random(n, 1100 + n);
+    ys[3] = x;  // x^T x among them
+    for (std::size_t block : {std::size_t{5}, std::size_t{16}, std::size_t{256}, n + 9})
+      for (std::size_t begin : {std::size_t{0}, std::size_t{3}, n / 2 / block * block})
+        for (int count = 1; count <= 5; ++count) {
+          if (begin > n) continue;
+          const std::size_t blocks = (n - begin + block - 1) / block, stride = blocks + 2;
+          std::vector<const float*> y;
+          for (int d = 0; d < count; ++d) y.push_back(ys[d].data());
+          std::vector<double> out(count * stride, kUntouched);
+          k.block_dots(begin, n, block, x.data(), count, y.data(), out.data(), stride);
+          std::size_t wrong = 0, overwritten = 0;
+          for (int d = 0; d < count; ++d) {
+            for (std::size_t b = 0; b < blocks; ++b) {
+              const std::size_t i = begin + b * block, len = std::min(block, n - i);
+              const double want = k.dot(len, x.data() + i, y[d] + i);
+              if (std::memcmp(&out[d * stride + b], &want, sizeof want) != 0) ++wrong;
+            }
+            for (std::size_t b = blocks; b < stride; ++b)
+              if (!(out[d * stride + b] == kUntouched)) ++overwritten;
+          }
+          EXPECT_EQ(wrong, 0u) << "n = " << n << ", block " << block << ", begin " << begin
+                               << ", " << count << " dots: partials differ from dot's bits";
+          EXPECT_EQ(overwritten, 0u) << "n = " << n << ", block " << block << ", begin "
+                                     << begin << ", " << count << " dots: wrote past the blocks";
+        }
+  }
 }
 
 // axpy and xpay share their bound: |got - want| <= 4u (|y| + |a x|) with want in double.

@@ -12,6 +12,7 @@ void register_dwt(KernelTable<float>& table);
 void register_bilinear(KernelTable<float>& table);         // P, P^T (layer -> pupil, mirror fitting)
 void register_shack_hartmann(KernelTable<float>& table);   // Gamma, Gamma^T, NGS binning
 void register_noise_weight(KernelTable<float>& table);     // C^-1 (LGS and NGS blocks)
-void register_vector_ops(KernelTable<float>& table);       // dot, axpy, xpay, pointwise, copy
+void register_vector_ops(KernelTable<float>& table);  // dot, block_dots, axpy, xpay, pointwise,
+                                                      // copy
 
 }  // namespace fewha::variant_avx2

@@ -6,7 +6,7 @@
 // Rounding against the reference: dot accumulates exact float products in double lanes (fixed
 // order, so bitwise reproducible); axpy and xpay use one fused multiply-add (a single rounding
 // where the reference rounds twice, so results may differ from it by an ulp of the terms);
-// pointwise_mult and copy are bitwise identical to it.
+// pointwise_mult and copy are bitwise identical to it; block_dots gives dot's bits block by block.
 #include <immintrin.h>
 
 #include <cstddef>
@@ -35,6 +35,54 @@ double dot_avx2(std::size_t n, const float* x, const float* y) {
   double sum = horizontal_sum(_mm256_add_pd(_mm256_add_pd(acc0, acc1), _mm256_add_pd(acc2, acc3)));
   for (; i < n; ++i) sum += static_cast<double>(x[i]) * static_cast<double>(y[i]);
   return sum;
+}
+
+// The dots of x against y[0..G) over [0, n) (y[g] read from `offset` on), each with exactly
+// dot_avx2's accumulators and order (so bitwise its value), x widened once for all G: the
+// conversions, not the FMAs, bound dot_avx2. G <= 3 keeps the 4 G accumulators in registers.
+template <int G>
+void shared_x_dots(std::size_t n, const float* x, const float* const* y, std::size_t offset,
+                   double* out, std::size_t stride) {
+  const float* yg[G];
+  __m256d acc[G][4];
+  for (int g = 0; g < G; ++g) {
+    yg[g] = y[g] + offset;
+    for (int c = 0; c < 4; ++c) acc[g][c] = _mm256_setzero_pd();
+  }
+  std::size_t i = 0;
+  for (; i + 16 <= n; i += 16)
+    for (int c = 0; c < 4; ++c) {
+      const __m256d xc = load4_as_double(x + i + 4 * c);
+      for (int g = 0; g < G; ++g)
+        acc[g][c] = _mm256_fmadd_pd(xc, load4_as_double(yg[g] + i + 4 * c), acc[g][c]);
+    }
+  for (; i + 4 <= n; i += 4) {
+    const __m256d xc = load4_as_double(x + i);
+    for (int g = 0; g < G; ++g)
+      acc[g][0] = _mm256_fmadd_pd(xc, load4_as_double(yg[g] + i), acc[g][0]);
+  }
+  for (int g = 0; g < G; ++g) {
+    double sum = horizontal_sum(_mm256_add_pd(_mm256_add_pd(acc[g][0], acc[g][1]),
+                                              _mm256_add_pd(acc[g][2], acc[g][3])));
+    for (std::size_t j = i; j < n; ++j)
+      sum += static_cast<double>(x[j]) * static_cast<double>(yg[g][j]);
+    out[g * stride] = sum;
+  }
+}
+
+// Block-wise dots (kernels/kernel_table.hpp): per block, the y in groups of up to three.
+void block_dots_avx2(std::size_t begin, std::size_t end, std::size_t block, const float* x,
+                     int count, const float* const* y, double* out, std::size_t stride) {
+  for (std::size_t i = begin, b = 0; i < end; i += block, ++b) {
+    const std::size_t len = end - i < block ? end - i : block;
+    int d = 0;
+    for (; d + 3 <= count; d += 3)
+      shared_x_dots<3>(len, x + i, y + d, i, out + d * stride + b, stride);
+    if (count - d == 2)
+      shared_x_dots<2>(len, x + i, y + d, i, out + d * stride + b, stride);
+    else if (count - d == 1)
+      shared_x_dots<1>(len, x + i, y + d, i, out + d * stride + b, stride);
+  }
 }
 
 // y += a x, one rounding per element (FMA).
@@ -82,6 +130,7 @@ void copy_avx2(std::size_t n, const float* x, float* y) {
 
 void register_vector_ops(KernelTable<float>& table) {
   table.dot = dot_avx2;
+  table.block_dots = block_dots_avx2;
   table.axpy = axpy_avx2;
   table.xpay = xpay_avx2;
   table.pointwise_mult = pointwise_mult_avx2;

@@ -49,6 +49,55 @@ double Dot(std::size_t n, const float* x, const float* y) {
   return hn::GetLane(hn::SumOfLanes(dd, sum));
 }
 
+// x^T y0 and x^T y1, each with Dot's accumulators and order (so bitwise Dot's value), x widened
+// once for both: the conversions, not the multiply-adds, bound Dot.
+void Dot2(std::size_t n, const float* x, const float* y0, const float* y1, double* out0,
+          double* out1) {
+  const DD dd;
+  const DFHalf df;
+  const std::size_t N = hn::Lanes(dd);
+  const auto widened = [&](const float* p) { return hn::PromoteTo(dd, hn::LoadU(df, p)); };
+  auto a0 = hn::Zero(dd), a1 = hn::Zero(dd), a2 = hn::Zero(dd), a3 = hn::Zero(dd);
+  auto b0 = hn::Zero(dd), b1 = hn::Zero(dd), b2 = hn::Zero(dd), b3 = hn::Zero(dd);
+  std::size_t i = 0;
+  for (; i + 4 * N <= n; i += 4 * N) {
+    const auto x0 = widened(x + i), x1 = widened(x + i + N);
+    const auto x2 = widened(x + i + 2 * N), x3 = widened(x + i + 3 * N);
+    a0 = hn::MulAdd(x0, widened(y0 + i), a0);
+    b0 = hn::MulAdd(x0, widened(y1 + i), b0);
+    a1 = hn::MulAdd(x1, widened(y0 + i + N), a1);
+    b1 = hn::MulAdd(x1, widened(y1 + i + N), b1);
+    a2 = hn::MulAdd(x2, widened(y0 + i + 2 * N), a2);
+    b2 = hn::MulAdd(x2, widened(y1 + i + 2 * N), b2);
+    a3 = hn::MulAdd(x3, widened(y0 + i + 3 * N), a3);
+    b3 = hn::MulAdd(x3, widened(y1 + i + 3 * N), b3);
+  }
+  for (; i + N <= n; i += N) {
+    const auto xi = widened(x + i);
+    a0 = hn::MulAdd(xi, widened(y0 + i), a0);
+    b0 = hn::MulAdd(xi, widened(y1 + i), b0);
+  }
+  if (i < n) {  // zero lanes add exactly nothing
+    const auto xi = hn::PromoteTo(dd, LoadFirst(df, x + i, n - i));
+    a0 = hn::MulAdd(xi, hn::PromoteTo(dd, LoadFirst(df, y0 + i, n - i)), a0);
+    b0 = hn::MulAdd(xi, hn::PromoteTo(dd, LoadFirst(df, y1 + i, n - i)), b0);
+  }
+  *out0 = hn::GetLane(hn::SumOfLanes(dd, hn::Add(hn::Add(a0, a1), hn::Add(a2, a3))));
+  *out1 = hn::GetLane(hn::SumOfLanes(dd, hn::Add(hn::Add(b0, b1), hn::Add(b2, b3))));
+}
+
+// Block-wise dots (kernels/kernel_table.hpp): per block, the y in pairs (Dot2), an odd one by Dot.
+void BlockDots(std::size_t begin, std::size_t end, std::size_t block, const float* x, int count,
+               const float* const* y, double* out, std::size_t stride) {
+  for (std::size_t i = begin, b = 0; i < end; i += block, ++b) {
+    const std::size_t len = end - i < block ? end - i : block;
+    int d = 0;
+    for (; d + 2 <= count; d += 2)
+      Dot2(len, x + i, y[d] + i, y[d + 1] + i, out + d * stride + b, out + (d + 1) * stride + b);
+    if (d < count) out[d * stride + b] = Dot(len, x + i, y[d] + i);
+  }
+}
+
 // out[i] = f(a[i], b[i]) over whole vectors, then the partial one.
 template <class F>
 HWY_INLINE void Map2(std::size_t n, const float* a, const float* b, float* out, F f) {
@@ -95,6 +144,7 @@ void Copy(std::size_t n, const float* x, float* y) {
 
 void RegisterVectorOps(KernelTable<float>& t) {
   t.dot = &Dot;
+  t.block_dots = &BlockDots;
   t.axpy = &Axpy;
   t.xpay = &Xpay;
   t.pointwise_mult = &PointwiseMult;

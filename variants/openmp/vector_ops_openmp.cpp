@@ -14,6 +14,7 @@
 // than with 1 up to 400k elements. So at MAORY sizes this variant's vector operations and noise
 // weighting (noise_weight_openmp.cpp) run single-threaded on such a node, by measurement, not by
 // omission.
+#include <algorithm>
 #include <cstddef>
 
 #include "variants/openmp/fixed_block_sums.hpp"
@@ -66,6 +67,46 @@ double dot_openmp(std::size_t n, const float* x, const float* y) {
   return ordered_sum(partial, part.blocks);
 }
 
+// The dots of x against y[0..G) over one length-n run (y[g] read from `offset` on), each with
+// dot_openmp's blocks, accumulators and combination (so bitwise its value), x[i] widened once
+// for all G. Always on the calling thread: the team's blocks are far below kMinParallelSum.
+template <int G>
+void shared_x_dots(std::size_t n, const float* x, const float* const* y, std::size_t offset,
+                   double* out, std::size_t stride) {
+  const Partition part(n);
+  double partial[G][kMaxBlocks];
+  const float* yg[G];
+  for (int g = 0; g < G; ++g) yg[g] = y[g] + offset;
+  for (std::size_t b = 0; b < part.blocks; ++b) {
+    double s[G][4] = {};
+    std::size_t i = part.begin(b);
+    const std::size_t end = part.end(b);
+    for (; i + 4 <= end; i += 4)
+      for (int l = 0; l < 4; ++l) {
+        const double xl = x[i + l];
+        for (int g = 0; g < G; ++g) s[g][l] += xl * yg[g][i + l];
+      }
+    for (; i < end; ++i) {
+      const double xi = x[i];
+      for (int g = 0; g < G; ++g) s[g][0] += xi * yg[g][i];
+    }
+    for (int g = 0; g < G; ++g) partial[g][b] = (s[g][0] + s[g][1]) + (s[g][2] + s[g][3]);
+  }
+  for (int g = 0; g < G; ++g) out[g * stride] = ordered_sum(partial[g], part.blocks);
+}
+
+// Block-wise dots (kernels/kernel_table.hpp): per block, the y in pairs, an odd one alone.
+void block_dots_openmp(std::size_t begin, std::size_t end, std::size_t block, const float* x,
+                       int count, const float* const* y, double* out, std::size_t stride) {
+  for (std::size_t i = begin, b = 0; i < end; i += block, ++b) {
+    const std::size_t len = std::min(block, end - i);
+    int d = 0;
+    for (; d + 2 <= count; d += 2)
+      shared_x_dots<2>(len, x + i, y + d, i, out + d * stride + b, stride);
+    if (d < count) shared_x_dots<1>(len, x + i, y + d, i, out + d * stride + b, stride);
+  }
+}
+
 void axpy_openmp(std::size_t n, float a, const float* x, float* y) {
   for_each_element(n, [=](long i) { y[i] += a * x[i]; });
 }
@@ -86,6 +127,7 @@ void copy_openmp(std::size_t n, const float* x, float* y) {
 
 void register_vector_ops(KernelTable<float>& table) {
   table.dot = dot_openmp;
+  table.block_dots = block_dots_openmp;
   table.axpy = axpy_openmp;
   table.xpay = xpay_openmp;
   table.pointwise_mult = pointwise_mult_openmp;

@@ -27,6 +27,7 @@ const KernelTable<T>& reference_kernels() {
     t.ngs_bin_adjoint = &kernels::ngs_bin_adjoint<T>;
     t.noise_weight = &kernels::noise_weight<T>;
     t.dot = &kernels::dot<T>;
+    t.block_dots = &kernels::block_dots<T>;
     t.axpy = &kernels::axpy<T>;
     t.xpay = &kernels::xpay<T>;
     t.pointwise_mult = &kernels::pointwise_mult<T>;
