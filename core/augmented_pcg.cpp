@@ -72,6 +72,10 @@ void AugmentedPcg<T>::prepare(int threads) {
     scratch_.resize(threads, std::vector<double>(2 * m * m + 2 * m));
   if (static_cast<int>(operands_.size()) < threads)
     operands_.resize(threads, std::vector<const T*>(2 * m * m));
+  if (static_cast<int>(columns_.size()) < threads)
+    columns_.resize(threads, std::vector<const T*>(2 * m));
+  if (static_cast<int>(axpy_coefficients_.size()) < threads)
+    axpy_coefficients_.resize(threads, std::vector<T>(2 * m));
 }
 
 template <class T>
@@ -225,6 +229,15 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     return stats;
   }
 
+  // The stored columns, for the multi-axpys (P_ and Q_ do not move until the end of the solve).
+  const T** P_cols = columns_[team.thread()].data();
+  const T** Q_cols = P_cols + stored;
+  for (int j = 0; j < stored; ++j) {
+    P_cols[j] = &P_[j * n_];
+    Q_cols[j] = &Q_[j * n_];
+  }
+  T* coef = axpy_coefficients_[team.thread()].data();
+
   // Projection onto span(P): c += P G^-1 P^T r, r -= Q G^-1 P^T r.
   double r_norm = r_initial;
   if (stored > 0) {
@@ -232,12 +245,15 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     bool finite = true;
     for (int i = 0; i < stored; ++i) finite = finite && std::isfinite(y[i]);
     if (finite) {
-      // c += P y, r -= Q y and then |r|^2, block by block.
+      // c += P y, r -= Q y (the axpys of j = 1..m in turn, one pass over c and one over r) and
+      // then |r|^2, block by block.
+      for (int j = 0; j < stored; ++j) {
+        coef[j] = static_cast<T>(y[j]);
+        coef[stored + j] = static_cast<T>(-y[j]);
+      }
       auto project = [&](std::size_t i, std::size_t len) {
-        for (int j = 0; j < stored; ++j) {
-          k.axpy(len, static_cast<T>(y[j]), &P_[j * n_ + i], c + i);
-          k.axpy(len, static_cast<T>(-y[j]), &Q_[j * n_ + i], r + i);
-        }
+        k.axpys(i, i + len, stored, coef, P_cols, c);
+        k.axpys(i, i + len, stored, coef + stored, Q_cols, r);
       };
       r_norm = std::sqrt(team.update_dot(k, n_, project, r, r));
       stats.projection_growth = r_initial > 0 ? r_norm / r_initial : 0;
@@ -291,7 +307,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     rz = rz_new;
     if (stored > 0) {  // p -= P G^-1 Q^T p, with Q^T p in the pass that forms p
       project_coefficients(team, stored, Q_, p, w, y, next_direction);
-      for (int i = 0; i < stored; ++i) team.axpy(k, n_, static_cast<T>(-y[i]), &P_[i * n_], p);
+      for (int i = 0; i < stored; ++i) coef[i] = static_cast<T>(-y[i]);
+      team.axpys(k, n_, stored, coef, P_cols, p);
     } else {
       team.each_block(n_, next_direction);
     }

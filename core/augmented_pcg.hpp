@@ -230,6 +230,10 @@ class AugmentedPcg {
                                               // (m x m each)
   // per thread: a multi-dot's operands (2 m^2; scratch, so written by const members)
   mutable std::vector<std::vector<const T*>> operands_;
+  // per thread: the stored directions' columns p_1..p_m, q_1..q_m (2 m) and the coefficients of
+  // one multi-axpy (2 m), for Team::axpys
+  std::vector<std::vector<const T*>> columns_;
+  std::vector<std::vector<T>> axpy_coefficients_;
   TeamShared shared_;                         // for the serial solve
 };
 

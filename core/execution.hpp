@@ -81,6 +81,13 @@ class Team {
     const auto [b, e] = range(n);
     if (e > b) k.axpy(e - b, a, x + b, y + b);
   }
+  // y += a[j] x[j] for j < count in turn (one pass over y).
+  template <class T>
+  void axpys(const KernelTable<T>& k, std::size_t n, int count, const T* a, const T* const* x,
+             T* y) const {
+    const auto [b, e] = range(n);
+    if (e > b && count > 0) k.axpys(b, e, count, a, x, y);
+  }
   template <class T>
   void xpay(const KernelTable<T>& k, std::size_t n, const T* x, T a, T* y) const {
     const auto [b, e] = range(n);

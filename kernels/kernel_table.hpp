@@ -54,6 +54,10 @@ struct KernelTable {
   // One call for many blocks and dots, so a kernel can widen x once for all y.
   void (*block_dots)(std::size_t begin, std::size_t end, std::size_t block, const T* x,
                      int count, const T* const* y, double* out, std::size_t stride) = nullptr;
+  // y += a[j] x[j] for j = 0, 1, .., count - 1 in turn, on [begin, end) of whole vectors: the
+  // count axpy calls on those elements, bitwise, in one pass over y.
+  void (*axpys)(std::size_t begin, std::size_t end, int count, const T* a, const T* const* x,
+                T* y) = nullptr;
 
   // Row ranges ("tiles") of the kernels above: the pieces that core/schedule.hpp hands to the
   // threads. A tile writes only the rows it names, so tiles of one call may run concurrently,

@@ -28,6 +28,11 @@ void axpy(std::size_t n, T a, const T* x, T* y) {
 }
 
 template <class T>
+void axpys(std::size_t begin, std::size_t end, int count, const T* a, const T* const* x, T* y) {
+  for (int j = 0; j < count; ++j) axpy(end - begin, a[j], x[j] + begin, y + begin);
+}
+
+template <class T>
 void xpay(std::size_t n, const T* x, T a, T* y) {
   for (std::size_t i = 0; i < n; ++i) y[i] = x[i] + a * y[i];
 }
@@ -52,6 +57,7 @@ void fill(std::size_t n, T value, T* y) {
   template void block_dots<T>(std::size_t, std::size_t, std::size_t, const T*, int, \
                               const T* const*, double*, std::size_t);  \
   template void axpy<T>(std::size_t, T, const T*, T*);                \
+  template void axpys<T>(std::size_t, std::size_t, int, const T*, const T* const*, T*); \
   template void xpay<T>(std::size_t, const T*, T, T*);                \
   template void pointwise_mult<T>(std::size_t, const T*, const T*, T*); \
   template void copy<T>(std::size_t, const T*, T*);                   \

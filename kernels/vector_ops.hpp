@@ -13,6 +13,9 @@ template <class T>
 void block_dots(std::size_t begin, std::size_t end, std::size_t block, const T* x, int count,
                 const T* const* y, double* out, std::size_t stride);
 template <class T> void axpy(std::size_t n, T a, const T* x, T* y);             // y += a x
+// y += a[j] x[j] for j < count in turn, on [begin, end) (kernels/kernel_table.hpp).
+template <class T>
+void axpys(std::size_t begin, std::size_t end, int count, const T* a, const T* const* x, T* y);
 template <class T> void xpay(std::size_t n, const T* x, T a, T* y);             // y = x + a y
 template <class T> void pointwise_mult(std::size_t n, const T* d, const T* x, T* y);  // y = d .* x
 template <class T> void copy(std::size_t n, const T* x, T* y);                  // y = x

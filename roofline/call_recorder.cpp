@@ -65,6 +65,12 @@ void rec_axpy(std::size_t n, float a, const float* x, float* y) {
   record("axpy", axpy_cost(n));
   g_inner->axpy(n, a, x, y);
 }
+// Recorded as the axpys it stands for.
+void rec_axpys(std::size_t begin, std::size_t end, int count, const float* a,
+               const float* const* x, float* y) {
+  for (int j = 0; j < count; ++j) record("axpy", axpy_cost(end - begin));
+  g_inner->axpys(begin, end, count, a, x, y);
+}
 void rec_xpay(std::size_t n, const float* x, float a, float* y) {
   record("xpay", xpay_cost(n));
   g_inner->xpay(n, x, a, y);
@@ -163,6 +169,7 @@ KernelTable<float> make_recording_table() {
   t.dot = rec_dot;
   t.block_dots = rec_block_dots;
   t.axpy = rec_axpy;
+  t.axpys = rec_axpys;
   t.xpay = rec_xpay;
   t.pointwise_mult = rec_pointwise_mult;
   t.copy = rec_copy;

@@ -161,6 +161,11 @@ const KernelTable<float>& tallying_kernels() {
       tally += axpy_cost(n);
       ref().axpy(n, a, x, y);
     };
+    k.axpys = [](std::size_t b, std::size_t e, int count, const float* a, const float* const* x,
+                 float* y) {
+      for (int j = 0; j < count; ++j) tally += axpy_cost(e - b);
+      ref().axpys(b, e, count, a, x, y);
+    };
     k.xpay = [](std::size_t n, const float* x, float a, float* y) {
       tally += xpay_cost(n);
       ref().xpay(n, x, a, y);

@@ -52,11 +52,11 @@ TEST(KernelClaimCheck, FailsWhenAnInheritedFamilyWasReplaced) {
 TEST(KernelClaimCheck, ReportsEachForgottenEntryOfAnOwnedFamily) {
   const KernelTable<float>& ref = reference_kernels<float>();
   KernelTable<float> partial = ref;
-  partial.dot = nullptr;  // "own" dot; axpy, xpay, pointwise_mult, copy, block_dots still the
-                          // reference
+  partial.dot = nullptr;  // "own" dot; axpy, xpay, pointwise_mult, copy, block_dots, axpys
+                          // still the reference
   const std::vector<std::string> v =
       claim_violations("partial", KernelClaims{KernelFamily::vector_ops}, partial, ref);
-  EXPECT_EQ(v.size(), 5u);
+  EXPECT_EQ(v.size(), 6u);
   EXPECT_TRUE(claim_violations("partial", KernelClaims{}, ref, ref).empty());
   EXPECT_EQ(claim_violations("partial", KernelClaims::all(), ref, ref).size(), kernel_entry_count());
 }

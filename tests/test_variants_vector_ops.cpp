@@ -1,8 +1,8 @@
-// Every available variant's PCG vector operations (dot, block_dots, axpy, xpay, pointwise_mult,
-// copy) against the float64 reference of kernels/vector_ops.hpp, on fresh random inputs of sizes
-// around the vector widths and the MAORY problem (24576 unknowns, ~46000 slopes), plus 300007,
-// above the sizes from which the openmp variant starts threads (16384 for dot, 2^18 for the
-// others).
+// Every available variant's PCG vector operations (dot, block_dots, axpy, axpys, xpay,
+// pointwise_mult, copy) against the float64 reference of kernels/vector_ops.hpp, on fresh random
+// inputs of sizes around the vector widths and the MAORY problem (24576 unknowns, ~46000 slopes),
+// plus 300007, above the sizes from which the openmp variant starts threads (16384 for dot, 2^18
+// for the others).
 //
 // Bounds (u = 2^-24, the float unit roundoff):
 //   dot             |got - want| <= 1e-6 sum_i |x_i y_i|  (want: double dot of the same floats)
@@ -81,7 +81,7 @@ TEST_P(VariantVectorOps, DotMatchesDoubleReference) {
 }
 
 // block_dots: every block's dot bitwise what the variant's own dot gives on that block, for one
-// to five y (the kernels group them by twos and threes), blocks shorter than a SIMD step, a
+// to five y (the kernels group them by twos and threes) and for x^T x, blocks shorter than a SIMD step, a
 // team's 256 and a block longer than the range, ranges starting inside and at a block; written
 // exactly at out[d * stride + b], nothing else of out touched.
 TEST_P(VariantVectorOps, BlockDotsAreEachBlocksDot) {
@@ -91,31 +91,35 @@ TEST_P(VariantVectorOps, BlockDotsAreEachBlocksDot) {
     std::vector<std::vector<float>> ys;
     for (int d = 0; d < 5; ++d) ys.push_back(guarded_random(n, 1000 + 10 * d + n));
     const std::vector<float> x = guarded_random(n, 1100 + n);
-    ys[3] = x;  // x^T x among them
+    // y = 3 stands for x itself (x^T x)
     for (std::size_t block : {std::size_t{5}, std::size_t{16}, std::size_t{256}, n + 9})
       for (std::size_t begin : {std::size_t{0}, std::size_t{3}, n / 2 / block * block})
-        for (int count = 1; count <= 5; ++count) {
-          if (begin > n) continue;
-          const std::size_t blocks = (n - begin + block - 1) / block, stride = blocks + 2;
-          std::vector<const float*> y;
-          for (int d = 0; d < count; ++d) y.push_back(ys[d].data());
-          std::vector<double> out(count * stride, kUntouched);
-          k.block_dots(begin, n, block, x.data(), count, y.data(), out.data(), stride);
-          std::size_t wrong = 0, overwritten = 0;
-          for (int d = 0; d < count; ++d) {
-            for (std::size_t b = 0; b < blocks; ++b) {
-              const std::size_t i = begin + b * block, len = std::min(block, n - i);
-              const double want = k.dot(len, x.data() + i, y[d] + i);
-              if (std::memcmp(&out[d * stride + b], &want, sizeof want) != 0) ++wrong;
+        for (int first : {0, 3})  // from 3: x^T x alone (a kernel may widen x once for it)
+          for (int count = 1; first + count <= 5; ++count) {
+            if (begin > n) continue;
+            const std::size_t blocks = (n - begin + block - 1) / block, stride = blocks + 2;
+            std::vector<const float*> y;
+            for (int d = first; d < first + count; ++d)
+              y.push_back(d == 3 ? x.data() : ys[d].data());
+            std::vector<double> out(count * stride, kUntouched);
+            k.block_dots(begin, n, block, x.data(), count, y.data(), out.data(), stride);
+            std::size_t wrong = 0, overwritten = 0;
+            for (int d = 0; d < count; ++d) {
+              for (std::size_t b = 0; b < blocks; ++b) {
+                const std::size_t i = begin + b * block, len = std::min(block, n - i);
+                const double want = k.dot(len, x.data() + i, y[d] + i);
+                if (std::memcmp(&out[d * stride + b], &want, sizeof want) != 0) ++wrong;
+              }
+              for (std::size_t b = blocks; b < stride; ++b)
+                if (!(out[d * stride + b] == kUntouched)) ++overwritten;
             }
-            for (std::size_t b = blocks; b < stride; ++b)
-              if (!(out[d * stride + b] == kUntouched)) ++overwritten;
+            const std::string what = "n = " + std::to_string(n) + ", block " +
+                                     std::to_string(block) + ", begin " + std::to_string(begin) +
+                                     ", y from " + std::to_string(first) + ", " +
+                                     std::to_string(count) + " dots";
+            EXPECT_EQ(wrong, 0u) << what << ": partials differ from dot's bits";
+            EXPECT_EQ(overwritten, 0u) << what << ": wrote past the blocks";
           }
-          EXPECT_EQ(wrong, 0u) << "n = " << n << ", block " << block << ", begin " << begin
-                               << ", " << count << " dots: partials differ from dot's bits";
-          EXPECT_EQ(overwritten, 0u) << "n = " << n << ", block " << block << ", begin "
-                                     << begin << ", " << count << " dots: wrote past the blocks";
-        }
   }
 }
 
@@ -144,6 +148,33 @@ void check_two_term_update(const std::string& variant, const std::string& what, 
   }
   std::printf("[ %-7s ] %s: worst error %.3g u of (|y| + |a x|) (bound 4)\n",
               variant.c_str(), what.c_str(), worst_ulps);
+}
+
+// axpys: bitwise the variant's own axpy calls for j = 0, 1, .. in turn, for one to nine vectors
+// (the kernels group them by fours), ranges starting and ending inside a SIMD vector; nothing
+// outside [begin, end) touched.
+TEST_P(VariantVectorOps, AxpysAreTheAxpysInTurn) {
+  for (std::size_t n : {std::size_t{1}, std::size_t{9}, std::size_t{1000}, std::size_t{46010},
+                        std::size_t{300007}}) {
+    std::vector<std::vector<float>> xs;
+    for (int j = 0; j < 9; ++j) xs.push_back(guarded_random(n, 1200 + 10 * j + n));
+    const std::vector<float> a = {0.37f, -1.5f, 2.5e3f, 0.0f, -0.731f, 1.0f, 3e-4f, -8.0f, 0.5f};
+    const std::vector<float> y0 = guarded_random(n, 1300 + n);
+    for (std::size_t begin : {std::size_t{0}, std::size_t{3}})
+      for (std::size_t end : {n, n - n / 3})
+        for (int count = 1; count <= 9; ++count) {
+          if (begin > end) continue;
+          std::vector<const float*> x;
+          for (int j = 0; j < count; ++j) x.push_back(xs[j].data());
+          std::vector<float> want = y0, got = y0;
+          for (int j = 0; j < count; ++j)
+            k.axpy(end - begin, a[j], x[j] + begin, want.data() + begin);
+          k.axpys(begin, end, count, a.data(), x.data(), got.data());
+          EXPECT_TRUE(bitwise_equal(got.data(), want.data(), n + kGuard))
+              << "n = " << n << ", [" << begin << ", " << end << "), " << count
+              << " axpys: differ from the axpys in turn (or wrote outside the range)";
+        }
+  }
 }
 
 TEST_P(VariantVectorOps, AxpyWithinFourUnitRoundoffsOfTheTerms) {

@@ -50,7 +50,8 @@ std::vector<KernelEntryMatch> compare_family(KernelFamily f, const Table& a, con
     case KernelFamily::noise_weight: return {FEWHA_MATCH(noise_weight)};
     case KernelFamily::vector_ops:
       return {FEWHA_MATCH(dot), FEWHA_MATCH(axpy), FEWHA_MATCH(xpay), FEWHA_MATCH(pointwise_mult),
-              FEWHA_MATCH(copy), FEWHA_MATCH(block_dots)};
+              FEWHA_MATCH(copy), FEWHA_MATCH(block_dots),
+              FEWHA_MATCH(axpys)};
     case KernelFamily::dwt_tiles:
       return {FEWHA_MATCH(dwt_analyse_rows), FEWHA_MATCH(dwt_analyse_columns),
               FEWHA_MATCH(dwt_synthesise_columns), FEWHA_MATCH(dwt_synthesise_rows)};

@@ -86,11 +86,42 @@ void Dot2(std::size_t n, const float* x, const float* y0, const float* y1, doubl
   *out1 = hn::GetLane(hn::SumOfLanes(dd, hn::Add(hn::Add(b0, b1), hn::Add(b2, b3))));
 }
 
-// Block-wise dots (kernels/kernel_table.hpp): per block, the y in pairs (Dot2), an odd one by Dot.
+// x^T x with Dot's accumulators and order (so bitwise Dot's value), x widened once.
+double SelfDot(std::size_t n, const float* x) {
+  const DD dd;
+  const DFHalf df;
+  const std::size_t N = hn::Lanes(dd);
+  const auto term = [&](std::size_t i, auto acc) {
+    const auto xi = hn::PromoteTo(dd, hn::LoadU(df, x + i));
+    return hn::MulAdd(xi, xi, acc);
+  };
+  auto acc0 = hn::Zero(dd), acc1 = hn::Zero(dd), acc2 = hn::Zero(dd), acc3 = hn::Zero(dd);
+  std::size_t i = 0;
+  for (; i + 4 * N <= n; i += 4 * N) {
+    acc0 = term(i, acc0);
+    acc1 = term(i + N, acc1);
+    acc2 = term(i + 2 * N, acc2);
+    acc3 = term(i + 3 * N, acc3);
+  }
+  for (; i + N <= n; i += N) acc0 = term(i, acc0);
+  if (i < n) {  // zero lanes add exactly nothing
+    const auto xi = hn::PromoteTo(dd, LoadFirst(df, x + i, n - i));
+    acc0 = hn::MulAdd(xi, xi, acc0);
+  }
+  const auto sum = hn::Add(hn::Add(acc0, acc1), hn::Add(acc2, acc3));
+  return hn::GetLane(hn::SumOfLanes(dd, sum));
+}
+
+// Block-wise dots (kernels/kernel_table.hpp): per block, the y in pairs (Dot2), an odd one by Dot,
+// x^T x (the residual norms) by SelfDot.
 void BlockDots(std::size_t begin, std::size_t end, std::size_t block, const float* x, int count,
                const float* const* y, double* out, std::size_t stride) {
   for (std::size_t i = begin, b = 0; i < end; i += block, ++b) {
     const std::size_t len = end - i < block ? end - i : block;
+    if (count == 1 && y[0] == x) {
+      out[b] = SelfDot(len, x + i);
+      continue;
+    }
     int d = 0;
     for (; d + 2 <= count; d += 2)
       Dot2(len, x + i, y[d] + i, y[d + 1] + i, out + d * stride + b, out + (d + 1) * stride + b);
@@ -112,6 +143,47 @@ HWY_INLINE void Map2(std::size_t n, const float* a, const float* b, float* out, 
 void Axpy(std::size_t n, float a, const float* x, float* y) {  // y += a x
   const auto va = hn::Set(DF(), a);
   Map2(n, x, y, y, [va](auto vx, auto vy) { return hn::MulAdd(va, vx, vy); });
+}
+
+// y += a[g] x[g] for g < G in turn on [begin, end), y loaded and stored once: each element gets
+// Axpy's G multiply-adds in the same order (bitwise G Axpy calls).
+template <int G>
+void AxpyGroup(std::size_t begin, std::size_t end, const float* a, const float* const* x,
+               float* y) {
+  const DF d;
+  const std::size_t N = hn::Lanes(d);
+  float ag[G];
+  const float* xg[G];
+  for (int g = 0; g < G; ++g) {
+    ag[g] = a[g];
+    xg[g] = x[g];
+  }
+  std::size_t i = begin;
+  for (; i + N <= end; i += N) {
+    auto v = hn::LoadU(d, y + i);
+    for (int g = 0; g < G; ++g) v = hn::MulAdd(hn::Set(d, ag[g]), hn::LoadU(d, xg[g] + i), v);
+    hn::StoreU(v, d, y + i);
+  }
+  if (i < end) {
+    const std::size_t rest = end - i;
+    auto v = LoadFirst(d, y + i, rest);
+    for (int g = 0; g < G; ++g)
+      v = hn::MulAdd(hn::Set(d, ag[g]), LoadFirst(d, xg[g] + i, rest), v);
+    StoreFirst(v, d, y + i, rest);
+  }
+}
+
+// count axpys in one pass per group of up to four (kernels/kernel_table.hpp).
+void Axpys(std::size_t begin, std::size_t end, int count, const float* a, const float* const* x,
+           float* y) {
+  int j = 0;
+  for (; j + 4 <= count; j += 4) AxpyGroup<4>(begin, end, a + j, x + j, y);
+  switch (count - j) {
+    case 3: AxpyGroup<3>(begin, end, a + j, x + j, y); break;
+    case 2: AxpyGroup<2>(begin, end, a + j, x + j, y); break;
+    case 1: AxpyGroup<1>(begin, end, a + j, x + j, y); break;
+    default: break;
+  }
 }
 
 void Xpay(std::size_t n, const float* x, float a, float* y) {  // y = x + a y
@@ -146,6 +218,7 @@ void RegisterVectorOps(KernelTable<float>& t) {
   t.dot = &Dot;
   t.block_dots = &BlockDots;
   t.axpy = &Axpy;
+  t.axpys = &Axpys;
   t.xpay = &Xpay;
   t.pointwise_mult = &PointwiseMult;
   t.copy = &Copy;

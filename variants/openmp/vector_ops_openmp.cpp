@@ -111,6 +111,18 @@ void axpy_openmp(std::size_t n, float a, const float* x, float* y) {
   for_each_element(n, [=](long i) { y[i] += a * x[i]; });
 }
 
+// y += a[j] x[j] for j < count in turn, each element's sum formed in the same order as by count
+// axpy_openmp calls (bitwise), y read and written once.
+void axpys_openmp(std::size_t begin, std::size_t end, int count, const float* a,
+                  const float* const* x, float* y) {
+  for_each_element(end - begin, [=](long k) {
+    const std::size_t i = begin + static_cast<std::size_t>(k);
+    float v = y[i];
+    for (int j = 0; j < count; ++j) v += a[j] * x[j][i];
+    y[i] = v;
+  });
+}
+
 void xpay_openmp(std::size_t n, const float* x, float a, float* y) {
   for_each_element(n, [=](long i) { y[i] = x[i] + a * y[i]; });
 }
@@ -129,6 +141,7 @@ void register_vector_ops(KernelTable<float>& table) {
   table.dot = dot_openmp;
   table.block_dots = block_dots_openmp;
   table.axpy = axpy_openmp;
+  table.axpys = axpys_openmp;
   table.xpay = xpay_openmp;
   table.pointwise_mult = pointwise_mult_openmp;
   table.copy = copy_openmp;

@@ -29,6 +29,7 @@ const KernelTable<T>& reference_kernels() {
     t.dot = &kernels::dot<T>;
     t.block_dots = &kernels::block_dots<T>;
     t.axpy = &kernels::axpy<T>;
+    t.axpys = &kernels::axpys<T>;
     t.xpay = &kernels::xpay<T>;
     t.pointwise_mult = &kernels::pointwise_mult<T>;
     t.copy = &kernels::copy<T>;
