@@ -194,8 +194,8 @@ class AugmentedPcg {
  private:
   // y = G^-1 (B^T x) for B = P or Q, m stored directions: the coefficients of the projections
   // above (w: m doubles of scratch).
-  // update(i, len) runs on each block just before its B^T x partials (Team::update_dots): the
-  // element-wise step that forms x, fused with the dots.
+  // update(i, len) runs on each run of blocks just before its B^T x partials (Team::update_dots):
+  // the element-wise step that forms x, fused with the dots.
   template <class Update>
   void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
                             double* y, Update&& update) const;
