@@ -194,8 +194,8 @@ class AugmentedPcg {
  private:
   // y = G^-1 (B^T x) for B = P or Q, m stored directions: the coefficients of the projections
   // above (w: m doubles of scratch).
-  // update(i, len) runs on each block just before its B^T x partials (Team::update_dots): the
-  // element-wise step that forms x, fused with the dots.
+  // update(i, len) runs on each run of blocks just before its B^T x partials (Team::update_dots):
+  // the element-wise step that forms x, fused with the dots.
   template <class Update>
   void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
                             double* y, Update&& update) const;
@@ -230,6 +230,10 @@ class AugmentedPcg {
                                               // (m x m each)
   // per thread: a multi-dot's operands (2 m^2; scratch, so written by const members)
   mutable std::vector<std::vector<const T*>> operands_;
+  // per thread: the stored directions' columns p_1..p_m, q_1..q_m (2 m) and the coefficients of
+  // one multi-axpy (2 m), for Team::axpys
+  std::vector<std::vector<const T*>> columns_;
+  std::vector<std::vector<T>> axpy_coefficients_;
   TeamShared shared_;                         // for the serial solve
 };
 
