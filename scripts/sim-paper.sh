@@ -9,7 +9,7 @@
 # BUILD_DIR defaults to build-sim, OUT_DIR to fewha-results/<host>/sim. STEPs (default: all, in this
 # order): tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half. Two more, not in the
 # default list because of their cost: paper-length (FEWHA-2, FEWHA-4 and LS for 10,000 frames,
-# 10 s, on MAORY at high flux; MAP over the first second is the compare step's) and
+# 20 s at 500 Hz, on MAORY at high flux; MAP over the first second is the compare step's) and
 # alpha-flux (one alpha at both fluxes, docs/simulation.md "One alpha across flux") and
 # model-error (the same with a model-error variance in the noise model, same section).
 # The tuned values live in configs/maory-high-flux.toml (= the built-in maory) and
@@ -34,7 +34,7 @@ frames_tune=400   # 0.8 s of telescope time, 50 warm-up frames
 frames=500        # 1 s
 seeds=${SIM_SEEDS:-8}                # realisations of the seeds step (SIM_SEEDS=4 for a quicker run)
 seed_fluxes=${SIM_SEED_FLUXES:-high low}  # fluxes of the seeds step
-paper_frames=10000  # the paper's 10 s
+paper_frames=10000  # the paper's 10,000 time steps (20 s at 500 Hz)
 
 run() { echo "+ $*"; "$@"; }
 for step in "${steps[@]}"; do
@@ -107,7 +107,7 @@ for step in "${steps[@]}"; do
       rm -f "$cfg"
       ;;
     paper-length)
-      # The paper's highfluxVsTime figure: centre SE and LE Strehl against 10 s of time
+      # The paper's highfluxVsTime figure: centre SE and LE Strehl against 20 s of time
       # (strehl_time.png of the run). MAP would multiply the cost (100-200 PCG iterations per
       # frame); its first second is in compare-high.
       run "$fewha" sim --config maory --reconstructor fewha,ls --iters 2,4 \
