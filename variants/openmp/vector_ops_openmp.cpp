@@ -111,16 +111,12 @@ void axpy_openmp(std::size_t n, float a, const float* x, float* y) {
   for_each_element(n, [=](long i) { y[i] += a * x[i]; });
 }
 
-// y += a[j] x[j] for j < count in turn, each element's sum formed in the same order as by count
-// axpy_openmp calls (bitwise), y read and written once.
+// y += a[j] x[j] for j < count in turn: one axpy_openmp per vector, bitwise the same sums. One
+// pass over y with the vectors in an inner loop did not vectorise in this baseline-ISA build and
+// ran 5 % more instructions per MAORY frame (the perf gate's count) than these calls.
 void axpys_openmp(std::size_t begin, std::size_t end, int count, const float* a,
                   const float* const* x, float* y) {
-  for_each_element(end - begin, [=](long k) {
-    const std::size_t i = begin + static_cast<std::size_t>(k);
-    float v = y[i];
-    for (int j = 0; j < count; ++j) v += a[j] * x[j][i];
-    y[i] = v;
-  });
+  for (int j = 0; j < count; ++j) axpy_openmp(end - begin, a[j], x[j] + begin, y + begin);
 }
 
 void xpay_openmp(std::size_t n, const float* x, float a, float* y) {
