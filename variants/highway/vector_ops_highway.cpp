@@ -23,15 +23,13 @@ using DF = hn::ScalableTag<float>;
 using DD = hn::ScalableTag<double>;
 using DFHalf = hn::Rebind<float, DD>;  // as many floats as DD has doubles
 
-// x^T y in double lanes: four accumulators (latency), summed in a fixed order at the end.
-double Dot(std::size_t n, const float* x, const float* y) {
+// A sum of double-lane terms: four accumulators (latency) over whole vectors of 4 N, one over
+// the remaining whole vectors, the partial tail last (zero lanes add exactly nothing), summed in
+// a fixed order at the end. term(i, acc) adds lanes [i, i + N), tail(i, acc) lanes [i, n).
+template <class Term, class Tail>
+double AccumulatedSum(std::size_t n, const Term& term, const Tail& tail) {
   const DD dd;
-  const DFHalf df;
   const std::size_t N = hn::Lanes(dd);
-  const auto term = [&](std::size_t i, auto acc) {
-    return hn::MulAdd(hn::PromoteTo(dd, hn::LoadU(df, x + i)),
-                      hn::PromoteTo(dd, hn::LoadU(df, y + i)), acc);
-  };
   auto acc0 = hn::Zero(dd), acc1 = hn::Zero(dd), acc2 = hn::Zero(dd), acc3 = hn::Zero(dd);
   std::size_t i = 0;
   for (; i + 4 * N <= n; i += 4 * N) {
@@ -41,12 +39,25 @@ double Dot(std::size_t n, const float* x, const float* y) {
     acc3 = term(i + 3 * N, acc3);
   }
   for (; i + N <= n; i += N) acc0 = term(i, acc0);
-  if (i < n) {  // zero lanes add exactly nothing
-    acc0 = hn::MulAdd(hn::PromoteTo(dd, LoadFirst(df, x + i, n - i)),
-                      hn::PromoteTo(dd, LoadFirst(df, y + i, n - i)), acc0);
-  }
+  if (i < n) acc0 = tail(i, acc0);
   const auto sum = hn::Add(hn::Add(acc0, acc1), hn::Add(acc2, acc3));
   return hn::GetLane(hn::SumOfLanes(dd, sum));
+}
+
+// x^T y in double lanes.
+double Dot(std::size_t n, const float* x, const float* y) {
+  const DD dd;
+  const DFHalf df;
+  return AccumulatedSum(
+      n,
+      [&](std::size_t i, auto acc) {
+        return hn::MulAdd(hn::PromoteTo(dd, hn::LoadU(df, x + i)),
+                          hn::PromoteTo(dd, hn::LoadU(df, y + i)), acc);
+      },
+      [&](std::size_t i, auto acc) {
+        return hn::MulAdd(hn::PromoteTo(dd, LoadFirst(df, x + i, n - i)),
+                          hn::PromoteTo(dd, LoadFirst(df, y + i, n - i)), acc);
+      });
 }
 
 // x^T y0 and x^T y1, each with Dot's accumulators and order (so bitwise Dot's value), x widened
@@ -90,26 +101,16 @@ void Dot2(std::size_t n, const float* x, const float* y0, const float* y1, doubl
 double SelfDot(std::size_t n, const float* x) {
   const DD dd;
   const DFHalf df;
-  const std::size_t N = hn::Lanes(dd);
-  const auto term = [&](std::size_t i, auto acc) {
-    const auto xi = hn::PromoteTo(dd, hn::LoadU(df, x + i));
-    return hn::MulAdd(xi, xi, acc);
-  };
-  auto acc0 = hn::Zero(dd), acc1 = hn::Zero(dd), acc2 = hn::Zero(dd), acc3 = hn::Zero(dd);
-  std::size_t i = 0;
-  for (; i + 4 * N <= n; i += 4 * N) {
-    acc0 = term(i, acc0);
-    acc1 = term(i + N, acc1);
-    acc2 = term(i + 2 * N, acc2);
-    acc3 = term(i + 3 * N, acc3);
-  }
-  for (; i + N <= n; i += N) acc0 = term(i, acc0);
-  if (i < n) {  // zero lanes add exactly nothing
-    const auto xi = hn::PromoteTo(dd, LoadFirst(df, x + i, n - i));
-    acc0 = hn::MulAdd(xi, xi, acc0);
-  }
-  const auto sum = hn::Add(hn::Add(acc0, acc1), hn::Add(acc2, acc3));
-  return hn::GetLane(hn::SumOfLanes(dd, sum));
+  return AccumulatedSum(
+      n,
+      [&](std::size_t i, auto acc) {
+        const auto xi = hn::PromoteTo(dd, hn::LoadU(df, x + i));
+        return hn::MulAdd(xi, xi, acc);
+      },
+      [&](std::size_t i, auto acc) {
+        const auto xi = hn::PromoteTo(dd, LoadFirst(df, x + i, n - i));
+        return hn::MulAdd(xi, xi, acc);
+      });
 }
 
 // Block-wise dots (kernels/kernel_table.hpp): per block, the y in pairs (Dot2), an odd one by Dot,
