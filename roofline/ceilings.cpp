@@ -150,6 +150,8 @@ __attribute__((target("avx512f"))) double avx512_chains_f64(long iterations) {
 #pragma GCC diagnostic pop
 
 // ---- bandwidth kernels: n is a multiple of 64 ----
+// Four vectors per iteration: with one, the loop's own instructions (index, compare, branch)
+// take issue slots from the loads and stores, and kernels that unroll beat the "roof" in L1.
 __attribute__((target("avx2,fma"))) double read_avx2(const float* x, long n) {
   __m256 s[8];
   for (auto& v : s) v = _mm256_setzero_ps();
@@ -168,10 +170,63 @@ __attribute__((target("avx2,fma"))) double read_avx2(const float* x, long n) {
 __attribute__((target("avx2,fma"))) double triad_avx2(float* a, const float* b, const float* c,
                                                        long n) {
   const __m256 q = _mm256_set1_ps(0.5f);
-  for (long i = 0; i < n; i += 8)
-    _mm256_store_ps(a + i, _mm256_fmadd_ps(q, _mm256_load_ps(c + i), _mm256_load_ps(b + i)));
+  for (long i = 0; i < n; i += 32) {
+#pragma GCC unroll 4
+    for (int k = 0; k < 32; k += 8)
+      _mm256_store_ps(a + i + k,
+                      _mm256_fmadd_ps(q, _mm256_load_ps(c + i + k), _mm256_load_ps(b + i + k)));
+  }
   return a[n / 2];
 }
+// y = y + q x in place (the access pattern of axpy and xpay): the store goes to a line that was
+// just read, so no write-allocate fill; q is tiny so that repeated passes keep y bounded.
+__attribute__((target("avx2,fma"))) double update_avx2(float* y, const float* x, long n) {
+  const __m256 q = _mm256_set1_ps(1e-7f);
+  for (long i = 0; i < n; i += 32) {
+#pragma GCC unroll 4
+    for (int k = 0; k < 32; k += 8)
+      _mm256_store_ps(y + i + k,
+                      _mm256_fmadd_ps(q, _mm256_load_ps(x + i + k), _mm256_load_ps(y + i + k)));
+  }
+  return y[n / 2];
+}
+// The same with 512-bit loads and stores: a core with a full-width AVX-512 data path moves twice
+// the bytes per cycle in L1 and L2, so the avx512 variants need their own roofs there.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+__attribute__((target("avx512f"))) double read_avx512(const float* x, long n) {
+  __m512 s[4];
+  for (auto& v : s) v = _mm512_setzero_ps();
+  for (long i = 0; i < n; i += 64) {
+#pragma GCC unroll 4
+    for (int k = 0; k < 4; ++k) s[k] = _mm512_add_ps(s[k], _mm512_load_ps(x + i + 16 * k));
+  }
+  double t = 0;
+  for (auto& v : s) t += _mm512_reduce_add_ps(v);
+  return t;
+}
+__attribute__((target("avx512f"))) double triad_avx512(float* a, const float* b, const float* c,
+                                                       long n) {
+  const __m512 q = _mm512_set1_ps(0.5f);
+  for (long i = 0; i < n; i += 64) {
+#pragma GCC unroll 4
+    for (int k = 0; k < 64; k += 16)
+      _mm512_store_ps(a + i + k,
+                      _mm512_fmadd_ps(q, _mm512_load_ps(c + i + k), _mm512_load_ps(b + i + k)));
+  }
+  return a[n / 2];
+}
+__attribute__((target("avx512f"))) double update_avx512(float* y, const float* x, long n) {
+  const __m512 q = _mm512_set1_ps(1e-7f);
+  for (long i = 0; i < n; i += 64) {
+#pragma GCC unroll 4
+    for (int k = 0; k < 64; k += 16)
+      _mm512_store_ps(y + i + k,
+                      _mm512_fmadd_ps(q, _mm512_load_ps(x + i + k), _mm512_load_ps(y + i + k)));
+  }
+  return y[n / 2];
+}
+#pragma GCC diagnostic pop
 double read_plain(const float* x, long n) {
   float s[8] = {};
   for (long i = 0; i < n; i += 8)
@@ -183,14 +238,6 @@ double read_plain(const float* x, long n) {
 double triad_plain(float* a, const float* b, const float* c, long n) {
   for (long i = 0; i < n; ++i) a[i] = b[i] + 0.5f * c[i];
   return a[n / 2];
-}
-// y = y + q x in place (the access pattern of axpy and xpay): the store goes to a line that was
-// just read, so no write-allocate fill; q is tiny so that repeated passes keep y bounded.
-__attribute__((target("avx2,fma"))) double update_avx2(float* y, const float* x, long n) {
-  const __m256 q = _mm256_set1_ps(1e-7f);
-  for (long i = 0; i < n; i += 8)
-    _mm256_store_ps(y + i, _mm256_fmadd_ps(q, _mm256_load_ps(x + i), _mm256_load_ps(y + i)));
-  return y[n / 2];
 }
 double update_plain(float* y, const float* x, long n) {
   for (long i = 0; i < n; ++i) y[i] += 1e-7f * x[i];
@@ -321,12 +368,67 @@ std::vector<double> sweep_working_sets(double l1_share, double l2_share, double 
   return ws;
 }
 
-double bandwidth_pass(BandwidthKernel k, float* a, const float* b, const float* c, long n) {
+const char* bandwidth_isa_name(BandwidthIsa isa) {
+  switch (isa) {
+    case BandwidthIsa::plain: return "sse2";
+    case BandwidthIsa::avx2: return "avx2";
+    case BandwidthIsa::avx512: return "avx512";
+  }
+  return "?";
+}
+
+bool bandwidth_isa_available(BandwidthIsa isa) {
+  switch (isa) {
+    case BandwidthIsa::plain: return true;
+    case BandwidthIsa::avx2: return have_avx2();
+    case BandwidthIsa::avx512: return isa_available(PeakIsa::avx512_fma);
+  }
+  return false;
+}
+
+BandwidthIsa default_bandwidth_isa() {
+  return have_avx2() ? BandwidthIsa::avx2 : BandwidthIsa::plain;
+}
+
+std::vector<BandwidthIsa> measured_bandwidth_isas() {
+  std::vector<BandwidthIsa> v = {default_bandwidth_isa()};
+  if (bandwidth_isa_available(BandwidthIsa::avx512)) v.push_back(BandwidthIsa::avx512);
+  return v;
+}
+
+std::string bandwidth_isa_for_peak(const std::string& peak_isa) {
+  if (peak_isa == "avx512-fma") return bandwidth_isa_name(BandwidthIsa::avx512);
+  if (peak_isa == "avx2-fma") return bandwidth_isa_name(BandwidthIsa::avx2);
+  // Plain C++ (scalar, sse2): held against the default roofs, the avx2 ones where the CPU has
+  // AVX2 -- higher than the plain loops reach, so the conservative choice.
+  return bandwidth_isa_name(default_bandwidth_isa());
+}
+
+double bandwidth_pass(BandwidthIsa isa, BandwidthKernel k, float* a, const float* b,
+                      const float* c, long n) {
   if (n % 64 != 0) throw std::invalid_argument("bandwidth_pass: n must be a multiple of 64");
-  static const bool avx2 = have_avx2();
-  if (k == BandwidthKernel::read) return avx2 ? read_avx2(b, n) : read_plain(b, n);
-  if (k == BandwidthKernel::update) return avx2 ? update_avx2(a, b, n) : update_plain(a, b, n);
-  return avx2 ? triad_avx2(a, b, c, n) : triad_plain(a, b, c, n);
+  if (!bandwidth_isa_available(isa))
+    throw std::invalid_argument(std::string("bandwidth_pass: this CPU cannot run ") +
+                                bandwidth_isa_name(isa));
+  switch (isa) {
+    case BandwidthIsa::avx512:
+      if (k == BandwidthKernel::read) return read_avx512(b, n);
+      if (k == BandwidthKernel::update) return update_avx512(a, b, n);
+      return triad_avx512(a, b, c, n);
+    case BandwidthIsa::avx2:
+      if (k == BandwidthKernel::read) return read_avx2(b, n);
+      if (k == BandwidthKernel::update) return update_avx2(a, b, n);
+      return triad_avx2(a, b, c, n);
+    case BandwidthIsa::plain:
+      break;
+  }
+  if (k == BandwidthKernel::read) return read_plain(b, n);
+  if (k == BandwidthKernel::update) return update_plain(a, b, n);
+  return triad_plain(a, b, c, n);
+}
+
+double bandwidth_pass(BandwidthKernel k, float* a, const float* b, const float* c, long n) {
+  return bandwidth_pass(default_bandwidth_isa(), k, a, b, c, n);
 }
 
 std::vector<CacheLevel> cache_levels() {
@@ -395,7 +497,13 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
       {"level_roof", "per bandwidth kernel, the highest bandwidth at working sets inside the "
                      "level's band (level_bands in roofline/ceilings.hpp); a kernel is held "
                      "against the highest of them (roofline/roof_selection.hpp)"},
-      {"bandwidth_isa", have_avx2() ? "avx2 (256-bit loads/stores)" : "plain loops (sse2)"},
+      {"bandwidth_isa", std::string("the sweep runs each bandwidth kernel, unrolled four "
+                        "vectors deep, per ISA: ") + (have_avx2() ? "avx2 (256-bit loads and stores)"
+                        : "plain loops (sse2)") + (bandwidth_isa_available(BandwidthIsa::avx512)
+                        ? " and avx512 (512-bit)" : "") + "; bandwidth_GBps holds the " +
+                        bandwidth_isa_name(default_bandwidth_isa()) + " roofs, "
+                        "bandwidth_GBps_by_isa each ISA's; a variant is held against the roofs "
+                        "of the ISA it was compiled for"},
       {"statistic", "median over repetitions (the roofs), wall clock (omp_get_wtime) around a "
                     "barrier; the best repetition is kept as *_best"}};
   nlohmann::json jc = nlohmann::json::array();
@@ -433,6 +541,7 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
     set_threads(threads);
     const double l1 = caches.empty() ? 0 : per_thread_share(caches[0], threads, cores);
     const double l2 = caches.size() < 2 ? 0 : per_thread_share(caches[1], threads, cores);
+    for (BandwidthIsa isa : measured_bandwidth_isas())
     for (BandwidthKernel k : {BandwidthKernel::read, BandwidthKernel::triad, BandwidthKernel::update}) {
       for (double ws : sweep_working_sets(l1, l2, options.dram_cap_bytes)) {
         const long n = std::max(64L, static_cast<long>(ws / (4.0 * streams(k))) / 64 * 64);
@@ -448,7 +557,7 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
         };
         auto work = [&](int t, long repeats) {
           for (long r = 0; r < repeats; ++r)
-            sink[t] += bandwidth_pass(k, buf[3 * t], buf[3 * t + 1], buf[3 * t + 2], n);
+            sink[t] += bandwidth_pass(isa, k, buf[3 * t], buf[3 * t + 1], buf[3 * t + 2], n);
         };
         const int reps = ws > 64e6 ? 3 : options.repetitions;
         auto [seconds, samples] =
@@ -457,13 +566,15 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
         const double bytes = threads * bytes_per_element(k) * n;
         for (double& s : samples) s = bytes / s / 1e9;
         entry["sweep"].push_back({{"kernel", kernel_name(k)},
+                                  {"isa", bandwidth_isa_name(isa)},
                                   {"threads", threads},
                                   {"working_set_bytes_per_thread", 4.0 * streams(k) * n},
                                   {"GBps", bytes / seconds / 1e9},
                                   {"GBps_best", quantile(samples, 1.0)},
                                   {"samples_GBps", samples}});
       }
-      std::fprintf(stderr, "[roofline] sweep %-5s %d thread(s) done\n", kernel_name(k), threads);
+      std::fprintf(stderr, "[roofline] sweep %-5s %-6s %d thread(s) done\n", kernel_name(k),
+                   bandwidth_isa_name(isa), threads);
     }
   }
 
@@ -479,21 +590,24 @@ nlohmann::json measure_ceilings(const CeilingOptions& options) {
             {{"level", band.level},
              {"min_bytes_per_thread", band.min_bytes},
              {"max_bytes_per_thread", std::isinf(band.max_bytes) ? -1.0 : band.max_bytes}});
-        for (const char* kn : {"read", "triad", "update"}) {
-          double best = 0, at = 0;
-          for (const auto& p : entry["sweep"]) {
-            const double ws = p["working_set_bytes_per_thread"];
-            if (p["threads"] == threads && p["kernel"] == kn && ws > band.min_bytes &&
-                ws <= band.max_bytes && p[bw_key].get<double>() > best) {
-              best = p[bw_key];
-              at = ws;
+        for (BandwidthIsa isa : measured_bandwidth_isas())
+          for (const char* kn : {"read", "triad", "update"}) {
+            double best = 0, at = 0;
+            for (const auto& p : entry["sweep"]) {
+              const double ws = p["working_set_bytes_per_thread"];
+              if (p["threads"] == threads && p["kernel"] == kn && p["isa"] == bandwidth_isa_name(isa) &&
+                  ws > band.min_bytes && ws <= band.max_bytes && p[bw_key].get<double>() > best) {
+                best = p[bw_key];
+                at = ws;
+              }
+            }
+            if (best <= 0) continue;
+            roofs["bandwidth_GBps_by_isa"][bandwidth_isa_name(isa)][band.level][kn] = best;
+            if (isa == default_bandwidth_isa()) {
+              roofs["bandwidth_GBps"][band.level][kn] = best;
+              roofs["bandwidth_at_bytes_per_thread"][band.level][kn] = at;
             }
           }
-          if (best > 0) {
-            roofs["bandwidth_GBps"][band.level][kn] = best;
-            roofs["bandwidth_at_bytes_per_thread"][band.level][kn] = at;
-          }
-        }
       }
       for (const auto& p : entry["peak"])
         if (p["threads"] == threads)

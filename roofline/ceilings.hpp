@@ -45,9 +45,23 @@ int streams(BandwidthKernel k);               // arrays of the working set: 1, 3
 // to twice the larger of the L1 and L2 shares (two points per octave over L1, the L1/L2 boundary
 // and L2).
 std::vector<double> sweep_working_sets(double l1_share, double l2_share, double cap);
-// One pass over n float32 elements of the buffers (triad: a = b + q c, update: a += q b);
-// returns a checksum.
-// Uses AVX2 when the CPU has it, else plain loops.
+// The loads and stores a bandwidth kernel issues: plain loops (what the compiler makes of them,
+// SSE2 in the default build), AVX2 (256-bit) or AVX-512 (512-bit). Where the core's data path
+// is as wide as AVX-512, 512-bit accesses move twice the bytes per cycle in L1 and L2, so each
+// variant is held against the roofs of its own ISA, as it is against its own FLOP peak.
+enum class BandwidthIsa { plain, avx2, avx512 };
+const char* bandwidth_isa_name(BandwidthIsa isa);  // "sse2", "avx2", "avx512"
+bool bandwidth_isa_available(BandwidthIsa isa);
+BandwidthIsa default_bandwidth_isa();               // avx2 where the CPU has it, else plain
+std::vector<BandwidthIsa> measured_bandwidth_isas();  // the default, and avx512 if available
+// The bandwidth ISA of a variant compiled for the peak ISA `peak_isa` ("avx2-fma" -> "avx2",
+// "avx512-fma" -> "avx512"; plain C++ -> the default ISA's name, the higher roof).
+std::string bandwidth_isa_for_peak(const std::string& peak_isa);
+// One pass over n float32 elements of the buffers (triad: a = b + q c, update: a += q b), four
+// vectors per loop iteration; returns a checksum. Throws std::invalid_argument when n is not a
+// multiple of 64 or the CPU lacks `isa`. The overload without an ISA uses the default one.
+double bandwidth_pass(BandwidthIsa isa, BandwidthKernel k, float* a, const float* b,
+                      const float* c, long n);
 double bandwidth_pass(BandwidthKernel k, float* a, const float* b, const float* c, long n);
 
 // ---- Memory levels ----------------------------------------------------------------------------

@@ -67,19 +67,24 @@ def main(report_path, png_path):
     # The level roofs the kernels are held against ("roof L1": highest bandwidth kernel), or the
     # triad of reports written before them.
     prefix = "roof " if any(k.startswith("roof ") for k in roofs) else "triad "
+    # "roof L1" is the default (avx2) roof, "roof L1 avx512" the one measured with 512-bit loads
+    # and stores that the avx512 variants are held against: drawn dotted, one thread only.
     levels = [(name[len(prefix):], v) for name, v in roofs.items() if name.startswith(prefix)]
     order = {"L1": 0, "L1d": 0, "L2": 1, "L3": 2, "DRAM": 3}
-    levels.sort(key=lambda lv: order.get(lv[0], 9))
+    levels.sort(key=lambda lv: (order.get(lv[0].split()[0], 9), lv[0]))
     roof_handles = []  # memory roofs in their own legend: text along the lines covered points
-    for level, v in levels:
+    for name, v in levels:
+        level, isa = (name.split() + [""])[:2]
         color = plot_style.level_colour(level)
-        for key, style in (("1", "-"), ("all", "--")):
+        keys = (("1", ":"),) if isa else (("1", "-"), ("all", "--"))
+        for key, style in keys:
             bw = v[key]
             if bw <= 0:
                 continue
             line, = ax.plot([xs[0], top / bw], [bw * xs[0], top], style, color=color, lw=1.0)
             if key == "1":
-                line.set_label("%s %.0f GB/s (%d thr: %.0f)" % (level, v["1"], threads, v["all"]))
+                line.set_label("%s %.0f GB/s (%d thr: %.0f)" % (name, v["1"], threads, v["all"])
+                               if not isa else "%s %.0f GB/s (1 thr)" % (name, v["1"]))
                 roof_handles.append(line)
     for p in r["points"]:
         variant = p["variant"]
@@ -94,7 +99,7 @@ def main(report_path, png_path):
         if h not in roof_handles:
             seen.setdefault(lab, h)
     roof_legend = ax.legend(roof_handles, [h.get_label() for h in roof_handles], fontsize=7,
-                            loc="upper left", title="triad bandwidth", title_fontsize=7)
+                            loc="upper left", title="bandwidth roofs (dotted: avx512)", title_fontsize=7)
     ax.add_artist(roof_legend)
     ax.legend(seen.values(), seen.keys(), fontsize=8, loc="lower right")
     ax.set_xscale("log")

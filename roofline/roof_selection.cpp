@@ -7,7 +7,7 @@
 namespace fewha::roofline {
 
 std::vector<LevelRoof> level_roofs(const nlohmann::json& host_entry, int threads,
-                                   const std::string& set) {
+                                   const std::string& set, const std::string& bandwidth_isa) {
   const std::string key = std::to_string(threads);
   if (!host_entry.contains(set) || !host_entry[set].contains(key))
     throw std::out_of_range("the ceilings have no " + set + " for " + key + " thread(s)");
@@ -19,8 +19,13 @@ std::vector<LevelRoof> level_roofs(const nlohmann::json& host_entry, int threads
     lr.min_bytes = band.at("min_bytes_per_thread").get<double>();
     const double max = band.at("max_bytes_per_thread").get<double>();
     lr.max_bytes = max < 0 ? std::numeric_limits<double>::infinity() : max;
-    if (r.contains("bandwidth_GBps") && r["bandwidth_GBps"].contains(lr.level))
-      for (const auto& [kernel, bw] : r["bandwidth_GBps"][lr.level].items())
+    const bool own = !bandwidth_isa.empty() && r.contains("bandwidth_GBps_by_isa") &&
+                     r["bandwidth_GBps_by_isa"].contains(bandwidth_isa);
+    const nlohmann::json empty = nlohmann::json::object();
+    const nlohmann::json& bws = own ? r["bandwidth_GBps_by_isa"][bandwidth_isa]
+                                    : r.contains("bandwidth_GBps") ? r["bandwidth_GBps"] : empty;
+    if (bws.contains(lr.level))
+      for (const auto& [kernel, bw] : bws[lr.level].items())
         if (bw.get<double>() > lr.GBps) lr.GBps = bw.get<double>(), lr.kernel = kernel;
     if (lr.GBps > 0) out.push_back(lr);
   }

@@ -36,9 +36,12 @@ struct RoofChoice {
 };
 
 // The level roofs at `threads` from a ceilings host entry (fastest level first). `set` is "roofs"
-// or "roofs_best". Ceilings files written before the update kernel existed give read and triad.
+// or "roofs_best". `bandwidth_isa` ("avx2", "avx512", roofline/ceilings.hpp) picks the roofs
+// measured with that ISA's loads and stores; empty, or a ceilings file without per-ISA roofs,
+// gives the default ones. Ceilings files written before the update kernel existed give read and
+// triad.
 std::vector<LevelRoof> level_roofs(const nlohmann::json& host_entry, int threads,
-                                   const std::string& set);
+                                   const std::string& set, const std::string& bandwidth_isa = "");
 
 // The level holding a per-thread working set of `bytes`, and its roof. Throws
 // std::invalid_argument when `levels` is empty.

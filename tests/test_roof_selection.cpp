@@ -111,5 +111,31 @@ TEST(RoofSelection, LevelRoofsFromACeilingsDocument) {
   EXPECT_THROW(home_roof({}, 1e3), std::invalid_argument);
 }
 
+TEST(RoofSelection, EachIsaHasItsOwnBandwidthRoofs) {
+  // avx512 variants are held against the roofs of the 512-bit kernels, the others against the
+  // default ones; an ISA the ceilings did not measure, or an old file, gives the default roofs.
+  const nlohmann::json bands = {
+      {{"level", "L1"}, {"min_bytes_per_thread", 0.0}, {"max_bytes_per_thread", 24576.0}},
+      {{"level", "L2"}, {"min_bytes_per_thread", 98304.0}, {"max_bytes_per_thread", 524288.0}}};
+  const nlohmann::json avx2 = {{"L1", {{"triad", 340.0}, {"update", 338.0}}},
+                               {"L2", {{"update", 280.0}}}};
+  const nlohmann::json avx512 = {{"L1", {{"triad", 610.0}, {"update", 600.0}}},
+                                 {"L2", {{"update", 300.0}}}};
+  nlohmann::json entry;
+  entry["roofs"]["1"] = {{"bands", bands},
+                         {"bandwidth_GBps", avx2},
+                         {"bandwidth_GBps_by_isa", {{"avx2", avx2}, {"avx512", avx512}}}};
+  EXPECT_DOUBLE_EQ(level_roofs(entry, 1, "roofs")[0].GBps, 340);
+  EXPECT_DOUBLE_EQ(level_roofs(entry, 1, "roofs", "avx2")[0].GBps, 340);
+  const auto wide = level_roofs(entry, 1, "roofs", "avx512");
+  ASSERT_EQ(wide.size(), 2u);
+  EXPECT_DOUBLE_EQ(wide[0].GBps, 610);
+  EXPECT_EQ(wide[0].kernel, "triad");
+  EXPECT_DOUBLE_EQ(wide[1].GBps, 300);
+  EXPECT_DOUBLE_EQ(level_roofs(entry, 1, "roofs", "sse2")[0].GBps, 340);
+  entry["roofs"]["1"].erase("bandwidth_GBps_by_isa");
+  EXPECT_DOUBLE_EQ(level_roofs(entry, 1, "roofs", "avx512")[0].GBps, 340);
+}
+
 }  // namespace
 }  // namespace fewha::roofline

@@ -60,6 +60,36 @@ TEST(RooflineCeilings, BandwidthKernelsComputeReadAndTriad) {
   std::free(pa), std::free(pb), std::free(pc);
 }
 
+TEST(RooflineCeilings, EveryBandwidthIsaComputesTheSameKernels) {
+  // Each ISA's read, triad and update, on 64-byte aligned buffers of a few unrolled blocks.
+  const long n = 320;
+  auto buffer = [n] { return static_cast<float*>(std::aligned_alloc(64, n * sizeof(float))); };
+  float *a = buffer(), *b = buffer(), *c = buffer();
+  for (long i = 0; i < n; ++i) b[i] = float(i % 10), c[i] = 2.f * float(i % 3);
+  double want = 0;
+  for (long i = 0; i < n; ++i) want += b[i];
+  for (BandwidthIsa isa : {BandwidthIsa::plain, BandwidthIsa::avx2, BandwidthIsa::avx512}) {
+    SCOPED_TRACE(bandwidth_isa_name(isa));
+    if (!bandwidth_isa_available(isa)) {
+      EXPECT_THROW(bandwidth_pass(isa, BandwidthKernel::read, a, b, c, n), std::invalid_argument);
+      continue;
+    }
+    EXPECT_DOUBLE_EQ(bandwidth_pass(isa, BandwidthKernel::read, a, b, c, n), want);
+    std::fill(a, a + n, 0.f);
+    bandwidth_pass(isa, BandwidthKernel::triad, a, b, c, n);
+    for (long i = 0; i < n; ++i) ASSERT_FLOAT_EQ(a[i], b[i] + 0.5f * c[i]) << "element " << i;
+    for (long i = 0; i < n; ++i) a[i] = float(i);
+    bandwidth_pass(isa, BandwidthKernel::update, a, c, nullptr, n);
+    for (long i = 0; i < n; ++i) ASSERT_FLOAT_EQ(a[i], float(i) + 1e-7f * c[i]) << "element " << i;
+  }
+  EXPECT_STREQ(bandwidth_isa_name(BandwidthIsa::avx512), "avx512");
+  EXPECT_EQ(bandwidth_isa_for_peak("avx512-fma"), "avx512");
+  EXPECT_EQ(bandwidth_isa_for_peak("avx2-fma"), "avx2");
+  EXPECT_EQ(bandwidth_isa_for_peak("sse2"), bandwidth_isa_name(default_bandwidth_isa()));
+  EXPECT_EQ(measured_bandwidth_isas().front(), default_bandwidth_isa());
+  std::free(a), std::free(b), std::free(c);
+}
+
 TEST(RooflineCeilings, SweepHasTwoPointsPerOctaveOverL1AndL2) {
   // 48 KiB L1, 1 MiB L2, 8 MiB cap: powers of 2 from 4 KiB, and 1.5 x 2^k up to 2 MiB.
   const std::vector<double> ws = sweep_working_sets(48 << 10, 1 << 20, 8 << 20);
@@ -124,12 +154,25 @@ TEST(RooflineCeilings, JsonDocumentKeyedByHost) {
   EXPECT_TRUE(e.at("machine").contains("commit"));
   EXPECT_TRUE(e.at("conventions").at("triad").get<std::string>().find("write-allocate") !=
               std::string::npos);
-  // Read, triad and update at the working sets of sweep_working_sets (4 KiB .. 1 MiB).
+  // Read, triad and update at the working sets of sweep_working_sets (4 KiB .. 1 MiB), once per
+  // measured ISA, and each ISA's roofs.
   const auto caches = cache_levels();
   const int cores = fewha::machine_topology().physical_cores;
   const double share1 = caches.empty() ? 0 : per_thread_share(caches[0], 1, cores);
   const double share2 = caches.size() < 2 ? 0 : per_thread_share(caches[1], 1, cores);
-  EXPECT_EQ(e.at("sweep").size(), 3u * sweep_working_sets(share1, share2, 1 << 20).size());
+  const auto isas = measured_bandwidth_isas();
+  EXPECT_EQ(e.at("sweep").size(),
+            isas.size() * 3u * sweep_working_sets(share1, share2, 1 << 20).size());
+  for (BandwidthIsa isa : isas) {
+    EXPECT_TRUE(e.at("roofs").at("1").at("bandwidth_GBps_by_isa").contains(bandwidth_isa_name(isa)))
+        << bandwidth_isa_name(isa);
+    int n = 0;
+    for (const auto& p : e.at("sweep")) n += p.at("isa") == bandwidth_isa_name(isa);
+    EXPECT_EQ(n, 3 * static_cast<int>(sweep_working_sets(share1, share2, 1 << 20).size()));
+  }
+  EXPECT_EQ(e.at("roofs").at("1").at("bandwidth_GBps"),
+            e.at("roofs").at("1").at("bandwidth_GBps_by_isa").at(
+                bandwidth_isa_name(default_bandwidth_isa())));
   for (const char* k : {"read", "triad", "update"}) {
     int n = 0;
     for (const auto& p : e.at("sweep")) n += p.at("kernel") == k;

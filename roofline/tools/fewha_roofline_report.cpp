@@ -81,7 +81,7 @@ struct Roofline {
 
   double peak() const { return roofline::roof_peak_GFLOPs(*host, isa, threads, set) * 1e9; }
   std::vector<roofline::LevelRoof> levels() const {
-    return roofline::level_roofs(*host, threads, set);
+    return roofline::level_roofs(*host, threads, set, roofline::bandwidth_isa_for_peak(isa));
   }
   // The roof of a working set (bytes of the whole call, split over the threads); with the
   // achieved bandwidth (B/s), raised when the kernel beats it.
@@ -240,7 +240,9 @@ json point(const std::string& kernel, const std::string& size, const std::string
   const double floor = roof.floor_seconds(cost, r);
   return {{"kernel", kernel},           {"size", size},
           {"variant", variant},         {"threads", roof.threads},
-          {"isa_roof", roof.isa},       {"flops", cost.flops},
+          {"isa_roof", roof.isa},
+          {"bandwidth_isa", roofline::bandwidth_isa_for_peak(roof.isa)},
+          {"flops", cost.flops},
           {"bytes", cost.bytes},        {"intensity", cost.intensity()},
           {"working_set_bytes", working_set},
           {"seconds", seconds},         {"GFLOPs", achieved / 1e9},
@@ -273,15 +275,34 @@ std::string roof_choice_markdown(const json& j) {
      << "band of working sets; a working set between two bands (`L1/L2`: partly in each) is held "
      << "against the faster level, the upper bound. A kernel that beats its level's roof is held "
      << "against the next faster roof it does not beat (`raised`); one above every roof is marked "
-     << "**above roof** (the ceilings then do not bound it: remeasure them).\n\n";
+     << "**above roof** (the ceilings then do not bound it: remeasure them). The bandwidth "
+     << "kernels run once per ISA: the avx512 variants are held against the roofs measured with "
+     << "512-bit loads and stores, every other variant against the 256-bit (avx2) ones, just as "
+     << "each is held against its own ISA's FLOP peak.\n\n";
   if (j.contains("level_roofs_1")) {
-    md << "| level | band of working sets per thread (1 thread) | roof GB/s | reached by |\n"
-       << "|---|---|---:|---|\n";
+    std::vector<std::string> isas;  // the other ISAs' columns
+    for (const json& l : j["level_roofs_1"])
+      if (l.contains("by_isa"))
+        for (const auto& [isa, v] : l["by_isa"].items())
+          if ((void)v, std::find(isas.begin(), isas.end(), isa) == isas.end()) isas.push_back(isa);
+    md << "| level | band of working sets per thread (1 thread) | roof GB/s | reached by |";
+    for (const auto& isa : isas) md << " roof GB/s, " << isa << " | reached by |";
+    md << "\n|---|---|---:|---|";
+    for (std::size_t i = 0; i < isas.size(); ++i) md << "---:|---|";
+    md << "\n";
     for (const json& l : j["level_roofs_1"]) {
       const double hi = l["max_bytes_per_thread"];
       md << "| " << l["level"].get<std::string>() << " | (" << fmt("%.3g", l["min_bytes_per_thread"]) << ", "
          << (hi < 0 ? std::string("inf") : fmt("%.3g", hi)) << "] B | " << fmt("%.1f", l["GBps"])
-         << " | " << l["kernel"].get<std::string>() << " |\n";
+         << " | " << l["kernel"].get<std::string>() << " |";
+      for (const auto& isa : isas) {
+        if (l.contains("by_isa") && l["by_isa"].contains(isa))
+          md << " " << fmt("%.1f", l["by_isa"][isa]["GBps"]) << " | "
+             << l["by_isa"][isa]["kernel"].get<std::string>() << " |";
+        else
+          md << " - | - |";
+      }
+      md << "\n";
     }
     md << "\n";
   }
@@ -338,6 +359,7 @@ std::string markdown(const json& j) {
        << fmt("%.3f", p["intensity"]) << " | " << fmt("%.1f", 1e6 * p["seconds"].get<double>())
        << " | " << fmt("%.2f", p["GFLOPs"]) << " | " << fmt("%.1f", p["GBps"]) << " | "
        << p["home_level"].get<std::string>() << " | " << p["level"].get<std::string>()
+       << (p.value("bandwidth_isa", "") == "avx512" ? " avx512" : "")
        << (p["roof_raised"].get<bool>() ? " (raised)" : "") << " | "
        << fmt("%.1f", p["roof_GBps"]) << " | " << p["bound"].get<std::string>() << " | "
        << fmt("%.2f", p["attainable_GFLOPs"]) << " | " << fmt("%.0f", p["percent_of_roof"])
@@ -424,6 +446,22 @@ int run(const Options& o) {
             {{"level", l.level}, {"GBps", l.GBps}, {"kernel", l.kernel},
              {"min_bytes_per_thread", l.min_bytes},
              {"max_bytes_per_thread", std::isinf(l.max_bytes) ? -1.0 : l.max_bytes}});
+    }
+    // The roofs of the other ISAs the ceilings measured ("roof L1 avx512"), for the variants
+    // compiled for them.
+    const json& at_t = entry[set][std::to_string(t)];
+    if (!at_t.contains("bandwidth_GBps_by_isa")) continue;
+    const std::string default_isa =
+        roofline::bandwidth_isa_name(roofline::default_bandwidth_isa());
+    for (const auto& [bw_isa, unused] : at_t["bandwidth_GBps_by_isa"].items()) {
+      (void)unused;
+      if (bw_isa == default_isa) continue;
+      for (const roofline::LevelRoof& l : roofline::level_roofs(entry, t, set, bw_isa)) {
+        j["roofs_summary"]["roof " + l.level + " " + bw_isa][column] = l.GBps;
+        if (std::string(column) == "1")
+          for (json& row : j["level_roofs_1"])
+            if (row["level"] == l.level) row["by_isa"][bw_isa] = {{"GBps", l.GBps}, {"kernel", l.kernel}};
+      }
     }
   }
   const json& cm = entry.at("machine");
