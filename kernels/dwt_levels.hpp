@@ -10,16 +10,30 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 
 #include "kernels/dwt.hpp"
 #include "kernels/dwt_filters.hpp"
 
 namespace fewha::kernels {
 
-// Where a level's extended line goes: after the m x m intermediate in `work`
-// (m*m + m + 4 <= n*n + 2n holds for every level except m = n = 2, which uses the stack).
-static inline float* dwt_line_scratch(int m, float* work, float* small_line) {
-  return m >= 4 ? work + static_cast<std::size_t>(m) * m : small_line;
+// Where level m's m x m intermediate and extended line go in `work` (n*n + 2n floats): the line
+// after the intermediate (m*m + m + 4 <= n*n + 2n holds for every level except m = n = 2, which
+// uses the stack). The intermediate starts on a 64-byte boundary when the shift still leaves
+// room for the line: its rows (m floats, whole cache lines for m >= 16) then never straddle two
+// lines, whatever the caller's alignment of `work`; a 64-byte vector row access that straddles
+// costs two cache accesses.
+struct DwtLevelScratch {
+  float* block;
+  float* line;
+};
+static inline DwtLevelScratch dwt_level_scratch(int n, int m, float* work, float* small_line) {
+  if (m < 4) return {work, small_line};
+  const std::size_t block = static_cast<std::size_t>(m) * m;
+  const std::size_t misaligned = (reinterpret_cast<std::uintptr_t>(work) % 64) / sizeof(float);
+  const std::size_t shift = misaligned == 0 ? 0 : 16 - misaligned;
+  if (block + shift + m + 4 > dwt2_work_size(n)) return {work, work + block};
+  return {work + shift, work + shift + block};
 }
 
 // Forward W on an n x n grid (Mallat layout, as kernels::dwt2_forward): rows then columns of the
@@ -37,8 +51,9 @@ static void dwt2_forward_by_levels(int n, int levels, const float* in, float* ou
   float small_line[6];
   const float* src = in;
   for (int m = n; m >= 2; m /= 2) {
-    analyse_rows(m, src, n, work, 0, m, dwt_line_scratch(m, work, small_line));
-    analyse_columns(m, work, out, n, 0, m / 2);
+    const DwtLevelScratch scratch = dwt_level_scratch(n, m, work, small_line);
+    analyse_rows(m, src, n, scratch.block, 0, m, scratch.line);
+    analyse_columns(m, scratch.block, out, n, 0, m / 2);
     src = out;
   }
 }
@@ -58,8 +73,9 @@ static void dwt2_inverse_by_levels(int n, int levels, const float* in, float* ou
   // straight from in: nothing is copied into out first.
   float small_line[6];
   for (int m = 2; m <= n; m *= 2) {
-    synthesise_columns(m, m == 2 ? in : out, in, n, work, 0, m);
-    synthesise_rows(m, work, out, n, 0, m, dwt_line_scratch(m, work, small_line));
+    const DwtLevelScratch scratch = dwt_level_scratch(n, m, work, small_line);
+    synthesise_columns(m, m == 2 ? in : out, in, n, scratch.block, 0, m);
+    synthesise_rows(m, scratch.block, out, n, 0, m, scratch.line);
   }
 }
 
