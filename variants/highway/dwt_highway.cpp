@@ -47,7 +47,10 @@ constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
 // db3 filters in float (kernels/dwt_filters.hpp): lo = dec_lo, hi[k] = (-1)^(k+1) lo[5 - k].
 constexpr const float* kLo = kernels::kDb3Lo<float>;
 constexpr const float* kHi = kernels::kDb3Hi<float>;
-using kernels::dwt_wrap;  // for idx >= -m, outside inner loops
+
+// idx mod m for idx >= -m and m a power of two (every level's size): a mask, not the division of
+// kernels::dwt_wrap, which the column passes would pay 3-6 times per output row.
+HWY_INLINE int WrapPow2(int idx, int m) { return (idx + m) & (m - 1); }
 
 template <class D>
 HWY_INLINE int LanesOf(D d) {
@@ -173,15 +176,20 @@ HWY_INLINE void AlternatingTaps(D d, V<D> coef[6]) {
 }
 
 // Rows of m/2 >= N = Lanes(d) >= 2 (both powers of two), filtered in registers: no split copy
-// of the row, whose stores the filter's straddling loads would wait for; the two loads that wrap
-// around the row, x[-2 ..] and x[m - N + 2 ..], are blends of two loads rotated by 2 lanes.
+// of the row, whose stores the filter's straddling loads would wait for. The even and odd
+// samples of the extension at i, i + 1, i + 2 are the even and odd lanes of the pairs of loads
+// at 2i - 2, 2i, 2i + 2 (ConcatEven / ConcatOdd: one two-source shuffle each); the two loads that
+// wrap around the row, x[-2 ..] and x[m - N + 2 ..], are blends of two loads rotated by 2 lanes.
 template <class D>
 void AnalyseRowsIn(D d, int m, const float* src, int src_stride, float* dst, int r0, int r1) {
   using VD = V<D>;
   const int n = LanesOf(d);
   const int half = m / 2;
-  VD coef[6];
-  AlternatingTaps(d, coef);
+  VD lo[6], hi[6];
+  for (int k = 0; k < 6; ++k) {
+    lo[k] = hn::Set(d, kLo[k]);
+    hi[k] = hn::Set(d, kHi[k]);
+  }
   HWY_ALIGN int32_t right[kMaxLanes], left[kMaxLanes];
   for (int q = 0; q < n; ++q) {
     right[q] = (q + n - 2) % n;
@@ -203,13 +211,26 @@ void AnalyseRowsIn(D d, int m, const float* src, int src_stride, float* dst, int
     const VD tail = hn::TableLookupLanes(hn::IfThenElse(tail_lanes, row_start, row_end),
                                          rotate_left);
     for (int i = 0; i < half; i += n) {  // whole vectors
-      const float* e = x + 2 * i - 2;
-      const VD first = AnalysePairs<D>(i == 0 ? head : hn::LoadU(d, e), hn::LoadU(d, e + 2),
-                                       hn::LoadU(d, e + 4), coef);
-      const VD second = AnalysePairs<D>(hn::LoadU(d, e + n), hn::LoadU(d, e + n + 2),
-                                        i == last ? tail : hn::LoadU(d, e + n + 4), coef);
-      hn::StoreU(hn::ConcatEven(d, second, first), d, a + i);
-      hn::StoreU(hn::ConcatOdd(d, second, first), d, dd + i);
+      const float* e = x + 2 * i - 2;    // e[j] = x[(2i - 2 + j) mod m]
+      const VD l0 = i == 0 ? head : hn::LoadU(d, e), l1 = hn::LoadU(d, e + n);
+      const VD l2 = hn::LoadU(d, e + 2), l3 = hn::LoadU(d, e + n + 2);
+      const VD l4 = hn::LoadU(d, e + 4), l5 = i == last ? tail : hn::LoadU(d, e + n + 4);
+      const VD e0 = hn::ConcatEven(d, l1, l0), o0 = hn::ConcatOdd(d, l1, l0);  // even[i ..]
+      const VD e1 = hn::ConcatEven(d, l3, l2), o1 = hn::ConcatOdd(d, l3, l2);  // even[i + 1 ..]
+      const VD e2 = hn::ConcatEven(d, l5, l4), o2 = hn::ConcatOdd(d, l5, l4);  // even[i + 2 ..]
+      VD va = hn::Mul(lo[5], e0), vd = hn::Mul(hi[5], e0);
+      va = hn::MulAdd(lo[4], o0, va);
+      vd = hn::MulAdd(hi[4], o0, vd);
+      va = hn::MulAdd(lo[3], e1, va);
+      vd = hn::MulAdd(hi[3], e1, vd);
+      va = hn::MulAdd(lo[2], o1, va);
+      vd = hn::MulAdd(hi[2], o1, vd);
+      va = hn::MulAdd(lo[1], e2, va);
+      vd = hn::MulAdd(hi[1], e2, vd);
+      va = hn::MulAdd(lo[0], o2, va);
+      vd = hn::MulAdd(hi[0], o2, vd);
+      hn::StoreU(va, d, a + i);
+      hn::StoreU(vd, d, dd + i);
     }
   }
 }
@@ -252,7 +273,7 @@ void AnalyseColumnsIn(D d, int m, const float* src, float* dst, int dst_stride, 
   for (int i = i0; i < i1; ++i) {
     const float* r[6];
     for (int k = 0; k < 6; ++k)
-      r[k] = src + static_cast<std::size_t>(dwt_wrap(2 * i + 3 - k, m)) * m;
+      r[k] = src + static_cast<std::size_t>(WrapPow2(2 * i + 3 - k, m)) * m;
     float* a = dst + static_cast<std::size_t>(i) * dst_stride;
     float* dd = dst + static_cast<std::size_t>(half + i) * dst_stride;
     ForBlocks(d, m, [&](int x, std::size_t count) {
@@ -289,7 +310,7 @@ SynthesisRows SynthesisRowsOf(int m, const float* approx, const float* details, 
   const int half = m / 2;
   SynthesisRows r;
   for (int j = 0; j < 3; ++j) {
-    const int i = dwt_wrap(p - 1 + j, half);
+    const int i = WrapPow2(p - 1 + j, half);
     r.ar[j] = approx + static_cast<std::size_t>(i) * src_stride;
     r.ad[j] = details + static_cast<std::size_t>(i) * src_stride;
     r.dr[j] = details + static_cast<std::size_t>(half + i) * src_stride;
