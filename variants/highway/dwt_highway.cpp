@@ -260,7 +260,9 @@ void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, in
 #endif
 
 // Column pass: output row i = sum_k h[k] src row (2i + 3 - k) mod m (src stride m), written to
-// dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride; i in [i0, i1).
+// dst rows i (low-pass) and m/2 + i (high-pass), stride dst_stride; i in [i0, i1). Rows i and
+// i + 1 go together where the range has both: they share 4 of their 6 source rows, so 8 loads
+// feed 24 multiply-adds (12 for one row). Each output keeps the order k = 0..5 (the same bits).
 template <class D>
 void AnalyseColumnsIn(D d, int m, const float* src, float* dst, int dst_stride, int i0, int i1) {
   using VD = V<D>;
@@ -270,7 +272,31 @@ void AnalyseColumnsIn(D d, int m, const float* src, float* dst, int dst_stride, 
     lo[k] = hn::Set(d, kLo[k]);
     hi[k] = hn::Set(d, kHi[k]);
   }
-  for (int i = i0; i < i1; ++i) {
+  int i = i0;
+  for (; i + 1 < i1; i += 2) {
+    const float* r[8];  // r[t] = src row (2i + 5 - t) mod m: rows k of output i + 1, k + 2 of i
+    for (int t = 0; t < 8; ++t)
+      r[t] = src + static_cast<std::size_t>(WrapPow2(2 * i + 5 - t, m)) * m;
+    float* a = dst + static_cast<std::size_t>(i) * dst_stride;
+    float* dd = dst + static_cast<std::size_t>(half + i) * dst_stride;
+    ForBlocks(d, m, [&](int x, std::size_t count) {
+      VD v[8];
+      for (int t = 0; t < 8; ++t) v[t] = Load(d, r[t] + x, count);
+      VD va = hn::Mul(lo[0], v[2]), vd = hn::Mul(hi[0], v[2]);
+      VD wa = hn::Mul(lo[0], v[0]), wd = hn::Mul(hi[0], v[0]);
+      for (int k = 1; k < 6; ++k) {
+        va = hn::MulAdd(lo[k], v[k + 2], va);
+        vd = hn::MulAdd(hi[k], v[k + 2], vd);
+        wa = hn::MulAdd(lo[k], v[k], wa);
+        wd = hn::MulAdd(hi[k], v[k], wd);
+      }
+      Store(d, va, a + x, count);
+      Store(d, vd, dd + x, count);
+      Store(d, wa, a + dst_stride + x, count);
+      Store(d, wd, dd + dst_stride + x, count);
+    });
+  }
+  for (; i < i1; ++i) {
     const float* r[6];
     for (int k = 0; k < 6; ++k)
       r[k] = src + static_cast<std::size_t>(WrapPow2(2 * i + 3 - k, m)) * m;
@@ -296,20 +322,21 @@ void AnalyseColumns(int m, const float* src, float* dst, int dst_stride, int i0,
 
 // ---- synthesis (the adjoint, gather form) ----------------------------------------------------
 
-// The three coefficient rows of output rows 2p and 2p + 1, shared by the even and the odd row:
-// a rows i_j = (p - 1 + j) mod m/2, whose approximation half [0, m/2) comes from `approx` and
-// detail half from `details`, and the d rows m/2 + i_j (all from `details`, stride src_stride).
+// The coefficient rows of output rows 2p and 2p + 1 (j = 0, 1, 2), and of 2p + 2 and 2p + 3
+// (j = 1, 2, 3): a rows i_j = (p - 1 + j) mod m/2, whose approximation half [0, m/2) comes from
+// `approx` and detail half from `details`, and the d rows m/2 + i_j (all from `details`, stride
+// src_stride).
 struct SynthesisRows {
-  const float* ar[3];  // a rows in approx: samples [0, m/2)
-  const float* ad[3];  // a rows in details: samples [m/2, m)
-  const float* dr[3];
+  const float* ar[4];  // a rows in approx: samples [0, m/2)
+  const float* ad[4];  // a rows in details: samples [m/2, m)
+  const float* dr[4];
 };
 
 SynthesisRows SynthesisRowsOf(int m, const float* approx, const float* details, int src_stride,
                               int p) {
   const int half = m / 2;
   SynthesisRows r;
-  for (int j = 0; j < 3; ++j) {
+  for (int j = 0; j < 4; ++j) {
     const int i = WrapPow2(p - 1 + j, half);
     r.ar[j] = approx + static_cast<std::size_t>(i) * src_stride;
     r.ad[j] = details + static_cast<std::size_t>(i) * src_stride;
@@ -373,11 +400,57 @@ void SynthesiseColumnPairPart(D d, const float* const ar[3], const float* const 
   });
 }
 
+// Samples [x0, x0 + n) of output rows 2p .. 2p + 3 together (out[k] = row 2p + k): the two
+// pairs share the coefficient rows p and p + 1, so 8 loads feed 24 multiply-adds (12 for one
+// pair). Each row's sum keeps SynthesiseColumnRowPart's order (the same bits).
+template <class D>
+void SynthesiseColumnQuadPart(D d, const float* const ar[4], const float* const dr[4], int x0,
+                              int n, float* const out[4]) {
+  using VD = V<D>;
+  const VD le0 = hn::Set(d, kLo[1]), le1 = hn::Set(d, kLo[3]), le2 = hn::Set(d, kLo[5]);
+  const VD he0 = hn::Set(d, kHi[1]), he1 = hn::Set(d, kHi[3]), he2 = hn::Set(d, kHi[5]);
+  const VD lo0 = hn::Set(d, kLo[0]), lo1 = hn::Set(d, kLo[2]), lo2 = hn::Set(d, kLo[4]);
+  const VD ho0 = hn::Set(d, kHi[0]), ho1 = hn::Set(d, kHi[2]), ho2 = hn::Set(d, kHi[4]);
+  ForBlocks(d, n, [&](int i, std::size_t count) {
+    const int x = x0 + i;
+    const VD a0 = Load(d, ar[0] + x, count), d0 = Load(d, dr[0] + x, count);
+    const VD a1 = Load(d, ar[1] + x, count), d1 = Load(d, dr[1] + x, count);
+    const VD a2 = Load(d, ar[2] + x, count), d2 = Load(d, dr[2] + x, count);
+    const VD a3 = Load(d, ar[3] + x, count), d3 = Load(d, dr[3] + x, count);
+    VD ve = hn::Mul(le0, a0), vo = hn::Mul(lo0, a0);
+    VD we = hn::Mul(le0, a1), wo = hn::Mul(lo0, a1);
+    ve = hn::MulAdd(he0, d0, ve);
+    vo = hn::MulAdd(ho0, d0, vo);
+    we = hn::MulAdd(he0, d1, we);
+    wo = hn::MulAdd(ho0, d1, wo);
+    ve = hn::MulAdd(le1, a1, ve);
+    vo = hn::MulAdd(lo1, a1, vo);
+    we = hn::MulAdd(le1, a2, we);
+    wo = hn::MulAdd(lo1, a2, wo);
+    ve = hn::MulAdd(he1, d1, ve);
+    vo = hn::MulAdd(ho1, d1, vo);
+    we = hn::MulAdd(he1, d2, we);
+    wo = hn::MulAdd(ho1, d2, wo);
+    ve = hn::MulAdd(le2, a2, ve);
+    vo = hn::MulAdd(lo2, a2, vo);
+    we = hn::MulAdd(le2, a3, we);
+    wo = hn::MulAdd(lo2, a3, wo);
+    ve = hn::MulAdd(he2, d2, ve);
+    vo = hn::MulAdd(ho2, d2, vo);
+    we = hn::MulAdd(he2, d3, we);
+    wo = hn::MulAdd(ho2, d3, wo);
+    Store(d, ve, out[0] + x, count);
+    Store(d, vo, out[1] + x, count);
+    Store(d, we, out[2] + x, count);
+    Store(d, wo, out[3] + x, count);
+  });
+}
+
 // Column synthesis: row y = 2p + s of dst (stride m), y in [y0, y1), = sum over j = 0, 1, 2 of
 // lo[1 - s + 2j] a_row(i_j) + hi[1 - s + 2j] d_row(i_j), i_j = (p - 1 + j) mod m/2; the a rows
 // are rows [0, m/2), the d rows rows [m/2, m) of the block (stride src_stride), the approximation
-// from approx and the rest from details. Rows 2p and 2p + 1 inside the range go in pairs; a tile
-// may start or end between them.
+// from approx and the rest from details. Rows inside the range go four (two pairs 2p, 2p + 1) or
+// two at a time; a tile may start or end between them.
 template <class D>
 void SynthesiseColumnsIn(D d, int m, const float* approx, const float* details, int src_stride,
                          float* dst, int y0, int y1) {
@@ -386,7 +459,12 @@ void SynthesiseColumnsIn(D d, int m, const float* approx, const float* details, 
   while (y < y1) {
     const SynthesisRows r = SynthesisRowsOf(m, approx, details, src_stride, y / 2);
     float* out = dst + static_cast<std::size_t>(y) * m;
-    if (y % 2 == 0 && y + 1 < y1) {
+    if (y % 2 == 0 && y + 3 < y1) {
+      float* const rows[4] = {out, out + m, out + 2 * m, out + 3 * m};
+      SynthesiseColumnQuadPart(d, r.ar, r.dr, 0, half, rows);
+      SynthesiseColumnQuadPart(d, r.ad, r.dr, half, half, rows);
+      y += 4;
+    } else if (y % 2 == 0 && y + 1 < y1) {
       SynthesiseColumnPairPart(d, r.ar, r.dr, 0, half, out, out + m);
       SynthesiseColumnPairPart(d, r.ad, r.dr, half, half, out, out + m);
       y += 2;
