@@ -527,6 +527,25 @@ HWY_INLINE ExtendedBlock<D> ExtendedBlockOf(D d, const RowEnds<D>& ends, const f
   return b;
 }
 
+// {ev[0], od[0], ev[1], od[1], ...}: 2N floats at out. With 512-bit vectors two two-source
+// permutes (vpermt2ps) do what StoreInterleaved2 does there with six shuffles (an unpack pair
+// and four 128-bit block shuffles); the same floats land in the same places.
+template <class D>
+HWY_INLINE void StoreEvenOdd(D d, V<D> ev, V<D> od, float* out) {
+#if HWY_TARGET <= HWY_AVX3
+  if constexpr (sizeof(V<D>) == 64) {
+    const __m512i first = _mm512_setr_epi32(0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7,
+                                            23);
+    const __m512i second = _mm512_setr_epi32(8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14,
+                                             30, 15, 31);
+    hn::StoreU(V<D>{_mm512_permutex2var_ps(ev.raw, first, od.raw)}, d, out);
+    hn::StoreU(V<D>{_mm512_permutex2var_ps(ev.raw, second, od.raw)}, d, out + 16);
+    return;
+  }
+#endif
+  hn::StoreInterleaved2(ev, od, d, out);
+}
+
 // Row synthesis: rows [y0, y1) of src (stride m: a in [0, m/2), d in [m/2, m)) -> the same rows
 // of dst (stride dst_stride), N = Lanes(d) <= m/2 (both powers of two): the coefficients are
 // read in place (ExtendedBlockOf), even and odd samples interleaved on the store.
@@ -559,7 +578,7 @@ void SynthesiseRowsIn(D d, int m, const float* src, float* dst, int dst_stride, 
       od = hn::MulAdd(lo[4], ea.v2, od);
       ev = hn::MulAdd(hi[5], ed.v2, ev);
       od = hn::MulAdd(hi[4], ed.v2, od);
-      hn::StoreInterleaved2(ev, od, d, out + 2 * p);
+      StoreEvenOdd(d, ev, od, out + 2 * p);
     }
   }
 }
