@@ -2,24 +2,26 @@
 // W and the prior D"), written once for every Highway target. Same mathematics and Mallat layout
 // as the reference; only the order of the float additions differs. The algorithm is the avx2
 // variant's (variants/avx2/dwt_avx2.cpp), in width-agnostic form:
-// - Column passes combine whole rows (6 for analysis, 3 + 3 for synthesis), vectorised over x.
+// - Every pass of level m runs on the widest whole vectors that fit its rows (m for the analysis
+//   columns, m/2 for the rest): with 16 lanes the levels m <= 16 take 8-, 4-, 2- or 1-lane
+//   vectors (WithWidestTag), not masked partial ones. Each lane does the same arithmetic at any
+//   width, so the result does not depend on it.
+// - Column passes combine whole rows (6 for analysis, 3 + 3 for synthesis), vectorised over x;
+//   two output rows (analysis) or two row pairs (synthesis) share their loads.
 // - Analysis row pass: in terms of the periodic extension e[j] = x[(j - 2) mod m] split into its
 //   even and odd samples,
-//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2].
-//   Rows with m/2 >= N compute a and d together in registers (N/2 pairs per vector, each sample
-//   duplicated into its lane pair, alternating taps; ConcatEven/ConcatOdd separate a and d);
-//   shorter rows are split into `line` (LoadInterleaved2) and filtered from there.
+//     a[i] = h5 even[i] + h4 odd[i] + h3 even[i+1] + h2 odd[i+1] + h1 even[i+2] + h0 odd[i+2],
+//   computed in registers: the even and odd samples at i, i + 1, i + 2 are ConcatEven/ConcatOdd
+//   of loads straight from the row (m = 2: the pair {a, d} is the row itself).
 // - Synthesis row pass (the exact adjoint, gather form): sample 2p + s gets taps 1 - s, 3 - s,
 //   5 - s of the coefficients p - 1, p, p + 1 (mod m/2), the extension A[q] = a[(q - 1) mod m/2]
-//   (and D) read in place (a lane rotation at the row ends) when m/2 fills a vector, else copied
-//   to `line`; even and odd samples are interleaved on the store (StoreInterleaved2).
+//   (and D) read in place (a lane rotation at the row ends); even and odd samples are interleaved
+//   on the store.
 // - Synthesis column pass: output rows 2p and 2p + 1 together (the same 6 coefficient rows), the
 //   level's approximation and its details read from two arrays (W^-1 copies nothing).
-// Every output element is written exactly once. Rows shorter than a vector and the last partial
-// vector of a row go through the same formulas (tail-inl.h; the interleaving steps of a partial
-// vector pass through a stack copy). Scratch: the m x m intermediate in `work`, the extended
-// line in the caller's `line` (dwt_line_size(m)); nothing is allocated. Invalid sizes are handed
-// to the reference, which throws.
+// Every output element is written exactly once. Scratch: the m x m intermediate in `work`
+// (kernels/dwt_levels.hpp); the `line` argument is not needed; nothing is allocated. Invalid sizes
+// are handed to the reference, which throws.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "variants/highway/dwt_highway.cpp"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
