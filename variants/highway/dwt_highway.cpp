@@ -349,9 +349,9 @@ SynthesisRows SynthesisRowsOf(int m, const float* approx, const float* details, 
 
 // Samples [x0, x0 + n) of output row 2p + s alone: sum over j of lo[1 - s + 2j] a_j +
 // hi[1 - s + 2j] d_j, the a rows a_j taken from ar.
-template <class D>
-void SynthesiseColumnRowPart(D d, const float* const ar[3], const float* const dr[3], int s,
-                             int x0, int n, float* out) {
+template <class D, class LoadA>
+void SynthesiseColumnRowPart(D d, LoadA load_a, const float* const dr[3], int s, int x0, int n,
+                             float* out) {
   using VD = V<D>;
   VD cl[3], ch[3];
   for (int j = 0; j < 3; ++j) {
@@ -360,11 +360,11 @@ void SynthesiseColumnRowPart(D d, const float* const ar[3], const float* const d
   }
   ForBlocks(d, n, [&](int i, std::size_t count) {
     const int x = x0 + i;
-    VD v = hn::Mul(cl[0], Load(d, ar[0] + x, count));
+    VD v = hn::Mul(cl[0], load_a(0, x, count));
     v = hn::MulAdd(ch[0], Load(d, dr[0] + x, count), v);
-    v = hn::MulAdd(cl[1], Load(d, ar[1] + x, count), v);
+    v = hn::MulAdd(cl[1], load_a(1, x, count), v);
     v = hn::MulAdd(ch[1], Load(d, dr[1] + x, count), v);
-    v = hn::MulAdd(cl[2], Load(d, ar[2] + x, count), v);
+    v = hn::MulAdd(cl[2], load_a(2, x, count), v);
     v = hn::MulAdd(ch[2], Load(d, dr[2] + x, count), v);
     Store(d, v, out + x, count);
   });
@@ -373,9 +373,9 @@ void SynthesiseColumnRowPart(D d, const float* const ar[3], const float* const d
 // Samples [x0, x0 + n) of output rows 2p (taps 1, 3, 5) and 2p + 1 (taps 0, 2, 4) together: each
 // coefficient vector is loaded once for 2 multiply-adds. Each row's sum keeps
 // SynthesiseColumnRowPart's order (the same bits).
-template <class D>
-void SynthesiseColumnPairPart(D d, const float* const ar[3], const float* const dr[3], int x0,
-                              int n, float* even, float* odd) {
+template <class D, class LoadA>
+void SynthesiseColumnPairPart(D d, LoadA load_a, const float* const dr[3], int x0, int n,
+                              float* even, float* odd) {
   using VD = V<D>;
   const VD le0 = hn::Set(d, kLo[1]), le1 = hn::Set(d, kLo[3]), le2 = hn::Set(d, kLo[5]);
   const VD he0 = hn::Set(d, kHi[1]), he1 = hn::Set(d, kHi[3]), he2 = hn::Set(d, kHi[5]);
@@ -383,9 +383,9 @@ void SynthesiseColumnPairPart(D d, const float* const ar[3], const float* const 
   const VD ho0 = hn::Set(d, kHi[0]), ho1 = hn::Set(d, kHi[2]), ho2 = hn::Set(d, kHi[4]);
   ForBlocks(d, n, [&](int i, std::size_t count) {
     const int x = x0 + i;
-    const VD a0 = Load(d, ar[0] + x, count), d0 = Load(d, dr[0] + x, count);
-    const VD a1 = Load(d, ar[1] + x, count), d1 = Load(d, dr[1] + x, count);
-    const VD a2 = Load(d, ar[2] + x, count), d2 = Load(d, dr[2] + x, count);
+    const VD a0 = load_a(0, x, count), d0 = Load(d, dr[0] + x, count);
+    const VD a1 = load_a(1, x, count), d1 = Load(d, dr[1] + x, count);
+    const VD a2 = load_a(2, x, count), d2 = Load(d, dr[2] + x, count);
     VD ve = hn::Mul(le0, a0), vo = hn::Mul(lo0, a0);
     ve = hn::MulAdd(he0, d0, ve);
     vo = hn::MulAdd(ho0, d0, vo);
@@ -405,9 +405,9 @@ void SynthesiseColumnPairPart(D d, const float* const ar[3], const float* const 
 // Samples [x0, x0 + n) of output rows 2p .. 2p + 3 together (out[k] = row 2p + k): the two
 // pairs share the coefficient rows p and p + 1, so 8 loads feed 24 multiply-adds (12 for one
 // pair). Each row's sum keeps SynthesiseColumnRowPart's order (the same bits).
-template <class D>
-void SynthesiseColumnQuadPart(D d, const float* const ar[4], const float* const dr[4], int x0,
-                              int n, float* const out[4]) {
+template <class D, class LoadA>
+void SynthesiseColumnQuadPart(D d, LoadA load_a, const float* const dr[4], int x0, int n,
+                              float* const out[4]) {
   using VD = V<D>;
   const VD le0 = hn::Set(d, kLo[1]), le1 = hn::Set(d, kLo[3]), le2 = hn::Set(d, kLo[5]);
   const VD he0 = hn::Set(d, kHi[1]), he1 = hn::Set(d, kHi[3]), he2 = hn::Set(d, kHi[5]);
@@ -415,10 +415,10 @@ void SynthesiseColumnQuadPart(D d, const float* const ar[4], const float* const 
   const VD ho0 = hn::Set(d, kHi[0]), ho1 = hn::Set(d, kHi[2]), ho2 = hn::Set(d, kHi[4]);
   ForBlocks(d, n, [&](int i, std::size_t count) {
     const int x = x0 + i;
-    const VD a0 = Load(d, ar[0] + x, count), d0 = Load(d, dr[0] + x, count);
-    const VD a1 = Load(d, ar[1] + x, count), d1 = Load(d, dr[1] + x, count);
-    const VD a2 = Load(d, ar[2] + x, count), d2 = Load(d, dr[2] + x, count);
-    const VD a3 = Load(d, ar[3] + x, count), d3 = Load(d, dr[3] + x, count);
+    const VD a0 = load_a(0, x, count), d0 = Load(d, dr[0] + x, count);
+    const VD a1 = load_a(1, x, count), d1 = Load(d, dr[1] + x, count);
+    const VD a2 = load_a(2, x, count), d2 = Load(d, dr[2] + x, count);
+    const VD a3 = load_a(3, x, count), d3 = Load(d, dr[3] + x, count);
     VD ve = hn::Mul(le0, a0), vo = hn::Mul(lo0, a0);
     VD we = hn::Mul(le0, a1), wo = hn::Mul(lo0, a1);
     ve = hn::MulAdd(he0, d0, ve);
@@ -460,27 +460,72 @@ void SynthesiseColumnsIn(D d, int m, const float* approx, const float* details, 
   int y = y0;
   while (y < y1) {
     const SynthesisRows r = SynthesisRowsOf(m, approx, details, src_stride, y / 2);
+    const auto from_approx = [&](int j, int x, std::size_t count) {
+      return Load(d, r.ar[j] + x, count);
+    };
+    const auto from_details = [&](int j, int x, std::size_t count) {
+      return Load(d, r.ad[j] + x, count);
+    };
     float* out = dst + static_cast<std::size_t>(y) * m;
     if (y % 2 == 0 && y + 3 < y1) {
       float* const rows[4] = {out, out + m, out + 2 * m, out + 3 * m};
-      SynthesiseColumnQuadPart(d, r.ar, r.dr, 0, half, rows);
-      SynthesiseColumnQuadPart(d, r.ad, r.dr, half, half, rows);
+      SynthesiseColumnQuadPart(d, from_approx, r.dr, 0, half, rows);
+      SynthesiseColumnQuadPart(d, from_details, r.dr, half, half, rows);
       y += 4;
     } else if (y % 2 == 0 && y + 1 < y1) {
-      SynthesiseColumnPairPart(d, r.ar, r.dr, 0, half, out, out + m);
-      SynthesiseColumnPairPart(d, r.ad, r.dr, half, half, out, out + m);
+      SynthesiseColumnPairPart(d, from_approx, r.dr, 0, half, out, out + m);
+      SynthesiseColumnPairPart(d, from_details, r.dr, half, half, out, out + m);
       y += 2;
     } else {
-      SynthesiseColumnRowPart(d, r.ar, r.dr, y % 2, 0, half, out);
-      SynthesiseColumnRowPart(d, r.ad, r.dr, y % 2, half, half, out);
+      SynthesiseColumnRowPart(d, from_approx, r.dr, y % 2, 0, half, out);
+      SynthesiseColumnRowPart(d, from_details, r.dr, y % 2, half, half, out);
       ++y;
     }
   }
 }
 
-// Each half row on the widest vectors that fit in m/2.
+// The same for m = Lanes(d): each a row is one vector, its first half from approx (a masked load
+// that reads only those lanes) and its second half from details, so a row takes one block
+// instead of two half-width ones.
+template <class D>
+void SynthesiseColumnsWholeRows(D d, int m, const float* approx, const float* details,
+                                int src_stride, float* dst, int y0, int y1) {
+  const int half = m / 2;
+  const auto approx_lanes = hn::FirstN(d, static_cast<std::size_t>(half));
+  int y = y0;
+  while (y < y1) {
+    const SynthesisRows r = SynthesisRowsOf(m, approx, details, src_stride, y / 2);
+    const auto whole_row = [&](int j, int /*x*/, std::size_t /*count*/) {
+      return hn::IfThenElse(approx_lanes, hn::MaskedLoad(approx_lanes, d, r.ar[j]),
+                            hn::LoadU(d, r.ad[j]));
+    };
+    float* out = dst + static_cast<std::size_t>(y) * m;
+    if (y % 2 == 0 && y + 3 < y1) {
+      float* const rows[4] = {out, out + m, out + 2 * m, out + 3 * m};
+      SynthesiseColumnQuadPart(d, whole_row, r.dr, 0, m, rows);
+      y += 4;
+    } else if (y % 2 == 0 && y + 1 < y1) {
+      SynthesiseColumnPairPart(d, whole_row, r.dr, 0, m, out, out + m);
+      y += 2;
+    } else {
+      SynthesiseColumnRowPart(d, whole_row, r.dr, y % 2, 0, m, out);
+      ++y;
+    }
+  }
+}
+
+// Rows that fit in a vector as whole vectors of m lanes, longer ones as half rows on the widest
+// vectors that fit in m/2.
 void SynthesiseColumns(int m, const float* approx, const float* details, int src_stride,
                        float* dst, int y0, int y1) {
+#if HWY_TARGET != HWY_SCALAR
+  if (m <= LanesOf(DF())) {
+    WithWidestTag<2>(m, [&](auto d) {
+      SynthesiseColumnsWholeRows(d, m, approx, details, src_stride, dst, y0, y1);
+    });
+    return;
+  }
+#endif
   WithWidestTag<1>(m / 2, [&](auto d) {
     SynthesiseColumnsIn(d, m, approx, details, src_stride, dst, y0, y1);
   });
