@@ -18,7 +18,8 @@
 //   (and D) read in place (a lane rotation at the row ends); even and odd samples are interleaved
 //   on the store.
 // - Synthesis column pass: output rows 2p and 2p + 1 together (the same 6 coefficient rows), the
-//   level's approximation and its details read from two arrays (W^-1 copies nothing).
+//   level's approximation and its details read from two arrays (W^-1 copies nothing); a row of
+//   m <= N samples is one vector, its approximation half a masked load.
 // Every output element is written exactly once. Scratch: the m x m intermediate in `work`
 // (kernels/dwt_levels.hpp); the `line` argument is not needed; nothing is allocated. Invalid sizes
 // are handed to the reference, which throws.
