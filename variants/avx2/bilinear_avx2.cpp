@@ -253,6 +253,131 @@ void apply_add_x_first(const BilinearPlan& plan, const float* in, float* out, in
   }
 }
 
+// How output row i of P blends its two x-interpolated input rows (the same cases as
+// apply_add_x_first: a zero weight's row is not read, 0 * x adds exactly nothing).
+enum RowKind : unsigned char { kRowSkip, kRowBoth, kRowOnly1, kRowOnly0 };
+
+// Input columns [base, base + 8] of one block of samples on a window8 axis, everything that
+// stays the same down a column strip: the window, the lane of each sample in it, its weights and
+// (kMasked) the lanes of the window inside the row.
+struct XWindow {
+  int base;
+  __m256i lane;
+  __m256 w0, w1;
+  __m256i in0, in1;
+};
+
+// X of the 8 samples of window `w` on one input row: x_interpolate_row's operations.
+template <bool kMasked>
+inline __m256 x_window(const float* row, const XWindow& w) {
+  const __m256 a0 = kMasked ? _mm256_maskload_ps(row + w.base, w.in0) : _mm256_loadu_ps(row + w.base);
+  const __m256 a1 =
+      kMasked ? _mm256_maskload_ps(row + w.base + 1, w.in1) : _mm256_loadu_ps(row + w.base + 1);
+  return _mm256_fmadd_ps(w.w1, _mm256_permutevar8x32_ps(a1, w.lane),
+                         _mm256_mul_ps(w.w0, _mm256_permutevar8x32_ps(a0, w.lane)));
+}
+
+// Output columns [j0, j0 + 8 kB) of rows [i0, i1) of P on a window8 x axis, down the strip: the
+// windows and weights of its kB blocks stay in registers, and so do the X blocks of the two input
+// rows the current output row reads (consecutive output rows mostly read the same ones), so an
+// input row is interpolated once per strip and each output block costs a multiply, an fma and
+// its add and store. kFresh (kB = 1): the block overlapping the previous one at the row end,
+// only the lanes in `fresh` taking values (put_fresh). The same operations per output element as
+// apply_add_x_first.
+template <int kB, bool kMasked, bool kOverwrite, bool kFresh>
+void apply_strip(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind,
+                 int i0, int i1, int j0, __m256i fresh) {
+  const int n_in = plan.in_n, n_out = plan.out_n;
+  const int* kx = plan.x.k_padded.data();
+  const int* ky = plan.y.k.data();
+  const float* wy0 = plan.y.w0f.data();
+  const float* wy1 = plan.y.w1f.data();
+  XWindow win[kB];
+  for (int b = 0; b < kB; ++b) {
+    const int j = j0 + 8 * b;
+    win[b].base = kx[j];
+    win[b].lane = _mm256_sub_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(kx + j)),
+                                   _mm256_set1_epi32(kx[j]));
+    win[b].w0 = _mm256_loadu_ps(plan.x.w0f.data() + j);
+    win[b].w1 = _mm256_loadu_ps(plan.x.w1f.data() + j);
+    win[b].in0 = lane_range(0, n_in - kx[j]);
+    win[b].in1 = lane_range(0, n_in - kx[j] - 1);
+  }
+  __m256 x0[kB], x1[kB];  // X of input rows r and r + 1 (none yet)
+  for (int b = 0; b < kB; ++b) x0[b] = x1[b] = _mm256_setzero_ps();
+  int r = -2;
+  const auto x_row = [&](int row_index, __m256* x) {
+    const float* row = in + static_cast<std::size_t>(row_index) * n_in;
+    for (int b = 0; b < kB; ++b) x[b] = x_window<kMasked>(row, win[b]);
+  };
+  const auto store = [&](float* dst, int b, __m256 v) {
+    if (kFresh)
+      put_fresh<kOverwrite>(dst, v, fresh);
+    else
+      put<kOverwrite>(dst + 8 * b, v);
+  };
+  float* out_strip = out + j0;
+  for (int i = i0; i < i1; ++i) {
+    const RowKind kd = kind[i];
+    if (kd == kRowSkip) continue;
+    const int k = ky[i];
+    if (k != r) {
+      if (k == r + 1) {
+        for (int b = 0; b < kB; ++b) x0[b] = x1[b];
+      } else {
+        x_row(k, x0);
+      }
+      x_row(k + 1, x1);
+      r = k;
+    }
+    float* dst = out_strip + static_cast<std::size_t>(i) * n_out;
+    const __m256 a = _mm256_set1_ps(wy0[i]);
+    const __m256 c = _mm256_set1_ps(wy1[i]);
+    if (kd == kRowBoth) {
+      for (int b = 0; b < kB; ++b) store(dst, b, _mm256_fmadd_ps(c, x1[b], _mm256_mul_ps(a, x0[b])));
+    } else if (kd == kRowOnly1) {
+      for (int b = 0; b < kB; ++b) store(dst, b, _mm256_fmadd_ps(c, x1[b], _mm256_setzero_ps()));
+    } else {
+      for (int b = 0; b < kB; ++b) store(dst, b, _mm256_mul_ps(a, x0[b]));
+    }
+  }
+}
+
+// A strip of kB blocks at j0, with masked window loads if its last window passes the row end.
+template <int kB, bool kOverwrite, bool kFresh = false>
+void apply_strip_at(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind,
+                    int i0, int i1, int j0, __m256i fresh = _mm256_setzero_si256()) {
+  if (plan.x.k_padded[j0 + 8 * (kB - 1)] + 9 > plan.in_n)
+    apply_strip<kB, true, kOverwrite, kFresh>(plan, in, out, kind, i0, i1, j0, fresh);
+  else
+    apply_strip<kB, false, kOverwrite, kFresh>(plan, in, out, kind, i0, i1, j0, fresh);
+}
+
+// out += P in (or =, kOverwrite) for a window8 x axis and rows of at least 8 samples: strips of
+// 3 blocks (24 columns), the rest in one strip of 1 or 2, then the overlapping last block.
+template <bool kOverwrite>
+void apply_add_strips(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  const int n_out = plan.out_n;
+  const float* wy0 = plan.y.w0f.data();
+  const float* wy1 = plan.y.w1f.data();
+  RowKind kind[kMaxOut];
+  for (int i = i0; i < i1; ++i) {
+    const bool use0 = wy0[i] != 0.0f, use1 = wy1[i] != 0.0f;
+    kind[i] = use0 ? (use1 ? kRowBoth : kRowOnly0) : (use1 ? kRowOnly1 : kRowSkip);
+    if (kOverwrite && kind[i] == kRowSkip) zero_row(out + static_cast<std::size_t>(i) * n_out, n_out);
+  }
+  const int full_end = n_out / 8 * 8;
+  int j = 0;
+  for (; j + 24 <= full_end; j += 24) apply_strip_at<3, kOverwrite>(plan, in, out, kind, i0, i1, j);
+  if (full_end - j == 16) apply_strip_at<2, kOverwrite>(plan, in, out, kind, i0, i1, j);
+  if (full_end - j == 8) apply_strip_at<1, kOverwrite>(plan, in, out, kind, i0, i1, j);
+  if (full_end < n_out) {
+    const int last_block = n_out - 8;
+    apply_strip_at<1, kOverwrite, true>(plan, in, out, kind, i0, i1, last_block,
+                                        lane_range(full_end - last_block, 8));
+  }
+}
+
 // out += P in (or out = P in, kOverwrite), output rows [i0, i1)
 template <bool kOverwrite>
 void apply_rows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
@@ -279,7 +404,10 @@ void apply_rows(const BilinearPlan& plan, const float* in, float* out, int i0, i
     return;
   }
   if (ax.window8 && n_out <= kMaxOut) {
-    apply_add_x_first<kOverwrite>(plan, in, out, i0, i1);
+    if (n_out >= 8)
+      apply_add_strips<kOverwrite>(plan, in, out, i0, i1);
+    else
+      apply_add_x_first<kOverwrite>(plan, in, out, i0, i1);
     return;
   }
   const bool window8 = ax.window8;

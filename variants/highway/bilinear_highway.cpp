@@ -170,6 +170,129 @@ struct XRowCache {
   }
 };
 
+// How output row i blends its two x-interpolated input rows (BlendRow's cases: a zero
+// weight's row is not read).
+enum RowKind : uint8_t { kRowSkip, kRowBoth, kRowOnly1, kRowOnly0 };
+
+using Idx = decltype(hn::IndicesFromVec(DF(), hn::Zero(DI())));
+
+// Output columns [j0, j0 + kB N) of rows [i0, i1) of P (the last block `last_count` lanes) on a
+// window8 x axis whose blocks all pass XBlock's window test, down the strip: the windows and
+// weights of its blocks stay in registers, and so do the X blocks of the two input rows the
+// current output row reads (consecutive output rows mostly read the same ones), so an input row
+// is interpolated once per strip and each output block costs a multiply, an fma, its add and
+// store. XBlock's and BlendRow's operations per output element. kMasked: windows may pass the
+// row end (LoadWindow).
+template <int kB, bool kMasked>
+void ApplyStrip(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind, int i0,
+                int i1, int j0, std::size_t last_count) {
+  const DF d;
+  const DI di;
+  const int N = static_cast<int>(hn::Lanes(d));
+  const int n_in = plan.in_n, n_out = plan.out_n;
+  const int* kx = plan.x.k_padded.data();
+  const int* ky = plan.y.k.data();
+  const float* wy0 = plan.y.w0f.data();
+  const float* wy1 = plan.y.w1f.data();
+  int base[kB];
+  Idx idx[kB];
+  VF w0[kB], w1[kB], x0[kB], x1[kB];  // x0, x1: X of input rows r and r + 1 (none yet)
+  std::size_t count[kB];
+  for (int b = 0; b < kB; ++b) {
+    const int j = j0 + N * b;
+    count[b] = b == kB - 1 ? last_count : static_cast<std::size_t>(N);
+    base[b] = kx[j];
+    idx[b] = hn::IndicesFromVec(
+        d, hn::Max(hn::Sub(LoadInt(kx + j, count[b]), hn::Set(di, base[b])), hn::Zero(di)));
+    w0[b] = Load(plan.x.w0f.data() + j, count[b]);
+    w1[b] = Load(plan.x.w1f.data() + j, count[b]);
+    x0[b] = x1[b] = hn::Zero(d);
+  }
+  const auto x_row = [&](int row_index, VF* x) {
+    const float* row = in + static_cast<std::size_t>(row_index) * n_in;
+    for (int b = 0; b < kB; ++b) {
+      const VF a0 = kMasked ? LoadWindow(row, base[b], n_in) : hn::LoadU(d, row + base[b]);
+      const VF a1 = kMasked ? LoadWindow(row, base[b] + 1, n_in) : hn::LoadU(d, row + base[b] + 1);
+      x[b] = hn::MulAdd(w1[b], hn::TableLookupLanes(a1, idx[b]),
+                        hn::Mul(w0[b], hn::TableLookupLanes(a0, idx[b])));
+    }
+  };
+  int r = -2;
+  float* out_strip = out + j0;
+  for (int i = i0; i < i1; ++i) {
+    const RowKind kd = kind[i];
+    if (kd == kRowSkip) continue;
+    const int k = ky[i];
+    if (k != r) {
+      if (k == r + 1) {
+        for (int b = 0; b < kB; ++b) x0[b] = x1[b];
+      } else {
+        x_row(k, x0);
+      }
+      x_row(k + 1, x1);
+      r = k;
+    }
+    float* dst = out_strip + static_cast<std::size_t>(i) * n_out;
+    const VF a = hn::Set(d, wy0[i]), c = hn::Set(d, wy1[i]);
+    for (int b = 0; b < kB; ++b) {
+      const VF v = kd == kRowBoth    ? hn::MulAdd(c, x1[b], hn::Mul(a, x0[b]))
+                   : kd == kRowOnly1 ? hn::MulAdd(c, x1[b], hn::Zero(d))
+                                     : hn::Mul(a, x0[b]);
+      float* p = dst + N * b;
+      Store(hn::Add(Load(p, count[b]), v), p, count[b]);
+    }
+  }
+}
+
+// A strip of kB blocks at j0, with LoadWindow if its last window may pass the row end.
+template <int kB>
+void ApplyStripAt(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind,
+                  int i0, int i1, int j0, std::size_t last_count) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  if (plan.x.k_padded[j0 + N * (kB - 1)] + 1 + N > plan.in_n)
+    ApplyStrip<kB, true>(plan, in, out, kind, i0, i1, j0, last_count);
+  else
+    ApplyStrip<kB, false>(plan, in, out, kind, i0, i1, j0, last_count);
+}
+
+// Blocks per strip: what the registers hold (16 vector registers on AVX2, 32 on AVX-512).
+constexpr int kStripBlocks = HWY_MAX_BYTES >= 64 ? 4 : 3;
+
+// out += P in on rows [i0, i1) by strips of kStripBlocks blocks, the rest in one shorter strip,
+// then the partial block; false (nothing done) unless every block passes XBlock's window test.
+bool ApplyAddStrips(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
+  const int N = static_cast<int>(hn::Lanes(DF()));
+  const int n_out = plan.out_n;
+  const int* kx = plan.x.k_padded.data();
+  if (!plan.x.window8 || n_out > kMaxOut) return false;
+  for (int j = 0; j < n_out; j += N) {
+    const int count = n_out - j < N ? n_out - j : N;
+    if (kx[j + count - 1] - kx[j] >= N) return false;
+  }
+  const float* wy0 = plan.y.w0f.data();
+  const float* wy1 = plan.y.w1f.data();
+  RowKind kind[kMaxOut];
+  for (int i = i0; i < i1; ++i) {
+    const bool use0 = wy0[i] != 0.0f, use1 = wy1[i] != 0.0f;
+    kind[i] = use0 ? (use1 ? kRowBoth : kRowOnly0) : (use1 ? kRowOnly1 : kRowSkip);
+  }
+  const std::size_t lanes = static_cast<std::size_t>(N);
+  const int full_blocks = n_out / N;
+  int j = 0;
+  for (; j + kStripBlocks * N <= full_blocks * N; j += kStripBlocks * N)
+    ApplyStripAt<kStripBlocks>(plan, in, out, kind, i0, i1, j, lanes);
+  switch ((full_blocks * N - j) / N) {
+    case 1: ApplyStripAt<1>(plan, in, out, kind, i0, i1, j, lanes); break;
+    case 2: ApplyStripAt<2>(plan, in, out, kind, i0, i1, j, lanes); break;
+    case 3: ApplyStripAt<3>(plan, in, out, kind, i0, i1, j, lanes); break;
+    default: break;
+  }
+  if (full_blocks * N < n_out)
+    ApplyStripAt<1>(plan, in, out, kind, i0, i1, full_blocks * N,
+                    static_cast<std::size_t>(n_out - full_blocks * N));
+  return true;
+}
+
 // out += P in, output rows [i0, i1)
 void ApplyAddRows(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   if (!PlanReady(plan)) {
@@ -188,6 +311,7 @@ void ApplyAddRows(const BilinearPlan& plan, const float* in, float* out, int i0,
              n_out);
     return;
   }
+  if (ApplyAddStrips(plan, in, out, i0, i1)) return;
   if (n_out <= kMaxOut) {
     XRowCache cache;
     for (int i = i0; i < i1; ++i) {
