@@ -115,6 +115,8 @@ void finalize_interp_1d(Interp1D& axis, int in_n) {
     if (axis.w0f[i] != 0.0f) add_tap(axis.k[i], i, axis.w0f[i]);
     if (axis.w1f[i] != 0.0f) add_tap(axis.k[i] + 1, i, axis.w1f[i]);
   }
+  axis.adj_sample8.resize(axis.adj_sample.size());
+  for (std::size_t t = 0; t < axis.adj_sample.size(); ++t) axis.adj_sample8[t] = 8 * axis.adj_sample[t];
   axis.adj_begin = 0;
   axis.adj_end = 0;
   for (int c = 0; c < in_n; ++c)

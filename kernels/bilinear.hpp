@@ -37,6 +37,9 @@ struct Interp1D {
   std::vector<int> adj_count;
   std::vector<int> adj_sample;
   std::vector<float> adj_weight;
+  // 8 adj_sample: where the tap's sample starts in a scratch of 8 lanes per sample (V^T of the
+  // SIMD adjoints), so that their inner loop loads it without scaling an index.
+  std::vector<int> adj_sample8;
 };
 
 struct BilinearPlan {

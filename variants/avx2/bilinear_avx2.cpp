@@ -555,33 +555,34 @@ inline void y_adjoint_row(const int* sample, const float* weight, std::size_t st
 }
 
 // U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t], fma from +0 in tap order;
-// `weight` and `sample` point at node c's first tap, the others `stride` apart.
+// `weight` and `sample8` (8 sample_t, Interp1D::adj_sample8) point at node c's first tap, the
+// others `stride` apart.
 template <int kTaps>
-inline __m256 x_adjoint_taps(const float* weight, const int* sample, std::size_t stride,
+inline __m256 x_adjoint_taps(const float* weight, const int* sample8, std::size_t stride,
                              const float* vt) {
   __m256 acc = _mm256_setzero_ps();
   for (int t = 0; t < kTaps; ++t)
     acc = _mm256_fmadd_ps(_mm256_set1_ps(weight[t * stride]),
-                          _mm256_load_ps(vt + 8 * sample[t * stride]), acc);
+                          _mm256_load_ps(vt + sample8[t * stride]), acc);
   return acc;
 }
 
 // The same for any number of taps, unrolled up to 6 (MAORY: up to 5).
-inline __m256 x_adjoint(const float* weight, const int* sample, std::size_t stride, int taps,
+inline __m256 x_adjoint(const float* weight, const int* sample8, std::size_t stride, int taps,
                         const float* vt) {
   switch (taps) {
     case 0: return _mm256_setzero_ps();
-    case 1: return x_adjoint_taps<1>(weight, sample, stride, vt);
-    case 2: return x_adjoint_taps<2>(weight, sample, stride, vt);
-    case 3: return x_adjoint_taps<3>(weight, sample, stride, vt);
-    case 4: return x_adjoint_taps<4>(weight, sample, stride, vt);
-    case 5: return x_adjoint_taps<5>(weight, sample, stride, vt);
-    case 6: return x_adjoint_taps<6>(weight, sample, stride, vt);
+    case 1: return x_adjoint_taps<1>(weight, sample8, stride, vt);
+    case 2: return x_adjoint_taps<2>(weight, sample8, stride, vt);
+    case 3: return x_adjoint_taps<3>(weight, sample8, stride, vt);
+    case 4: return x_adjoint_taps<4>(weight, sample8, stride, vt);
+    case 5: return x_adjoint_taps<5>(weight, sample8, stride, vt);
+    case 6: return x_adjoint_taps<6>(weight, sample8, stride, vt);
     default: {
       __m256 acc = _mm256_setzero_ps();
       for (int t = 0; t < taps; ++t)
         acc = _mm256_fmadd_ps(_mm256_set1_ps(weight[t * stride]),
-                              _mm256_load_ps(vt + 8 * sample[t * stride]), acc);
+                              _mm256_load_ps(vt + sample8[t * stride]), acc);
       return acc;
     }
   }
@@ -606,7 +607,7 @@ void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row
   const int* y_sample = ay.adj_sample.data();
   const float* y_weight = ay.adj_weight.data();
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
-  const int* x_sample = ax.adj_sample.data();
+  const int* x_sample8 = ax.adj_sample8.data();
   const float* x_weight = ax.adj_weight.data();
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
   const int* x_count = ax.adj_count.data();
@@ -667,7 +668,7 @@ void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row
         // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at
         // +0 and so is never -0, which changes nothing (finite data).
         _mm256_store_ps(ut + 8 * (c - c0),
-                        x_adjoint(x_weight + c, x_sample + c, x_stride, x_count[c], vt));
+                        x_adjoint(x_weight + c, x_sample8 + c, x_stride, x_count[c], vt));
       }
       for (int q = c1 - c0; q < (c1 - c0 + 7) / 8 * 8; ++q)
         _mm256_store_ps(ut + 8 * q, _mm256_setzero_ps());

@@ -175,17 +175,20 @@ struct XRowCache {
 enum RowKind : uint8_t { kRowSkip, kRowBoth, kRowOnly1, kRowOnly0 };
 
 using Idx = decltype(hn::IndicesFromVec(DF(), hn::Zero(DI())));
+using MF = decltype(hn::FirstN(DF(), 0));
 
-// Output columns [j0, j0 + kB N) of rows [i0, i1) of P (the last block `last_count` lanes) on a
-// window8 x axis whose blocks all pass XBlock's window test, down the strip: the windows and
+// Output columns [j0, j0 + kB N) of rows [i0, i1) of P on a window8 x axis whose blocks all pass
+// XBlock's window test, down the strip: the windows and
 // weights of its blocks stay in registers, and so do the X blocks of the two input rows the
 // current output row reads (consecutive output rows mostly read the same ones), so an input row
 // is interpolated once per strip and each output block costs a multiply, an fma, its add and
 // store. XBlock's and BlendRow's operations per output element. kMasked: windows may pass the
-// row end (LoadWindow).
-template <int kB, bool kMasked>
+// row end (LoadWindow). kFresh (kB = 1): the block ending at the row end, overlapping the
+// previous one: the lanes not in `fresh`, done already, are stored back as they are (a whole
+// vector store instead of a partial one, which AVX2 does slowly on AMD).
+template <int kB, bool kMasked, bool kFresh>
 void ApplyStrip(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind, int i0,
-                int i1, int j0, std::size_t last_count) {
+                int i1, int j0, MF fresh) {
   const DF d;
   const DI di;
   const int N = static_cast<int>(hn::Lanes(d));
@@ -197,15 +200,12 @@ void ApplyStrip(const BilinearPlan& plan, const float* in, float* out, const Row
   int base[kB];
   Idx idx[kB];
   VF w0[kB], w1[kB], x0[kB], x1[kB];  // x0, x1: X of input rows r and r + 1 (none yet)
-  std::size_t count[kB];
   for (int b = 0; b < kB; ++b) {
     const int j = j0 + N * b;
-    count[b] = b == kB - 1 ? last_count : static_cast<std::size_t>(N);
     base[b] = kx[j];
-    idx[b] = hn::IndicesFromVec(
-        d, hn::Max(hn::Sub(LoadInt(kx + j, count[b]), hn::Set(di, base[b])), hn::Zero(di)));
-    w0[b] = Load(plan.x.w0f.data() + j, count[b]);
-    w1[b] = Load(plan.x.w1f.data() + j, count[b]);
+    idx[b] = hn::IndicesFromVec(d, hn::Sub(hn::LoadU(di, kx + j), hn::Set(di, base[b])));
+    w0[b] = hn::LoadU(d, plan.x.w0f.data() + j);
+    w1[b] = hn::LoadU(d, plan.x.w1f.data() + j);
     x0[b] = x1[b] = hn::Zero(d);
   }
   const auto x_row = [&](int row_index, VF* x) {
@@ -239,36 +239,37 @@ void ApplyStrip(const BilinearPlan& plan, const float* in, float* out, const Row
                    : kd == kRowOnly1 ? hn::MulAdd(c, x1[b], hn::Zero(d))
                                      : hn::Mul(a, x0[b]);
       float* p = dst + N * b;
-      Store(hn::Add(Load(p, count[b]), v), p, count[b]);
+      const VF old = hn::LoadU(d, p);
+      hn::StoreU(kFresh ? hn::IfThenElse(fresh, hn::Add(old, v), old) : hn::Add(old, v), d, p);
     }
   }
 }
 
 // A strip of kB blocks at j0, with LoadWindow if its last window may pass the row end.
-template <int kB>
+template <int kB, bool kFresh = false>
 void ApplyStripAt(const BilinearPlan& plan, const float* in, float* out, const RowKind* kind,
-                  int i0, int i1, int j0, std::size_t last_count) {
+                  int i0, int i1, int j0, MF fresh = hn::FirstN(DF(), 0)) {
   const int N = static_cast<int>(hn::Lanes(DF()));
   if (plan.x.k_padded[j0 + N * (kB - 1)] + 1 + N > plan.in_n)
-    ApplyStrip<kB, true>(plan, in, out, kind, i0, i1, j0, last_count);
+    ApplyStrip<kB, true, kFresh>(plan, in, out, kind, i0, i1, j0, fresh);
   else
-    ApplyStrip<kB, false>(plan, in, out, kind, i0, i1, j0, last_count);
+    ApplyStrip<kB, false, kFresh>(plan, in, out, kind, i0, i1, j0, fresh);
 }
 
 // Blocks per strip: what the registers hold (16 vector registers on AVX2, 32 on AVX-512).
 constexpr int kStripBlocks = HWY_MAX_BYTES >= 64 ? 4 : 3;
 
 // out += P in on rows [i0, i1) by strips of kStripBlocks blocks, the rest in one shorter strip,
-// then the partial block; false (nothing done) unless every block passes XBlock's window test.
+// then the block ending at the row end; false (nothing done) unless the rows hold a vector and
+// every block, that last one included, passes XBlock's window test.
 bool ApplyAddStrips(const BilinearPlan& plan, const float* in, float* out, int i0, int i1) {
   const int N = static_cast<int>(hn::Lanes(DF()));
   const int n_out = plan.out_n;
   const int* kx = plan.x.k_padded.data();
-  if (!plan.x.window8 || n_out > kMaxOut) return false;
-  for (int j = 0; j < n_out; j += N) {
-    const int count = n_out - j < N ? n_out - j : N;
-    if (kx[j + count - 1] - kx[j] >= N) return false;
-  }
+  if (!plan.x.window8 || n_out > kMaxOut || n_out < N) return false;
+  for (int j = 0; j + N <= n_out; j += N)
+    if (kx[j + N - 1] - kx[j] >= N) return false;
+  if (kx[n_out - 1] - kx[n_out - N] >= N) return false;
   const float* wy0 = plan.y.w0f.data();
   const float* wy1 = plan.y.w1f.data();
   RowKind kind[kMaxOut];
@@ -276,20 +277,23 @@ bool ApplyAddStrips(const BilinearPlan& plan, const float* in, float* out, int i
     const bool use0 = wy0[i] != 0.0f, use1 = wy1[i] != 0.0f;
     kind[i] = use0 ? (use1 ? kRowBoth : kRowOnly0) : (use1 ? kRowOnly1 : kRowSkip);
   }
-  const std::size_t lanes = static_cast<std::size_t>(N);
-  const int full_blocks = n_out / N;
+  const int full_end = n_out / N * N;
   int j = 0;
-  for (; j + kStripBlocks * N <= full_blocks * N; j += kStripBlocks * N)
-    ApplyStripAt<kStripBlocks>(plan, in, out, kind, i0, i1, j, lanes);
-  switch ((full_blocks * N - j) / N) {
-    case 1: ApplyStripAt<1>(plan, in, out, kind, i0, i1, j, lanes); break;
-    case 2: ApplyStripAt<2>(plan, in, out, kind, i0, i1, j, lanes); break;
-    case 3: ApplyStripAt<3>(plan, in, out, kind, i0, i1, j, lanes); break;
+  for (; j + kStripBlocks * N <= full_end; j += kStripBlocks * N)
+    ApplyStripAt<kStripBlocks>(plan, in, out, kind, i0, i1, j);
+  switch ((full_end - j) / N) {
+    case 1: ApplyStripAt<1>(plan, in, out, kind, i0, i1, j); break;
+    case 2: ApplyStripAt<2>(plan, in, out, kind, i0, i1, j); break;
+    case 3: ApplyStripAt<3>(plan, in, out, kind, i0, i1, j); break;
     default: break;
   }
-  if (full_blocks * N < n_out)
-    ApplyStripAt<1>(plan, in, out, kind, i0, i1, full_blocks * N,
-                    static_cast<std::size_t>(n_out - full_blocks * N));
+  if (full_end < n_out) {
+    const DI di;
+    const int last_block = n_out - N;
+    const auto fresh = hn::RebindMask(
+        DF(), hn::Gt(hn::Iota(di, 0), hn::Set(di, static_cast<int32_t>(full_end - last_block - 1))));
+    ApplyStripAt<1, true>(plan, in, out, kind, i0, i1, last_block, fresh);
+  }
   return true;
 }
 
@@ -420,31 +424,30 @@ HWY_INLINE void Transpose8x8(V8 r[8]) {
 }
 
 // U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (8 rows in the lanes), an
-// fma from +0 in tap order; `weight` and `sample` point at node c's first tap, the others
-// `stride` apart.
+// fma from +0 in tap order; `weight` and `sample8` (8 sample_t, Interp1D::adj_sample8) point at
+// node c's first tap, the others `stride` apart.
 template <int kTaps>
-HWY_INLINE V8 XAdjointTaps(const float* weight, const int* sample, std::size_t stride, int taps,
+HWY_INLINE V8 XAdjointTaps(const float* weight, const int* sample8, std::size_t stride, int taps,
                            const float* vt) {
   const D8 d8;
   V8 acc = hn::Zero(d8);
   const int n = kTaps > 0 ? kTaps : taps;
   for (int t = 0; t < n; ++t)
-    acc = hn::MulAdd(hn::Set(d8, weight[t * stride]), hn::Load(d8, vt + 8 * sample[t * stride]),
-                     acc);
+    acc = hn::MulAdd(hn::Set(d8, weight[t * stride]), hn::Load(d8, vt + sample8[t * stride]), acc);
   return acc;
 }
 
 // The same for any number of taps, unrolled up to 6 (MAORY: up to 5).
-HWY_INLINE V8 XAdjoint(const float* weight, const int* sample, std::size_t stride, int taps,
+HWY_INLINE V8 XAdjoint(const float* weight, const int* sample8, std::size_t stride, int taps,
                        const float* vt) {
   switch (taps) {
-    case 1: return XAdjointTaps<1>(weight, sample, stride, taps, vt);
-    case 2: return XAdjointTaps<2>(weight, sample, stride, taps, vt);
-    case 3: return XAdjointTaps<3>(weight, sample, stride, taps, vt);
-    case 4: return XAdjointTaps<4>(weight, sample, stride, taps, vt);
-    case 5: return XAdjointTaps<5>(weight, sample, stride, taps, vt);
-    case 6: return XAdjointTaps<6>(weight, sample, stride, taps, vt);
-    default: return XAdjointTaps<0>(weight, sample, stride, taps, vt);
+    case 1: return XAdjointTaps<1>(weight, sample8, stride, taps, vt);
+    case 2: return XAdjointTaps<2>(weight, sample8, stride, taps, vt);
+    case 3: return XAdjointTaps<3>(weight, sample8, stride, taps, vt);
+    case 4: return XAdjointTaps<4>(weight, sample8, stride, taps, vt);
+    case 5: return XAdjointTaps<5>(weight, sample8, stride, taps, vt);
+    case 6: return XAdjointTaps<6>(weight, sample8, stride, taps, vt);
+    default: return XAdjointTaps<0>(weight, sample8, stride, taps, vt);
   }
 }
 
@@ -538,7 +541,7 @@ void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int 
     for (int c = xb; c < xb + width; ++c) {
       // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
       // and so is never -0, which changes nothing (finite data).
-      hn::Store(XAdjoint(ax.adj_weight.data() + c, ax.adj_sample.data() + c, x_stride,
+      hn::Store(XAdjoint(ax.adj_weight.data() + c, ax.adj_sample8.data() + c, x_stride,
                          ax.adj_count[c], vt),
                 d8, ut + 8 * (c - xb));
     }
