@@ -4,8 +4,12 @@
 //   P:   out += Wy in Wx^T. When kx moves by at most one node per sample
 //        (Interp1D::window8, every MAORY plan), 8 samples read 9 consecutive columns, so an
 //        input row is interpolated along x with unaligned loads and a lane permutation instead
-//        of gathers; consecutive output rows mostly read the same input rows, so the last two
-//        x-interpolated rows are kept, and each output row is out[i] += wy0 X[ky] + wy1 X[ky+1].
+//        of gathers, and each output row is out[i] += wy0 X[ky] + wy1 X[ky+1]. The output is
+//        swept in column strips of 3 blocks: down a strip the windows, lane permutations and
+//        x weights stay in registers, and so do the X blocks of the two input rows the current
+//        output row reads (consecutive output rows mostly read the same ones, the cone scale
+//        maps ~2 pupil rows onto one layer row), so an output block costs a multiply, an fma,
+//        an add and a store, and an input row is interpolated once per strip.
 //        Otherwise (or rows over kMaxOut) per output row and 8 samples: blend the two input
 //        rows along y, then along x, with gathers unless window8.
 //   P^T: in += Wy^T out Wx. Eight input rows r at a time: the y pass transposed,

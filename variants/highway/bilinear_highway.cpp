@@ -7,8 +7,13 @@
 //   (kx ascending, at most one node per sample: every MAORY plan) the samples of one vector read
 //   a window of at most one vector of consecutive nodes: two unaligned loads and a lane
 //   permutation (TableLookupLanes) instead of gathers; otherwise gathers.
-//   P: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1]; consecutive output rows mostly read the
-//   same input rows, so the last two X rows are kept (rows up to kMaxOut samples; wider rows
+//   P: out[i] += wy0[i] X[ky[i]] + wy1[i] X[ky[i] + 1], swept in column strips of 3 (AVX2) or 4
+//   (AVX-512) vectors: down a strip the windows, lane tables and x weights stay in registers,
+//   and so do the X blocks of the two input rows the current output row reads (consecutive
+//   output rows mostly read the same ones), so an input row is interpolated once per strip and
+//   an output block costs a multiply, an fma, an add and a store; the row's last, partial vector
+//   is a whole one ending at the row end that stores its first lanes back unchanged. Plans
+//   where that does not apply keep the last two X rows (rows up to kMaxOut samples; wider rows
 //   compute X block by block, with the same operations).
 // - P^T (the transpose of both passes): eight input rows at a time, the y pass over the samples
 //   of a row (its taps in registers), then the x pass with the eight rows in the lanes of an
