@@ -53,6 +53,8 @@ AugmentedPcg<T>::AugmentedPcg(std::size_t n, int capacity, const KernelTable<T>&
   newP_.resize(m * n);
   newQ_.resize(m * n);
   chol_.resize(m * m);
+  curvatures_.resize(m);
+  new_curvatures_.resize(m);
   z_.resize(n);
   p_.resize(n);
   q_.resize(n);
@@ -87,22 +89,29 @@ int AugmentedPcg<T>::multi_dots(int capacity) {
 
 template <class T>
 DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<T>& P,
-                                           const std::vector<T>& Q, double* gram,
-                                           double& coupling, int& keep) const {
-  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. All m^2 dots p_i^T q_j in
-  // one multi-dot (each block of P and Q read once, p_i widened once for its m dots), each the
-  // value team.dot would give.
+                                           const std::vector<T>& Q, const double* curvatures,
+                                           double* gram, double& coupling, int& keep) const {
+  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. The diagonal G_ii = p_i^T q_i
+  // is step i's curvature, kept with the direction (the same bits: team.dot's value). The
+  // m (m - 1) products p_i^T q_j, i != j, in one multi-dot (each block of P and Q read once,
+  // p_i widened once for its m - 1 dots), each the value team.dot would give.
   const T** x = operands_[team.thread()].data();
   const T** y = x + m * m;
-  double* d = gram + m * m;  // scratch after the m x m Gram
+  double* d = gram + m * m;  // scratch after the m x m Gram: p_i^T q_j at i (m - 1) + j - (j > i)
+  int count = 0;
   for (int i = 0; i < m; ++i)
-    for (int j = 0; j < m; ++j) {
-      x[i * m + j] = &P[i * n_];
-      y[i * m + j] = &Q[j * n_];
-    }
-  team.dots(*k_, n_, m * m, x, y, d);
-  for (int i = 0; i < m; ++i)
-    for (int j = 0; j <= i; ++j) gram[i * m + j] = 0.5 * (d[i * m + j] + d[j * m + i]);
+    for (int j = 0; j < m; ++j)
+      if (j != i) {
+        x[count] = &P[i * n_];
+        y[count] = &Q[j * n_];
+        ++count;
+      }
+  team.dots(*k_, n_, count, x, y, d);
+  auto pq = [&](int i, int j) { return d[i * (m - 1) + j - (j > i)]; };
+  for (int i = 0; i < m; ++i) {
+    for (int j = 0; j < i; ++j) gram[i * m + j] = 0.5 * (pq(i, j) + pq(j, i));
+    gram[i * m + i] = curvatures[i];
+  }
   // Loss of conjugacy, normalised: |G_ij| / sqrt(G_ii G_jj) is the cosine of the angle between
   // p_i and p_j in the M inner product (0 for exact conjugacy, 1 for parallel directions).
   coupling = 0;
@@ -328,6 +337,9 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     const bool store = new_count < capacity_;
     T* new_p = store ? &newP_[new_count * n_] : nullptr;
     T* new_q = store ? &newQ_[new_count * n_] : nullptr;
+    // A stored direction's p^T q is its Gram diagonal (factor_gram). Written by the leader; the
+    // barrier of the |r| below orders it before any thread reads it.
+    if (store && team.leader()) new_curvatures_[new_count] = pq;
     const T* q = q_.data();
     auto step = [&](std::size_t i, std::size_t len) {
       k.axpy(len, static_cast<T>(alpha), p + i, c + i);
@@ -366,7 +378,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   }
   if (replace && !defer_) {
     const DirectionDrop why =
-        factor_gram(team, new_count, newP_, newQ_, gram, stats.gram_coupling, keep);
+        factor_gram(team, new_count, newP_, newQ_, new_curvatures_.data(), gram,
+                    stats.gram_coupling, keep);
     if (why != DirectionDrop::none) {
       drop(stats, why);
       keep = 0;
@@ -380,6 +393,7 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     if (replace) {
       std::swap(P_, newP_);
       std::swap(Q_, newQ_);
+      std::swap(curvatures_, new_curvatures_);
       if (defer_) {
         pending_ = new_count;  // factor_pending decides how many are kept
         keep = 0;
@@ -407,7 +421,8 @@ void AugmentedPcg<T>::factor_pending(Team& team) {
   double* gram = scratch_[team.thread()].data() + 2 * capacity_;
   PcgStats g;
   int keep = 0;
-  const DirectionDrop why = factor_gram(team, m, P_, Q_, gram, g.gram_coupling, keep);
+  const DirectionDrop why =
+      factor_gram(team, m, P_, Q_, curvatures_.data(), gram, g.gram_coupling, keep);
   if (why != DirectionDrop::none) {
     g.drop_reason = why;
     keep = 0;
@@ -443,7 +458,7 @@ std::size_t AugmentedPcg<T>::bytes() const {
   for (const auto& s : scratch_) scratch += s.size();
   return sizeof(T) * (P_.size() + Q_.size() + newP_.size() + newQ_.size() + z_.size() +
                       p_.size() + q_.size()) +
-         sizeof(double) * (chol_.size() + scratch);
+         sizeof(double) * (chol_.size() + curvatures_.size() + new_curvatures_.size() + scratch);
 }
 
 template class AugmentedPcg<float>;

@@ -9,7 +9,8 @@
 // One application of M per iteration. The first `capacity` directions of this solve replace the
 // stored ones. In exact arithmetic P is M-conjugate and P^T Q diagonal; in float32 conjugacy
 // decays, and treating P^T Q as diagonal then makes the projection diverge. So the small m x m
-// Gram matrix G = P^T Q is formed in full (m^2 dot products per frame, m = 2..4 in real time) and
+// Gram matrix G = P^T Q is formed in full (its diagonal p_i^T q_i is each step's curvature, kept
+// with the direction; m (m - 1) dot products per frame, m = 2..4 in real time) and
 // solved by Cholesky; if G is not positive definite the stored directions are dropped. Of the
 // new directions only those before the first whose Cholesky pivot falls below
 // PcgSafeguards::min_relative_pivot x G_jj are stored: long solves (tens of iterations) lose
@@ -199,12 +200,14 @@ class AugmentedPcg {
   template <class Update>
   void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
                             double* y, Update&& update) const;
-  // Forms G = P^T Q of m directions and its Cholesky factor into `gram` (m x m); `coupling`
+  // Forms G = P^T Q of m directions (`curvatures`: the diagonal p_i^T q_i, from the steps that
+  // made them) and its Cholesky factor into `gram` (m x m); `coupling`
   // gets the largest normalised off-diagonal, `keep` the number of leading directions whose
   // relative pivots pass PcgSafeguards::min_relative_pivot (their factor is the leading block of
   // `gram`). Returns none, gram_not_spd or gram_coupling.
   DirectionDrop factor_gram(Team& team, int m, const std::vector<T>& P, const std::vector<T>& Q,
-                            double* gram, double& coupling, int& keep) const;
+                            const double* curvatures, double* gram, double& coupling,
+                            int& keep) const;
   enum class Strategy { augmented, plain };
   PcgStats run(Team& team, Strategy strategy, const Operator& apply_M, const T* inv_jacobi, T* c,
                T* r, const StopRule& stop, const PcgMonitor& monitor);
@@ -224,7 +227,9 @@ class AugmentedPcg {
   PcgSafeguards guards_;
   std::vector<T> P_, Q_;          // stored directions, column i at i * n
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
+  std::vector<double> curvatures_;  // p_i^T q_i of the stored directions (G's diagonal)
   std::vector<T> newP_, newQ_;
+  std::vector<double> new_curvatures_;
   std::vector<T> z_, p_, q_;
   std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each), a Gram and its dots
                                               // (m x m each)

@@ -53,12 +53,14 @@ double rec_dot(std::size_t n, const float* x, const float* y) {
   record("dot", dot_cost(n));
   return g_inner->dot(n, x, y);
 }
-// Recorded as the dot of each block it computes, as the team's dots were before they ran
-// through block_dots: the same calls, the same costs.
+// Recorded per block it computes, as a multi-dot: x read once for all its dots, each y that is
+// not x once (multi_dot_cost).
 void rec_block_dots(std::size_t begin, std::size_t end, std::size_t block, const float* x,
                     int count, const float* const* y, double* out, std::size_t stride) {
+  int other_vectors = 0;
+  for (int d = 0; d < count; ++d) other_vectors += y[d] != x;
   for (std::size_t i = begin; i < end; i += block)
-    for (int d = 0; d < count; ++d) record("dot", dot_cost(std::min(block, end - i)));
+    record("dot", multi_dot_cost(std::min(block, end - i), count, other_vectors));
   g_inner->block_dots(begin, end, block, x, count, y, out, stride);
 }
 void rec_axpy(std::size_t n, float a, const float* x, float* y) {

@@ -59,26 +59,28 @@ double touched_corners(const kernels::ShackHartmannPlan& plan) {
 // Tomography's layer_to_nodal / layer_to_wavelet scaling by 1 / delta_l, in place.
 KernelCost scale_cost(std::size_t n) { return {double(n), 2 * kFloat * n}; }
 
-// project_coefficients: m dot products B^T x, then the two triangular solves with the Cholesky
-// factor: row i of L u = w is i multiply-subtracts and a division, row i of L^T y = u is
-// (m - 1 - i) of them and a division, 2 m^2 FLOPs together (scalars, no compulsory bytes).
+// project_coefficients: the m dot products B^T x in one multi-dot (x read once), then the two
+// triangular solves with the Cholesky factor: row i of L u = w is i multiply-subtracts and a
+// division, row i of L^T y = u is (m - 1 - i) of them and a division, 2 m^2 FLOPs together
+// (scalars, no compulsory bytes).
 KernelCost projection_coefficients_cost(std::size_t n, int m) {
-  KernelCost c = double(m) * dot_cost(n);
+  KernelCost c = multi_dot_cost(n, m, m);
   c.flops += 2.0 * m * m;
   return c;
 }
 
-// factor_gram: the m (m + 1) / 2 entries G_ij = (p_i^T q_j + p_j^T q_i) / 2 (an add and a
-// multiply each) from one multi-dot of the m^2 products p_i^T q_j (a diagonal product serves
-// both terms of its entry); the coupling |G_ij| / sqrt(G_ii G_jj) of the m (m - 1) / 2 pairs (a
+// factor_gram: the diagonal G_ii is each step's curvature p_i^T q_i (no work); the m (m - 1) / 2
+// entries below it, G_ij = (p_i^T q_j + p_j^T q_i) / 2 (an add and a multiply each), from one
+// multi-dot of the m (m - 1) products p_i^T q_j, i != j (one block_dots per p_i, against the
+// m - 1 other q_j); the coupling |G_ij| / sqrt(G_ii G_jj) of the m (m - 1) / 2 pairs (a
 // multiply, a sqrt and a division each); then Cholesky: column j subtracts j squares (2 j),
 // takes a sqrt, and each of the m - 1 - j rows below subtracts j products (2 j) and divides (1).
 KernelCost factor_gram_cost(std::size_t n, int m) {
   KernelCost c;
-  const double entries = 0.5 * m * (m + 1);
-  c += double(m) * m * dot_cost(n);
-  c.flops += 2 * entries;
-  c.flops += 3 * 0.5 * m * (m - 1);
+  const double pairs = 0.5 * m * (m - 1);
+  if (m > 1) c += double(m) * multi_dot_cost(n, m - 1, m - 1);
+  c.flops += 2 * pairs;
+  c.flops += 3 * pairs;
   for (int j = 0; j < m; ++j) c.flops += 2.0 * j + 1 + (m - 1 - j) * (2.0 * j + 1);
   return c;
 }
@@ -242,7 +244,11 @@ KernelCost noise_weight_cost(const kernels::NoiseWeightPlan& plan) {
   return c;
 }
 
-KernelCost dot_cost(std::size_t n) { return {2.0 * n, 2 * kFloat * n}; }             // x, y read
+KernelCost dot_cost(std::size_t n) { return multi_dot_cost(n, 1, 1); }             // x, y read
+KernelCost multi_dot_cost(std::size_t n, int dots, int other_vectors) {
+  return {2.0 * n * dots, kFloat * n * (1.0 + other_vectors)};
+}
+KernelCost self_dot_cost(std::size_t n) { return multi_dot_cost(n, 1, 0); }         // x read
 KernelCost axpy_cost(std::size_t n) { return {2.0 * n, 3 * kFloat * n}; }            // y read+write
 KernelCost xpay_cost(std::size_t n) { return {2.0 * n, 3 * kFloat * n}; }            // y read+write
 KernelCost pointwise_mult_cost(std::size_t n) { return {1.0 * n, 3 * kFloat * n}; }  // d, x; y
@@ -295,9 +301,9 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
   if (closed_loop)                // line 4: s + Gamma P a^(i-1)
     c += dm_slopes_cost(sys) + copy_cost(n_s) + axpy_cost(n_s);
   c += rhs_cost(sys);                                  // line 6
-  c += dot_cost(n_c) + KernelCost{1, 0};               // |b| (dot and sqrt)
+  c += self_dot_cost(n_c) + KernelCost{1, 0};          // |b| (dot and sqrt)
   c += 2.0 * axpy_cost(n_c);                           // line 7 in place: r -= b_prev, r += b
-  const KernelCost norm = dot_cost(n_c) + KernelCost{1, 0};
+  const KernelCost norm = self_dot_cost(n_c) + KernelCost{1, 0};
   c += norm;                                           // |r| on entry
   if (stored > 0) {                                    // c += P y, r -= Q y
     c += projection_coefficients_cost(n_c, stored) + (2.0 * stored) * axpy_cost(n_c);
@@ -319,7 +325,7 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
   }
   c += KernelCost{1, 0};                               // the residual growth bound
   if (iterations > 0) c += factor_gram_cost(n_c, iterations);
-  c += dot_cost(n_c);                                  // recover_after_solve: is c finite?
+  c += self_dot_cost(n_c);                             // recover_after_solve: is c finite?
   c += all_layers_dwt_cost(sys) + fit_dms_cost(sys);   // line 9: a~ = F W^-1 c
   // Control law, per actuator: closed a + g (a~ - a_seen) reads 3 and writes 1, 3 FLOPs; open
   // (1 - g) a + g a~ reads 2 and writes 1, 3 FLOPs with (1 - g) hoisted.

@@ -56,7 +56,12 @@ KernelCost shack_hartmann_adjoint_cost(const kernels::ShackHartmannPlan& plan); 
 KernelCost ngs_bin_cost(const kernels::NgsBinningPlan& plan);  // binning B
 KernelCost ngs_bin_adjoint_cost(const kernels::NgsBinningPlan& plan);  // B^T
 KernelCost noise_weight_cost(const kernels::NoiseWeightPlan& plan);
-KernelCost dot_cost(std::size_t n);
+KernelCost dot_cost(std::size_t n);  // x^T y of two vectors
+// A multi-dot (KernelTable::block_dots) on n elements: `dots` dots of one x against y[d], x read
+// once for all of them and each y[d] that is not x once (so x^T x reads one vector):
+// 2 n dots FLOPs, 4 n (1 + other_vectors) bytes.
+KernelCost multi_dot_cost(std::size_t n, int dots, int other_vectors);
+KernelCost self_dot_cost(std::size_t n);  // x^T x: multi_dot_cost(n, 1, 0)
 KernelCost axpy_cost(std::size_t n);
 KernelCost xpay_cost(std::size_t n);
 KernelCost pointwise_mult_cost(std::size_t n);

@@ -153,8 +153,10 @@ const KernelTable<float>& tallying_kernels() {
     };
     k.block_dots = [](std::size_t b, std::size_t e, std::size_t block, const float* x, int count,
                       const float* const* y, double* out, std::size_t stride) {
+      int other_vectors = 0;  // x is read once for all its dots, x^T x reads x alone
+      for (int d = 0; d < count; ++d) other_vectors += y[d] != x;
       for (std::size_t i = b; i < e; i += block)
-        for (int d = 0; d < count; ++d) tally += dot_cost(std::min(block, e - i));
+        tally += multi_dot_cost(std::min(block, e - i), count, other_vectors);
       ref().block_dots(b, e, block, x, count, y, out, stride);
     };
     k.axpy = [](std::size_t n, float a, const float* x, float* y) {
@@ -355,26 +357,29 @@ TEST(KernelCosts, FrameByHand) {
   f += 0;       b += 3200;       // copy the slopes
   f += 800;     b += 4800;       // axpy on 400
   f += 26432;   b += 27208;      // rhs
-  f += 641;     b += 2560;       // |b|: dot + sqrt
+  // A dot reads each vector once: x^T x (the norms) 1280 bytes, x^T y 2560, the m dots of a
+  // multi-dot that share x (m + 1) x 1280.
+  f += 641;     b += 1280;       // |b|: dot + sqrt
   f += 1280;    b += 7680;       // r += b, r -= b_prev
-  f += 641;     b += 2560;       // |r| on entry
-  // Projection with m = 2: 2 dots (1280 / 5120), triangular solves 2 m^2 = 8, 4 axpys
+  f += 641;     b += 1280;       // |r| on entry
+  // Projection with m = 2: 2 dots sharing r (1280 / 3840), triangular solves 2 m^2 = 8, 4 axpys
   // (2560 / 15360).
-  f += 1288 + 2560; b += 5120 + 15360;
-  f += 643;     b += 2560;       // |r| after the projection (641), its growth ratio and bound
+  f += 1288 + 2560; b += 3840 + 15360;
+  f += 643;     b += 1280;       // |r| after the projection (641), its growth ratio and bound
   // Iteration 0: z = J^-1 r 320 (3840), r^T z 640 (2560), p = z 0 (2560), p -= P G^-1 Q^T p
-  // 1288 (5120) + 2 axpys 1280 (7680), M p 50128 (52544), p^T q and alpha 641 (2560), 2 axpys
-  // 1280 (7680), |r| 641 (2560), keep p and q 0 (5120): 56218 / 94784.
-  f += 56218;   b += 92224;
+  // 1288 (3840) + 2 axpys 1280 (7680), M p 50128 (52544), p^T q and alpha 641 (2560), 2 axpys
+  // 1280 (7680), |r| 641 (1280), keep p and q 0 (5120): 56218 / 89664.
+  f += 56218;   b += 89664;
   // Iteration 1: p = z + beta p is xpay 640 (3840) plus the division for beta, instead of the
-  // copy: 56859 / 96064.
-  f += 56859;   b += 93504;
+  // copy: 56859 / 90944.
+  f += 56859;   b += 90944;
   f += 1;                        // the residual growth bound
-  // Gram matrix of the 2 new directions: one multi-dot of the 4 products p_i^T q_j (2560 /
-  // 10240 B), 3 entries x (add + multiply) = 6; coupling of the one pair: multiply, sqrt,
-  // division = 3; Cholesky 2 x 2: sqrt, division; subtract a square, sqrt = 5.
-  f += 2574;    b += 10240;
-  f += 640;     b += 2560;       // c^T c: is c finite?
+  // Gram matrix of the 2 new directions: the diagonal is the steps' p^T q; one multi-dot of the
+  // 2 products p_0^T q_1, p_1^T q_0 (1280 / 5120 B), 1 entry x (add + multiply) = 2; coupling of
+  // the one pair: multiply, sqrt, division = 3; Cholesky 2 x 2: sqrt, division; subtract a
+  // square, sqrt = 5.
+  f += 1290;    b += 5120;
+  f += 640;     b += 1280;       // c^T c: is c finite?
   f += 10496;   b += 5120;       // W^-1 c
   f += 1060;    b += 1816;       // F
   f += 318;     b += 1696;       // a + g (a~ - a_seen): 3 FLOPs, 4 elements per actuator
@@ -383,12 +388,13 @@ TEST(KernelCosts, FrameByHand) {
   expect_cost(frame_cost(sys, 2, 2, true), f, b, "frame tiny, 2 iterations, closed loop");
   // Open loop without stored directions and 1 iteration: no Gamma P_dm a, no projection (so no
   // second |r|), no orthogonalisation; control law (1 - g) a + g a~ reads 2 elements; Gram 1 x 1
-  // (1 dot, add, multiply, no pair, sqrt = 643 / 2560); line 7 in place (no copies).
+  // (its diagonal is the step's p^T q: no dot, no pair, a sqrt = 1 / 0); line 7 in place (no
+  // copies).
   const double open_f = 26432 + 641 + 1280 + 641 +
-                        (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 643 + 640 + 10496 +
+                        (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 1 + 640 + 10496 +
                         1060 + 318;
-  const double open_b = 1600 + 27208 + 2560 + 7680 + 2560 +
-                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 2560 + 5120) + 2560 + 2560 + 5120 +
+  const double open_b = 1600 + 27208 + 1280 + 7680 + 1280 +
+                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 1280 + 5120) + 0 + 1280 + 5120 +
                         1816 + 1272 + 424 + 848;
   expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
 }
@@ -399,9 +405,9 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
   // table, counted by hand (n_c = 320: layers 256 + 64; 6 WFSs with 81-node pupils):
   //   FLOPs: the 1 / delta scaling 320 in rhs, in each of 2 M applies twice, in line 9: 6 x 320
   //     (in M, W^-T's scaling and the prior term are one pass of 4 FLOPs a coefficient);
-  //     the prior term 2 x 960; control law 318; scalars 49 (sqrt of |b| and of 4 residual norms,
+  //     the prior term 2 x 960; control law 318; scalars 45 (sqrt of |b| and of 4 residual norms,
   //     growth ratio and bound 2, alpha 2, beta 1, triangular solves 3 x 8, residual bound 1,
-  //     Gram 6 + 3 + 5 less the 2 dots per entry). 1920 + 1920 + 318 + 49 = 4207.
+  //     Gram 2 + 3 + 5 less the 2 dots per entry). 1920 + 1920 + 318 + 45 = 4203.
   //   bytes: slope check 1600; pupil fills 81 x 4 x 6 = 1944 in dm_slopes and in each M apply;
   //     coefficient fills 1280 in rhs and each M apply; scaling alone 2560 in W^-1 (3 times)
   //     and rhs's W^-T; scaling and prior in one pass 5120 in each M apply; actuator fills 424;
@@ -425,8 +431,8 @@ TEST(KernelCosts, FrameModelMatchesTheKernelsTheReconstructorCalls) {
         << "frame " << frame << " left the healthy path the model counts";
   }
   const KernelCost model = frame_cost(sys, 2, 2, true);
-  EXPECT_EQ(model.flops, tally.flops + 4207)
-      << "model " << model.flops << " FLOPs, table calls " << tally.flops << " + 4207 by hand";
+  EXPECT_EQ(model.flops, tally.flops + 4203)
+      << "model " << model.flops << " FLOPs, table calls " << tally.flops << " + 4203 by hand";
   EXPECT_EQ(model.bytes, tally.bytes + 34296)
       << "model " << model.bytes << " bytes, table calls " << tally.bytes << " + 34296 by hand";
 }
