@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
 #include <stdexcept>
 
 #include "core/markers.hpp"
@@ -35,8 +38,33 @@ ReconstructorOptions ReconstructorOptions::from_config(const Config& cfg) {
 }
 
 namespace {
+// Whether some |a_i| > limit, for a without NaN (finish_frame has ruled them out). It runs on
+// every frame's 9203 MAORY commands: a loop that exits early compares one value at a time in
+// double (8 instructions per command). For a limit in [0, FLT_MAX), the floats above it are
+// exactly those above `bound`, the largest float at or below it, and for a non-NaN float the
+// magnitude bits grow with |a_i|; so chunks OR (magnitude + (2^31 - 1 - bits of bound)), which
+// carries into bit 31 exactly when the magnitude exceeds bound's bits (the sum stays below 2^32):
+// an and, an add and an or per value, vectorised at the baseline ISA, as in core/finite_scan.cpp.
 bool beyond_stroke(const float* a, std::size_t n, double limit) {
-  for (std::size_t i = 0; i < n; ++i)
+  constexpr std::size_t kChunk = 64;
+  std::size_t i = 0;
+  if (limit >= 0 && limit < std::numeric_limits<float>::max()) {
+    float bound = static_cast<float>(limit);
+    if (static_cast<double>(bound) > limit) bound = std::nextafter(bound, 0.0f);
+    std::uint32_t bound_bits;
+    std::memcpy(&bound_bits, &bound, sizeof bound_bits);
+    const std::uint32_t carry = 0x7fffffffu - bound_bits;
+    for (; i + kChunk <= n; i += kChunk) {
+      std::uint32_t any = 0;
+      for (std::size_t j = 0; j < kChunk; ++j) {
+        std::uint32_t bits;
+        std::memcpy(&bits, a + i + j, sizeof bits);
+        any |= (bits & 0x7fffffffu) + carry;
+      }
+      if (any & 0x80000000u) return true;
+    }
+  }
+  for (; i < n; ++i)  // the tail, or every value for a limit outside float's range
     if (std::fabs(a[i]) > limit) return true;
   return false;
 }
