@@ -302,16 +302,20 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   report(0, r_norm);
   double rz = 0;
   const int max_iterations = stop.max_iterations();
+  // Each direction is formed where it is kept: p_k in its column of the new P and q_k = M p_k in
+  // that of the new Q while this solve stores directions, else in p_ or z_ (alternately: p_k
+  // reads p_(k-1)) and q_. z = J^-1 r is written into p_k's storage and p = z + beta p_(k-1)
+  // updates it in place (the sum xpay would form: z + beta p_(k-1), one rounding), so nothing is
+  // copied.
+  const T* p_prev = nullptr;
   for (int it = 0; it < max_iterations && r_norm > target; ++it) {
-    const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, z_.data());  // z = J^-1 r
+    const bool store = new_count < capacity_;
+    T* p = store ? &newP_[new_count * n_] : (it % 2 == 0 ? p_.data() : z_.data());
+    T* q = store ? &newQ_[new_count * n_] : q_.data();
+    const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, p);  // z = J^-1 r (in p)
     const double beta = it == 0 ? 0.0 : rz_new / rz;
-    T* p = p_.data();
-    const T* z = z_.data();
-    auto next_direction = [&](std::size_t i, std::size_t len) {
-      if (it == 0)
-        k.copy(len, z + i, p + i);                         // p = z
-      else
-        k.xpay(len, z + i, static_cast<T>(beta), p + i);  // p = z + beta p
+    auto next_direction = [&](std::size_t i, std::size_t len) {  // p = z (it == 0: nothing to do)
+      if (it > 0) k.axpy(len, static_cast<T>(beta), p_prev + i, p + i);  // p = z + beta p
     };
     rz = rz_new;
     if (stored > 0) {  // p -= P G^-1 Q^T p, with Q^T p in the pass that forms p
@@ -321,8 +325,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     } else {
       team.each_block(n_, next_direction);
     }
-    apply_M(p, q_.data());                              // q = M p (on the team)
-    const double pq = team.dot(k, n_, p, q_.data());
+    apply_M(p, q);                                      // q = M p (on the team)
+    const double pq = team.dot(k, n_, p, q);
     if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
       // Zero or negative curvature (M not SPD: a broken configuration or operator) or an
       // overflow: stop before the step, so c and r keep the last good iterate.
@@ -332,25 +336,17 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
       break;
     }
     const double alpha = rz / pq;
-    // c += alpha p, r -= alpha q, the new direction stored (P^(i+1), Q^(i+1)) and |r|^2, block
-    // by block.
-    const bool store = new_count < capacity_;
-    T* new_p = store ? &newP_[new_count * n_] : nullptr;
-    T* new_q = store ? &newQ_[new_count * n_] : nullptr;
     // A stored direction's p^T q is its Gram diagonal (factor_gram). Written by the leader; the
     // barrier of the |r| below orders it before any thread reads it.
     if (store && team.leader()) new_curvatures_[new_count] = pq;
-    const T* q = q_.data();
+    // c += alpha p, r -= alpha q and |r|^2, block by block.
     auto step = [&](std::size_t i, std::size_t len) {
       k.axpy(len, static_cast<T>(alpha), p + i, c + i);
       k.axpy(len, static_cast<T>(-alpha), q + i, r + i);
-      if (store) {
-        k.copy(len, p + i, new_p + i);
-        k.copy(len, q + i, new_q + i);
-      }
     };
     r_norm = std::sqrt(team.update_dot(k, n_, step, r, r));
-    if (store) ++new_count;
+    if (store) ++new_count;  // P^(i+1), Q^(i+1) gained p and q
+    p_prev = p;
     ++stats.iterations;
     if (monitor && team.leader()) {
       seen.alpha = alpha;

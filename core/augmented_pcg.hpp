@@ -230,7 +230,7 @@ class AugmentedPcg {
   std::vector<double> curvatures_;  // p_i^T q_i of the stored directions (G's diagonal)
   std::vector<T> newP_, newQ_;
   std::vector<double> new_curvatures_;
-  std::vector<T> z_, p_, q_;
+  std::vector<T> z_, p_, q_;      // p and q of the steps beyond `capacity` (not stored)
   std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each), a Gram and its dots
                                               // (m x m each)
   // per thread: a multi-dot's operands (2 m^2; scratch, so written by const members)

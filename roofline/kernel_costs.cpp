@@ -310,18 +310,15 @@ KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed
     c += norm + KernelCost{2, 0};                      // |r|, its growth and the growth bound
   }
   for (int it = 0; it < iterations; ++it) {
-    c += pointwise_mult_cost(n_c) + dot_cost(n_c);     // z = J^-1 r, r^T z
-    if (it == 0)
-      c += copy_cost(n_c);                             // p = z
-    else
-      c += xpay_cost(n_c) + KernelCost{1, 0};          // p = z + (rz_new / rz) p
+    c += pointwise_mult_cost(n_c) + dot_cost(n_c);     // z = J^-1 r (in p's column), r^T z
+    if (it > 0)                                        // p = z + (rz_new / rz) p_prev, in place
+      c += axpy_cost(n_c) + KernelCost{1, 0};
     if (stored > 0)                                    // p -= P G^-1 Q^T p
       c += projection_coefficients_cost(n_c, stored) + double(stored) * axpy_cost(n_c);
     c += apply_M_cost(sys);                            // q = M p
     c += dot_cost(n_c) + KernelCost{1, 0};             // p^T q, alpha = rz / pq
     c += 2.0 * axpy_cost(n_c);                         // c += alpha p, r -= alpha q
-    c += norm;                                         // |r|
-    c += 2.0 * copy_cost(n_c);                         // keep p and q as new directions
+    c += norm;                                         // |r| (p and q were formed in P and Q)
   }
   c += KernelCost{1, 0};                               // the residual growth bound
   if (iterations > 0) c += factor_gram_cost(n_c, iterations);

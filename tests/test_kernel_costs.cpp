@@ -366,13 +366,14 @@ TEST(KernelCosts, FrameByHand) {
   // (2560 / 15360).
   f += 1288 + 2560; b += 3840 + 15360;
   f += 643;     b += 1280;       // |r| after the projection (641), its growth ratio and bound
-  // Iteration 0: z = J^-1 r 320 (3840), r^T z 640 (2560), p = z 0 (2560), p -= P G^-1 Q^T p
-  // 1288 (3840) + 2 axpys 1280 (7680), M p 50128 (52544), p^T q and alpha 641 (2560), 2 axpys
-  // 1280 (7680), |r| 641 (1280), keep p and q 0 (5120): 56218 / 89664.
-  f += 56218;   b += 89664;
-  // Iteration 1: p = z + beta p is xpay 640 (3840) plus the division for beta, instead of the
-  // copy: 56859 / 90944.
-  f += 56859;   b += 90944;
+  // Iteration 0: z = J^-1 r 320 (3840) into p's column of the new P (so p = z is no work),
+  // r^T z 640 (2560), p -= P G^-1 Q^T p 1288 (3840) + 2 axpys 1280 (7680), M p 50128 (52544)
+  // into q's column of the new Q, p^T q and alpha 641 (2560), 2 axpys 1280 (7680), |r| 641
+  // (1280): 56218 / 81984.
+  f += 56218;   b += 81984;
+  // Iteration 1: p = z + beta p_prev is an axpy 640 (3840) plus the division for beta:
+  // 56859 / 85824.
+  f += 56859;   b += 85824;
   f += 1;                        // the residual growth bound
   // Gram matrix of the 2 new directions: the diagonal is the steps' p^T q; one multi-dot of the
   // 2 products p_0^T q_1, p_1^T q_0 (1280 / 5120 B), 1 entry x (add + multiply) = 2; coupling of
@@ -394,7 +395,7 @@ TEST(KernelCosts, FrameByHand) {
                         (320 + 640 + 0 + 50128 + 641 + 1280 + 641 + 0) + 1 + 1 + 640 + 10496 +
                         1060 + 318;
   const double open_b = 1600 + 27208 + 1280 + 7680 + 1280 +
-                        (3840 + 2560 + 2560 + 52544 + 2560 + 7680 + 1280 + 5120) + 0 + 1280 + 5120 +
+                        (3840 + 2560 + 0 + 52544 + 2560 + 7680 + 1280 + 0) + 0 + 1280 + 5120 +
                         1816 + 1272 + 424 + 848;
   expect_cost(frame_cost(sys, 1, 0, false), open_f, open_b, "frame tiny, 1 iteration, open loop");
 }
