@@ -361,12 +361,15 @@ FrameReport Reconstructor::run_frame(const float* slopes, float* commands, Frame
     const float* b = b_.data();
     const float* b_prev = b_prev_.data();
     const float* d = r_minus_b_prev_.data();
+    const float line7_coefficients[2] = {-1.f, 1.f};
+    const float* const line7_vectors[2] = {b_prev, b};
     team.each_block(n_c, [&](std::size_t i, std::size_t len) {
-      if (slopes)
-        k.axpy(len, -1.f, b_prev + i, r + i);
-      else
+      if (slopes) {  // r -= b_prev, r += b: the two axpys in one pass over r (the same bits)
+        k.axpys(i, i + len, 2, line7_coefficients, line7_vectors, r);
+      } else {
         k.copy(len, d + i, r + i);
-      k.axpy(len, 1.f, b + i, r + i);
+        k.axpy(len, 1.f, b + i, r + i);
+      }
     });
     // Line 8: augmented PCG from the warm start c.
     auto apply_M = [this](const float* in, float* out) { op_.apply_M(in, out); };
