@@ -292,9 +292,10 @@ void Reconstructor::one_shot_rhs(Team& team, const float* slopes, const FrameRep
   const float* s = slopes;
   if (opt_.loop == LoopMode::closed) {
     FEWHA_REGION(markers::kPseudoOpenLoop);
-    op_.dm_slopes(oldest().data(), dm_slopes_.data());
-    team.copy(k, n_s, slopes, s_pol_.data());
-    team.axpy(k, n_s, 1.f, dm_slopes_.data(), s_pol_.data());
+    // The DM term straight into s_pol, then + s: the sum s + DM term that the streamed frame
+    // forms (an addition commutes), without a copy of the slopes.
+    op_.dm_slopes(oldest().data(), s_pol_.data());
+    team.axpy(k, n_s, 1.f, slopes, s_pol_.data());
     s = s_pol_.data();
   }
   // Bad WFSs: the pseudo-open-loop slopes the current estimate predicts, A_g W^-1 c^(i) (nodal_

@@ -298,8 +298,8 @@ KernelCost fit_dms_cost(const System& sys) {
 KernelCost frame_cost(const System& sys, int iterations, int stored, bool closed_loop) {
   const std::size_t n_s = sys.n_slopes, n_c = sys.n_coeffs, n_a = sys.n_actuators;
   KernelCost c{0, kFloat * n_s};  // first_non_finite reads the slopes (no FLOPs)
-  if (closed_loop)                // line 4: s + Gamma P a^(i-1)
-    c += dm_slopes_cost(sys) + copy_cost(n_s) + axpy_cost(n_s);
+  if (closed_loop)                // line 4: Gamma P a^(i-1) into s_pol, + s
+    c += dm_slopes_cost(sys) + axpy_cost(n_s);
   c += rhs_cost(sys);                                  // line 6
   c += self_dot_cost(n_c) + KernelCost{1, 0};          // |b| (dot and sqrt)
   c += 2.0 * axpy_cost(n_c);                           // line 7 in place: r -= b_prev, r += b

@@ -354,8 +354,7 @@ TEST(KernelCosts, FrameByHand) {
   double f = 0, b = 0;
   f += 0;       b += 1600;       // finiteness check reads the slopes
   f += 11880;   b += 16744;      // Gamma P_dm a^(i-1)
-  f += 0;       b += 3200;       // copy the slopes
-  f += 800;     b += 4800;       // axpy on 400
+  f += 800;     b += 4800;       // + s: an axpy on 400 (the DM term went into s_pol)
   f += 26432;   b += 27208;      // rhs
   // A dot reads each vector once: x^T x (the norms) 1280 bytes, x^T y 2560, the m dots of a
   // multi-dot that share x (m + 1) x 1280.
