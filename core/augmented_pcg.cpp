@@ -53,6 +53,8 @@ AugmentedPcg<T>::AugmentedPcg(std::size_t n, int capacity, const KernelTable<T>&
   newP_.resize(m * n);
   newQ_.resize(m * n);
   chol_.resize(m * m);
+  curvatures_.resize(m);
+  new_curvatures_.resize(m);
   z_.resize(n);
   p_.resize(n);
   q_.resize(n);
@@ -87,22 +89,29 @@ int AugmentedPcg<T>::multi_dots(int capacity) {
 
 template <class T>
 DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<T>& P,
-                                           const std::vector<T>& Q, double* gram,
-                                           double& coupling, int& keep) const {
-  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. All m^2 dots p_i^T q_j in
-  // one multi-dot (each block of P and Q read once, p_i widened once for its m dots), each the
-  // value team.dot would give.
+                                           const std::vector<T>& Q, const double* curvatures,
+                                           double* gram, double& coupling, int& keep) const {
+  // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. The diagonal G_ii = p_i^T q_i
+  // is step i's curvature, kept with the direction (the same bits: team.dot's value). The
+  // m (m - 1) products p_i^T q_j, i != j, in one multi-dot (each block of P and Q read once,
+  // p_i widened once for its m - 1 dots), each the value team.dot would give.
   const T** x = operands_[team.thread()].data();
   const T** y = x + m * m;
-  double* d = gram + m * m;  // scratch after the m x m Gram
+  double* d = gram + m * m;  // scratch after the m x m Gram: p_i^T q_j at i (m - 1) + j - (j > i)
+  int count = 0;
   for (int i = 0; i < m; ++i)
-    for (int j = 0; j < m; ++j) {
-      x[i * m + j] = &P[i * n_];
-      y[i * m + j] = &Q[j * n_];
-    }
-  team.dots(*k_, n_, m * m, x, y, d);
-  for (int i = 0; i < m; ++i)
-    for (int j = 0; j <= i; ++j) gram[i * m + j] = 0.5 * (d[i * m + j] + d[j * m + i]);
+    for (int j = 0; j < m; ++j)
+      if (j != i) {
+        x[count] = &P[i * n_];
+        y[count] = &Q[j * n_];
+        ++count;
+      }
+  team.dots(*k_, n_, count, x, y, d);
+  auto pq = [&](int i, int j) { return d[i * (m - 1) + j - (j > i)]; };
+  for (int i = 0; i < m; ++i) {
+    for (int j = 0; j < i; ++j) gram[i * m + j] = 0.5 * (pq(i, j) + pq(j, i));
+    gram[i * m + i] = curvatures[i];
+  }
   // Loss of conjugacy, normalised: |G_ij| / sqrt(G_ii G_jj) is the cosine of the angle between
   // p_i and p_j in the M inner product (0 for exact conjugacy, 1 for parallel directions).
   coupling = 0;
@@ -293,16 +302,20 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   report(0, r_norm);
   double rz = 0;
   const int max_iterations = stop.max_iterations();
+  // Each direction is formed where it is kept: p_k in its column of the new P and q_k = M p_k in
+  // that of the new Q while this solve stores directions, else in p_ or z_ (alternately: p_k
+  // reads p_(k-1)) and q_. z = J^-1 r is written into p_k's storage and p = z + beta p_(k-1)
+  // updates it in place (the sum xpay would form: z + beta p_(k-1), one rounding), so nothing is
+  // copied.
+  const T* p_prev = nullptr;
   for (int it = 0; it < max_iterations && r_norm > target; ++it) {
-    const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, z_.data());  // z = J^-1 r
+    const bool store = new_count < capacity_;
+    T* p = store ? &newP_[new_count * n_] : (it % 2 == 0 ? p_.data() : z_.data());
+    T* q = store ? &newQ_[new_count * n_] : q_.data();
+    const double rz_new = team.precondition_dot(k, n_, inv_jacobi, r, p);  // z = J^-1 r (in p)
     const double beta = it == 0 ? 0.0 : rz_new / rz;
-    T* p = p_.data();
-    const T* z = z_.data();
-    auto next_direction = [&](std::size_t i, std::size_t len) {
-      if (it == 0)
-        k.copy(len, z + i, p + i);                         // p = z
-      else
-        k.xpay(len, z + i, static_cast<T>(beta), p + i);  // p = z + beta p
+    auto next_direction = [&](std::size_t i, std::size_t len) {  // p = z (it == 0: nothing to do)
+      if (it > 0) k.axpy(len, static_cast<T>(beta), p_prev + i, p + i);  // p = z + beta p
     };
     rz = rz_new;
     if (stored > 0) {  // p -= P G^-1 Q^T p, with Q^T p in the pass that forms p
@@ -312,8 +325,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     } else {
       team.each_block(n_, next_direction);
     }
-    apply_M(p, q_.data());                              // q = M p (on the team)
-    const double pq = team.dot(k, n_, p, q_.data());
+    apply_M(p, q);                                      // q = M p (on the team)
+    const double pq = team.dot(k, n_, p, q);
     if (!(pq > 0) || !std::isfinite(pq) || !std::isfinite(rz)) {
       // Zero or negative curvature (M not SPD: a broken configuration or operator) or an
       // overflow: stop before the step, so c and r keep the last good iterate.
@@ -323,22 +336,17 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
       break;
     }
     const double alpha = rz / pq;
-    // c += alpha p, r -= alpha q, the new direction stored (P^(i+1), Q^(i+1)) and |r|^2, block
-    // by block.
-    const bool store = new_count < capacity_;
-    T* new_p = store ? &newP_[new_count * n_] : nullptr;
-    T* new_q = store ? &newQ_[new_count * n_] : nullptr;
-    const T* q = q_.data();
+    // A stored direction's p^T q is its Gram diagonal (factor_gram). Written by the leader; the
+    // barrier of the |r| below orders it before any thread reads it.
+    if (store && team.leader()) new_curvatures_[new_count] = pq;
+    // c += alpha p, r -= alpha q and |r|^2, block by block.
     auto step = [&](std::size_t i, std::size_t len) {
       k.axpy(len, static_cast<T>(alpha), p + i, c + i);
       k.axpy(len, static_cast<T>(-alpha), q + i, r + i);
-      if (store) {
-        k.copy(len, p + i, new_p + i);
-        k.copy(len, q + i, new_q + i);
-      }
     };
     r_norm = std::sqrt(team.update_dot(k, n_, step, r, r));
-    if (store) ++new_count;
+    if (store) ++new_count;  // P^(i+1), Q^(i+1) gained p and q
+    p_prev = p;
     ++stats.iterations;
     if (monitor && team.leader()) {
       seen.alpha = alpha;
@@ -366,7 +374,8 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
   }
   if (replace && !defer_) {
     const DirectionDrop why =
-        factor_gram(team, new_count, newP_, newQ_, gram, stats.gram_coupling, keep);
+        factor_gram(team, new_count, newP_, newQ_, new_curvatures_.data(), gram,
+                    stats.gram_coupling, keep);
     if (why != DirectionDrop::none) {
       drop(stats, why);
       keep = 0;
@@ -380,6 +389,7 @@ PcgStats AugmentedPcg<T>::run(Team& team, Strategy strategy, const Operator& app
     if (replace) {
       std::swap(P_, newP_);
       std::swap(Q_, newQ_);
+      std::swap(curvatures_, new_curvatures_);
       if (defer_) {
         pending_ = new_count;  // factor_pending decides how many are kept
         keep = 0;
@@ -407,7 +417,8 @@ void AugmentedPcg<T>::factor_pending(Team& team) {
   double* gram = scratch_[team.thread()].data() + 2 * capacity_;
   PcgStats g;
   int keep = 0;
-  const DirectionDrop why = factor_gram(team, m, P_, Q_, gram, g.gram_coupling, keep);
+  const DirectionDrop why =
+      factor_gram(team, m, P_, Q_, curvatures_.data(), gram, g.gram_coupling, keep);
   if (why != DirectionDrop::none) {
     g.drop_reason = why;
     keep = 0;
@@ -443,7 +454,7 @@ std::size_t AugmentedPcg<T>::bytes() const {
   for (const auto& s : scratch_) scratch += s.size();
   return sizeof(T) * (P_.size() + Q_.size() + newP_.size() + newQ_.size() + z_.size() +
                       p_.size() + q_.size()) +
-         sizeof(double) * (chol_.size() + scratch);
+         sizeof(double) * (chol_.size() + curvatures_.size() + new_curvatures_.size() + scratch);
 }
 
 template class AugmentedPcg<float>;
