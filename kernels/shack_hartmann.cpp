@@ -9,6 +9,89 @@
 
 namespace fewha::kernels {
 
+namespace {
+
+// Gamma^T's pieces of every corner row (kernels/shack_hartmann.hpp, AdjointPiece): stretches of
+// at least kPieceWidth corners that read the same runs the same way become kZero / kPlain
+// pieces, the corners between them kEdge pieces of up to kPieceWidth.
+constexpr int kPieceWidth = 8;
+
+void build_adjoint_pieces(ShackHartmannPlan& plan) {
+  const int n_sub = plan.n_sub, n_corner = n_sub + 1;
+  plan.adjoint_pieces.clear();
+  plan.row_pieces.assign(static_cast<std::size_t>(n_corner) + 1, 0);
+  // The run of subaperture row r holding column c (-1: inactive, off the grid, or no row r).
+  std::vector<int> up_run(static_cast<std::size_t>(n_sub) + 2), down_run(up_run.size());
+  const auto fill = [&](std::vector<int>& run_at, int r) {  // run_at[c + 1] for c in [-1, n_sub]
+    std::fill(run_at.begin(), run_at.end(), -1);
+    if (r < 0 || r >= n_sub) return;
+    for (int k = plan.row_runs[r]; k < plan.row_runs[r + 1]; ++k)
+      for (int q = 0; q < plan.runs[k].length; ++q) run_at[plan.runs[k].col + q + 1] = k;
+  };
+  struct Reads {  // the runs corner c reads: columns c - 1 and c of the up and down rows
+    int up_left, up_here, down_left, down_here;
+    bool operator==(const Reads& o) const {
+      return up_left == o.up_left && up_here == o.up_here && down_left == o.down_left &&
+             down_here == o.down_here;
+    }
+    bool plain() const { return up_left == up_here && down_left == down_here; }
+  };
+  std::vector<Reads> reads(static_cast<std::size_t>(n_corner));
+  std::vector<int> same_from(static_cast<std::size_t>(n_corner) + 1, 0);  // plain corners alike from c
+  const auto slope_at = [&](int run) { return run < 0 ? 0 : plan.runs[run].first - plan.runs[run].col; };
+  for (int i = 0; i <= n_sub; ++i) {
+    fill(up_run, i - 1);
+    fill(down_run, i);
+    for (int c = 0; c < n_corner; ++c)
+      reads[c] = {up_run[c], up_run[c + 1], down_run[c], down_run[c + 1]};
+    same_from[n_corner] = 0;
+    for (int c = n_corner - 1; c >= 0; --c)
+      same_from[c] = !reads[c].plain() ? 0
+                     : c + 1 < n_corner && reads[c + 1] == reads[c] ? same_from[c + 1] + 1
+                                                                    : 1;
+    int c = 0;
+    while (c < n_corner) {
+      AdjointPiece piece;
+      piece.col = c;
+      const Reads r = reads[c];
+      if (same_from[c] >= kPieceWidth) {
+        piece.length = same_from[c];
+        piece.up_here = r.up_here >= 0;
+        piece.down_here = r.down_here >= 0;
+        piece.kind = piece.up_here || piece.down_here ? AdjointPiece::kPlain : AdjointPiece::kZero;
+        piece.up_at = slope_at(r.up_here);
+        piece.down_at = slope_at(r.down_here);
+      } else {
+        // Up to kPieceWidth corners before the next long stretch, reading one run per row.
+        int up = -1, down = -1;
+        int e = c;
+        for (; e < n_corner && e - c < kPieceWidth && (e == c || same_from[e] < kPieceWidth); ++e) {
+          const Reads& re = reads[e];
+          const int u = re.up_left >= 0 ? re.up_left : re.up_here;
+          const int d = re.down_left >= 0 ? re.down_left : re.down_here;
+          if ((u >= 0 && up >= 0 && u != up) || (d >= 0 && down >= 0 && d != down)) break;
+          if (u >= 0) up = u;
+          if (d >= 0) down = d;
+          const unsigned char bit = static_cast<unsigned char>(1u << (e - c));
+          if (re.up_left >= 0) piece.up_left |= bit;
+          if (re.up_here >= 0) piece.up_here |= bit;
+          if (re.down_left >= 0) piece.down_left |= bit;
+          if (re.down_here >= 0) piece.down_here |= bit;
+        }
+        piece.kind = AdjointPiece::kEdge;
+        piece.length = e - c;
+        piece.up_at = slope_at(up);
+        piece.down_at = slope_at(down);
+      }
+      plan.adjoint_pieces.push_back(piece);
+      c += piece.length;
+    }
+    plan.row_pieces[i + 1] = static_cast<int>(plan.adjoint_pieces.size());
+  }
+}
+
+}  // namespace
+
 void finalize_plan(ShackHartmannPlan& plan) {
   const int n_sub = plan.n_sub;
   if (n_sub < 0) throw std::invalid_argument("finalize_plan: negative n_sub");
@@ -33,6 +116,7 @@ void finalize_plan(ShackHartmannPlan& plan) {
     while (r < plan.runs.size() && plan.runs[r].row < i) ++r;
     plan.row_runs[i] = static_cast<int>(r);
   }
+  build_adjoint_pieces(plan);
   plan.runs_for_n_active = n_active;
 }
 

@@ -16,6 +16,24 @@ struct ActiveRun {
   int row = 0, col = 0, length = 0, first = 0;
 };
 
+// A piece of one corner row i of Gamma^T (derived by finalize_plan): corners col .. col +
+// length - 1, which read the columns c - 1 and c of subaperture rows i - 1 (up) and i (down).
+// The pieces of a row cover it left to right, so that the SIMD variants stream each row straight
+// from the slopes (no expanded rows, no per-corner tests):
+//  kZero: no active subaperture touches the corners (they are +0); length >= 8.
+//  kPlain: length >= 8; each of the two rows is read at both columns of every corner, from one
+//    run (up_here / down_here = 1), or not at all (0).
+//  kEdge: length <= 8, the rest: bit k of up_left / up_here is set when corner col + k reads
+//    column col + k - 1 / col + k of the up row (inactive columns read as 0), likewise down.
+// A piece reads at most one run of each row: column c's slope is up_at + c, down_at + c.
+struct AdjointPiece {
+  enum Kind : unsigned char { kZero, kPlain, kEdge };
+  int col = 0, length = 0;
+  int up_at = 0, down_at = 0;
+  Kind kind = kZero;
+  unsigned char up_left = 0, up_here = 0, down_left = 0, down_here = 0;
+};
+
 struct ShackHartmannPlan {
   int n_sub = 0;            // subapertures across; the phase grid is (n_sub+1)^2
   std::vector<int> active;  // row-major indices i * n_sub + j of active subapertures, ascending
@@ -25,10 +43,13 @@ struct ShackHartmannPlan {
   // it, runs_for_n_active != n_active(), falls back to the reference). Re-run after editing.
   std::vector<ActiveRun> runs;  // row-major
   std::vector<int> row_runs;    // n_sub + 1 entries: runs of row i are [row_runs[i], row_runs[i+1])
+  // Gamma^T's pieces of corner row i: [row_pieces[i], row_pieces[i + 1]) (n_sub + 2 entries).
+  std::vector<AdjointPiece> adjoint_pieces;
+  std::vector<int> row_pieces;
   int runs_for_n_active = -1;
 };
 
-// Fills runs and row_runs from n_sub and active; throws std::invalid_argument if `active` is not
+// Fills runs, row_runs, adjoint_pieces and row_pieces from n_sub and active; throws std::invalid_argument if `active` is not
 // ascending or leaves [0, n_sub^2).
 void finalize_plan(ShackHartmannPlan& plan);
 

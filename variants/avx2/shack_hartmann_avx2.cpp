@@ -5,13 +5,15 @@
 // s^y, 8 subapertures per step, with the reference's operations in the reference's order (so
 // the float results equal the scalar reference's). Gamma^T gathers instead of scattering: corner
 // (i, j) receives from subapertures (i-1, j-1), (i-1, j), (i, j-1), (i, j), added in the
-// reference's order from rows of half-slopes expanded onto the full n_sub grid (0 where
-// inactive). Plans without runs, or wider than kMaxSub, go to the reference. The NGS binning
-// reads and writes the fine slopes a member run at a time (finalize_ngs_binning).
+// reference's order, each corner row read straight from the slopes of the runs of the two
+// subaperture rows it touches (0 where inactive) and written once. Plans without runs go to the
+// reference. The NGS binning reads and writes the fine slopes a member run at a time
+// (finalize_ngs_binning).
 // Raw pointers only (variants/README.md).
 #include <immintrin.h>
 
 #include <cstddef>
+#include <cstring>
 
 #include "variants/avx2/avx2_kernels.hpp"
 
@@ -23,9 +25,6 @@ using kernels::ActiveRun;
 using kernels::NgsBinningPlan;
 using kernels::ShackHartmannPlan;
 
-// Widest subaperture grid the stack rows of Gamma^T hold.
-constexpr int kMaxSub = 2048;
-
 // Lanes [0, n) of an 8-lane block set.
 inline __m256i first_lanes(int n) {
   return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
@@ -33,7 +32,8 @@ inline __m256i first_lanes(int n) {
 
 inline bool plan_ready(const ShackHartmannPlan& plan) {
   return plan.runs_for_n_active == plan.n_active() &&
-         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 && plan.n_sub <= kMaxSub;
+         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 &&
+         static_cast<int>(plan.row_pieces.size()) == plan.n_sub + 2;
 }
 
 // slopes = Gamma phase on subaperture rows [row_begin, row_end)
@@ -76,115 +76,117 @@ void shack_hartmann_rows_avx2(const ShackHartmannPlan& plan, const float* phase,
   }
 }
 
-// Entries [from, to) of a and b set to 0, 8 at a time: the last stores may run up to 7 entries
-// past `to` (the caller stores those later, or has room for them).
-inline void zero_from(float* a, float* b, int from, int to) {
+// s/2 and -s/2, kept as products: the compiler may not fuse them into the adds that follow
+// (a multiply-add would round once where the reference rounds twice, for subnormal half-slopes).
+inline __m256 times(__m256 factor, __m256 v) {
+  __m256 product = _mm256_mul_ps(factor, v);
+  asm("" : "+x"(product));
+  return product;
+}
+
+// Corner values of a block from the raw slopes of the subaperture rows above (up_*) and below
+// it, lanes `left` at column j - 1 + k and `here` at column j + k, in the reference's order:
+// ((from (i-1, j-1) + from (i-1, j)) + from (i, j-1)) + from (i, j) with from_up_left = a + b,
+// from_up = -a + b, from_left = a - b, from_here = -a - b for a = s^x / 2, b = s^y / 2 (-a as
+// (-1/2) s^x, bitwise -(s^x / 2)).
+inline __m256 corner_values(__m256 up_x_left, __m256 up_x_here, __m256 up_y_left, __m256 up_y_here,
+                            __m256 x_left, __m256 x_here, __m256 y_left, __m256 y_here) {
+  const __m256 half = _mm256_set1_ps(0.5f), minus_half = _mm256_set1_ps(-0.5f);
+  const __m256 from_up_left = _mm256_add_ps(times(half, up_x_left), times(half, up_y_left));
+  const __m256 from_up = _mm256_add_ps(times(minus_half, up_x_here), times(half, up_y_here));
+  const __m256 from_left = _mm256_sub_ps(times(half, x_left), times(half, y_left));
+  const __m256 from_here = _mm256_sub_ps(times(minus_half, x_here), times(half, y_here));
+  return _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(from_up_left, from_up), from_left), from_here);
+}
+
+// The lane masks of a kEdge piece, from its four lane bitmaps read as one word (byte 0:
+// up_left, 1: up_here, 2: down_left, 3: down_here): lane k of mask b has bit k of byte b.
+struct EdgeLanes {
+  __m256i up_left, up_here, down_left, down_here;
+};
+inline EdgeLanes edge_lanes(const kernels::AdjointPiece& piece) {
+  static_assert(offsetof(kernels::AdjointPiece, down_here) == offsetof(kernels::AdjointPiece, up_left) + 3,
+                "the four lane bitmaps are consecutive bytes");
+  int bits;
+  std::memcpy(&bits, &piece.up_left, sizeof bits);
+  const __m256i all = _mm256_set1_epi32(bits);
+  const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+  const auto lanes = [&](int byte) {
+    const __m256i b = _mm256_slli_epi32(bit, 8 * byte);
+    return _mm256_cmpeq_epi32(_mm256_and_si256(all, b), b);
+  };
+  return {lanes(0), lanes(1), lanes(2), lanes(3)};
+}
+
+// Corners col .. col + length - 1 (length >= 8) of a kPlain piece, 8 at a time, the last block
+// overlapping the one before (the same values again); a row the piece does not read is +0.
+template <bool kUp, bool kDown>
+inline void plain_piece(const kernels::AdjointPiece& piece, const float* sx, const float* sy,
+                        float* out_row) {
   const __m256 zero = _mm256_setzero_ps();
-  for (int j = from; j < to; j += 8) {
-    _mm256_storeu_ps(a + j, zero);
-    _mm256_storeu_ps(b + j, zero);
-  }
+  // Column c of row i - 1 is slope up + c, of row i down + c.
+  const std::ptrdiff_t up = piece.up_at, down = piece.down_at;
+  const auto store = [&](std::ptrdiff_t c) {
+    _mm256_storeu_ps(out_row + c,
+                     corner_values(kUp ? _mm256_loadu_ps(sx + (up + c - 1)) : zero, kUp ? _mm256_loadu_ps(sx + (up + c)) : zero,
+                                   kUp ? _mm256_loadu_ps(sy + (up + c - 1)) : zero, kUp ? _mm256_loadu_ps(sy + (up + c)) : zero,
+                                   kDown ? _mm256_loadu_ps(sx + (down + c - 1)) : zero, kDown ? _mm256_loadu_ps(sx + (down + c)) : zero,
+                                   kDown ? _mm256_loadu_ps(sy + (down + c - 1)) : zero, kDown ? _mm256_loadu_ps(sy + (down + c)) : zero));
+  };
+  const int end = piece.col + piece.length;
+  int c = piece.col;
+  for (; c + 8 <= end; c += 8) store(c);
+  if (c < end) store(end - 8);
 }
 
-// Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b, entries [0, padded) (and up to 7 more) written,
-// left to right with whole-vector stores only (fewer instructions than exact masked tails):
-// each gap is zeroed from the end of the run before it, each run stored over that,
-// its last partial block from a masked load whose off lanes give half * 0 = +0 for the gap
-// after it.
-void expand_row(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy, int padded,
-                float* a, float* b) {
-  const __m256 half = _mm256_set1_ps(0.5f);
-  const ActiveRun* runs = plan.runs.data();
-  int written = 0;  // entries [0, written) are done
-  for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
-    const ActiveRun run = runs[r];
-    zero_from(a, b, written, run.col + 1);
-    written = run.col + 1 + run.length;
-    const float* run_sx = sx + run.first;
-    const float* run_sy = sy + run.first;
-    float* run_a = a + run.col + 1;
-    float* run_b = b + run.col + 1;
-    int q = 0;
-    for (; q + 8 <= run.length; q += 8) {
-      _mm256_storeu_ps(run_a + q, _mm256_mul_ps(half, _mm256_loadu_ps(run_sx + q)));
-      _mm256_storeu_ps(run_b + q, _mm256_mul_ps(half, _mm256_loadu_ps(run_sy + q)));
-    }
-    if (q < run.length) {
-      const __m256i tail = first_lanes(run.length - q);
-      _mm256_storeu_ps(run_a + q, _mm256_mul_ps(half, _mm256_maskload_ps(run_sx + q, tail)));
-      _mm256_storeu_ps(run_b + q, _mm256_mul_ps(half, _mm256_maskload_ps(run_sy + q, tail)));
-    }
-  }
-  zero_from(a, b, written, padded);
-}
-
-// phase = Gamma^T slopes on corner rows [row_begin, row_end)
+// phase = Gamma^T slopes on corner rows [row_begin, row_end), streamed: each corner row is a
+// sequence of pieces (finalize_plan) read straight from the slopes of the runs of subaperture
+// rows i - 1 and i, and each corner written once (a kPlain piece's last block again, with the
+// same values): kZero pieces as zeros, kPlain ones with plain loads, the kEdge pieces between
+// them (the runs' ends, up to 8 corners) with masked loads and a masked store.
 void shack_hartmann_adjoint_rows_avx2(const ShackHartmannPlan& plan, const float* slopes,
                                       float* phase, int row_begin, int row_end) {
   if (!plan_ready(plan)) {
     kernels::shack_hartmann_adjoint_rows<float>(plan, slopes, phase, row_begin, row_end);
     return;
   }
-  const int n_sub = plan.n_sub;
-  const int n_corner = n_sub + 1;
-  const std::size_t stride = static_cast<std::size_t>(n_corner);
+  using kernels::AdjointPiece;
+  const std::size_t stride = static_cast<std::size_t>(plan.n_sub) + 1;
   const float* sx = slopes;
   const float* sy = slopes + plan.n_active();
-  // Corner blocks read expanded entries up to index 8 * ceil(n_corner / 8); rows are zero beyond
-  // n_sub + 1.
-  const int padded = (n_corner + 7) / 8 * 8 + 1;
-  alignas(32) float rows[4][kMaxSub + 16];
-  float* prev_a = rows[0];  // subaperture row i - 1
-  float* prev_b = rows[1];
-  float* cur_a = rows[2];   // subaperture row i
-  float* cur_b = rows[3];
-  const __m256 zero = _mm256_setzero_ps();
-  if (row_begin > 0) {  // corner row i also receives from subaperture row i - 1
-    expand_row(plan, row_begin - 1, sx, sy, padded, prev_a, prev_b);
-  } else {
-    for (int j = 0; j < padded; j += 8) {
-      _mm256_store_ps(prev_a + j, zero);
-      _mm256_store_ps(prev_b + j, zero);
-    }
-  }
-  const __m256 sign = _mm256_set1_ps(-0.0f);
+  const AdjointPiece* pieces = plan.adjoint_pieces.data();
+  __m256 zero = _mm256_setzero_ps();
+  asm("" : "+x"(zero));  // a vector, not a constant: the short zero stretches stay stores, no memset calls
+  const int* row_pieces = plan.row_pieces.data();
   for (int i = row_begin; i < row_end; ++i) {
-    if (i < n_sub) {
-      expand_row(plan, i, sx, sy, padded, cur_a, cur_b);
-    } else {
-      for (int j = 0; j < padded; j += 8) {
-        _mm256_store_ps(cur_a + j, zero);
-        _mm256_store_ps(cur_b + j, zero);
+    float* out_row = phase + i * stride;
+    const AdjointPiece* const row_end_piece = pieces + row_pieces[i + 1];
+    for (const AdjointPiece* next = pieces + row_pieces[i]; next != row_end_piece; ++next) {
+      const AdjointPiece& piece = *next;
+      if (piece.kind == AdjointPiece::kEdge) {
+        // Lane k is corner col + k: columns col + k - 1 (left) and col + k (here).
+        const std::ptrdiff_t up = piece.up_at + piece.col, down = piece.down_at + piece.col;
+        const EdgeLanes on = edge_lanes(piece);
+        _mm256_maskstore_ps(
+            out_row + piece.col, first_lanes(piece.length),
+            corner_values(_mm256_maskload_ps(sx + (up - 1), on.up_left), _mm256_maskload_ps(sx + up, on.up_here),
+                          _mm256_maskload_ps(sy + (up - 1), on.up_left), _mm256_maskload_ps(sy + up, on.up_here),
+                          _mm256_maskload_ps(sx + (down - 1), on.down_left), _mm256_maskload_ps(sx + down, on.down_here),
+                          _mm256_maskload_ps(sy + (down - 1), on.down_left), _mm256_maskload_ps(sy + down, on.down_here)));
+      } else if (piece.kind == AdjointPiece::kPlain) {
+        if (piece.up_here && piece.down_here)
+          plain_piece<true, true>(piece, sx, sy, out_row);
+        else if (piece.up_here)
+          plain_piece<true, false>(piece, sx, sy, out_row);
+        else
+          plain_piece<false, true>(piece, sx, sy, out_row);
+      } else {  // kZero: +0, what the sum of four zero contributions gives
+        const int end = piece.col + piece.length;
+        int c = piece.col;
+        for (; c + 8 <= end; c += 8) _mm256_storeu_ps(out_row + c, zero);
+        if (c < end) _mm256_storeu_ps(out_row + end - 8, zero);
       }
     }
-    float* out_row = phase + i * stride;
-    // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
-    const auto corners = [&](int j) {
-      const __m256 pa0 = _mm256_loadu_ps(prev_a + j), pb0 = _mm256_loadu_ps(prev_b + j);
-      const __m256 pa1 = _mm256_loadu_ps(prev_a + j + 1), pb1 = _mm256_loadu_ps(prev_b + j + 1);
-      const __m256 ca0 = _mm256_loadu_ps(cur_a + j), cb0 = _mm256_loadu_ps(cur_b + j);
-      const __m256 ca1 = _mm256_loadu_ps(cur_a + j + 1), cb1 = _mm256_loadu_ps(cur_b + j + 1);
-      const __m256 from_up_left = _mm256_add_ps(pa0, pb0);                           // a + b
-      const __m256 from_up = _mm256_add_ps(_mm256_xor_ps(pa1, sign), pb1);           // -a + b
-      const __m256 from_left = _mm256_sub_ps(ca0, cb0);                              // a - b
-      const __m256 from_here = _mm256_sub_ps(_mm256_xor_ps(ca1, sign), cb1);         // -a - b
-      return _mm256_add_ps(_mm256_add_ps(_mm256_add_ps(from_up_left, from_up), from_left),
-                           from_here);
-    };
-    int j = 0;
-    for (; j + 8 <= n_corner; j += 8) _mm256_storeu_ps(out_row + j, corners(j));
-    // The last partial block: whole, overlapping the one before (the same values again).
-    if (j < n_corner && n_corner >= 8)
-      _mm256_storeu_ps(out_row + n_corner - 8, corners(n_corner - 8));
-    else if (j < n_corner)
-      _mm256_maskstore_ps(out_row + j, first_lanes(n_corner - j), corners(j));
-    float* t = prev_a;
-    prev_a = cur_a;
-    cur_a = t;
-    t = prev_b;
-    prev_b = cur_b;
-    cur_b = t;
   }
 }
 

@@ -6,10 +6,11 @@
 // adjacent phase rows contiguously and writes contiguous pieces of s^x and s^y, with the
 // reference's operations in the reference's order (equal to the reference in float). Gamma^T
 // gathers instead of scattering: corner (i, j) receives from subapertures (i-1, j-1), (i-1, j),
-// (i, j-1) and (i, j), added in the reference's order from rows of half-slopes expanded onto the
-// full n_sub grid (0 where inactive). Partial vectors run through the same formulas (tail-inl.h).
-// Plans without runs, or wider than kMaxSub, go to the reference. The NGS binning reads and
-// writes the fine slopes a member run at a time (finalize_ngs_binning).
+// (i, j-1) and (i, j), added in the reference's order, each corner row read straight from the
+// slopes of the runs of the two subaperture rows it touches (0 where inactive) and written once,
+// piece by piece (finalize_plan). Partial vectors run through the same formulas (tail-inl.h).
+// Plans without runs go to the reference. The NGS binning reads and writes the fine slopes a
+// member run at a time (finalize_ngs_binning).
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "variants/highway/shack_hartmann_highway.cpp"
 #include "hwy/foreach_target.h"  // IWYU pragma: keep
@@ -33,12 +34,10 @@ using DI = hn::RebindToSigned<DF>;
 using DD = hn::ScalableTag<double>;
 using DFHalf = hn::Half<DF>;  // as many floats as DD has doubles
 
-constexpr int kMaxSub = 2048;  // widest subaperture grid the stack rows of Gamma^T hold
-constexpr int kMaxLanes = HWY_MAX_BYTES / sizeof(float);
 
 bool PlanReady(const ShackHartmannPlan& plan) {
   return plan.runs_for_n_active == plan.n_active() &&
-         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1 && plan.n_sub <= kMaxSub;
+         static_cast<int>(plan.row_runs.size()) == plan.n_sub + 1;
 }
 
 // count lanes of p (all when count == Lanes: a plain load).
@@ -87,93 +86,141 @@ void ShackHartmannRows(const ShackHartmannPlan& plan, const float* phase, float*
   }
 }
 
-void ZeroRow(int padded, float* a) {
-  const DF d;
-  for (int j = 0; j < padded; j += static_cast<int>(hn::Lanes(d))) hn::Store(hn::Zero(d), d, a + j);
+#undef FEWHA_HWY_STREAMED_ADJOINT
+#if HWY_TARGET == HWY_AVX2 || HWY_TARGET <= HWY_AVX3
+#define FEWHA_HWY_STREAMED_ADJOINT 1
+// s/2 or -s/2, kept a product: the compiler may not fuse it into the add that follows (a
+// multiply-add would round once where the reference rounds twice, for subnormal half-slopes).
+template <class V>
+HWY_INLINE V Times(V factor, V v) {
+  V product = hn::Mul(factor, v);
+  asm("" : "+v"(product.raw));
+  return product;
 }
 
-// a[0 .. n) = 0, exactly (no store past n); nothing for n <= 0.
-void ZeroSpan(int n, float* a) {
-  ForBlocks(n, [&](int j, std::size_t count) { Store(hn::Zero(DF()), a + j, count); });
+// Corner values from the raw slopes of the subaperture rows above (up_*) and below a block,
+// lanes *_left at columns c - 1, *_here at c, in the reference's order: ((from (i-1, j-1) +
+// from (i-1, j)) + from (i, j-1)) + from (i, j), with from_up_left = a + b, from_up = -a + b,
+// from_left = a - b, from_here = -a - b for a = s^x / 2, b = s^y / 2 (-a as (-1/2) s^x, bitwise
+// -(s^x / 2)).
+template <class D, class V = hn::VFromD<D>>
+HWY_INLINE V CornerValues(D d, V up_x_left, V up_x_here, V up_y_left, V up_y_here, V x_left,
+                          V x_here, V y_left, V y_here) {
+  const V half = hn::Set(d, 0.5f), minus_half = hn::Set(d, -0.5f);
+  const V from_up_left = hn::Add(Times(half, up_x_left), Times(half, up_y_left));
+  const V from_up = hn::Add(Times(minus_half, up_x_here), Times(half, up_y_here));
+  const V from_left = hn::Sub(Times(half, x_left), Times(half, y_left));
+  const V from_here = hn::Sub(Times(minus_half, x_here), Times(half, y_here));
+  return hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here);
 }
 
-// Half-slopes of subaperture row i onto a = [0, a_0 .. a_{n_sub-1}, 0 ...] (entry j + 1 is
-// column j; 0 where inactive), likewise b; `padded` entries are written, each once: the gaps
-// between the row's runs (ascending columns) zeroed, the runs stored.
-void ExpandRow(const ShackHartmannPlan& plan, int i, const float* sx, const float* sy,
-               int padded, float* a, float* b) {
-  const auto half = hn::Set(DF(), 0.5f);
-  int written = 0;  // entries [0, written) are done
-  for (int r = plan.row_runs[i]; r < plan.row_runs[i + 1]; ++r) {
-    const ActiveRun run = plan.runs[r];
-    ZeroSpan(run.col + 1 - written, a + written);
-    ZeroSpan(run.col + 1 - written, b + written);
-    written = run.col + 1 + run.length;
-    ForBlocks(run.length, [&](int q, std::size_t count) {
-      Store(hn::Mul(half, Load(sx + run.first + q, count)), a + run.col + 1 + q, count);
-      Store(hn::Mul(half, Load(sy + run.first + q, count)), b + run.col + 1 + q, count);
-    });
-  }
-  ZeroSpan(padded - written, a + written);
-  ZeroSpan(padded - written, b + written);
+// Corners col .. col + length - 1 (length >= 8) of a kPlain piece in blocks of d's lanes, the
+// last overlapping the one before (the same values again); a row the piece does not read is +0.
+// False when the piece is shorter than one block of d.
+template <bool kUp, bool kDown, class D>
+HWY_INLINE bool PlainPiece(D d, const kernels::AdjointPiece& piece, const float* sx,
+                           const float* sy, float* out_row) {
+  const int n = static_cast<int>(hn::Lanes(d));
+  if (piece.length < n) return false;
+  const auto zero = hn::Zero(d);
+  // Column c of row i - 1 is slope up + c, of row i down + c.
+  const std::ptrdiff_t up = piece.up_at, down = piece.down_at;
+  const auto store = [&](std::ptrdiff_t c) {
+    hn::StoreU(CornerValues(d, kUp ? hn::LoadU(d, sx + (up + c - 1)) : zero,
+                            kUp ? hn::LoadU(d, sx + (up + c)) : zero,
+                            kUp ? hn::LoadU(d, sy + (up + c - 1)) : zero,
+                            kUp ? hn::LoadU(d, sy + (up + c)) : zero,
+                            kDown ? hn::LoadU(d, sx + (down + c - 1)) : zero,
+                            kDown ? hn::LoadU(d, sx + (down + c)) : zero,
+                            kDown ? hn::LoadU(d, sy + (down + c - 1)) : zero,
+                            kDown ? hn::LoadU(d, sy + (down + c)) : zero),
+               d, out_row + c);
+  };
+  const int end = piece.col + piece.length;
+  int c = piece.col;
+  for (; c + n <= end; c += n) store(c);
+  if (c < end) store(end - n);
+  return true;
 }
 
-// phase = Gamma^T slopes on corner rows [row_begin, row_end)
+template <bool kUp, bool kDown>
+HWY_INLINE void Plain(const kernels::AdjointPiece& piece, const float* sx, const float* sy,
+                      float* out_row) {
+  // Full vectors, or (AVX3, a piece of 8 to 15 corners) 8 lanes.
+  if (!PlainPiece<kUp, kDown>(DF(), piece, sx, sy, out_row))
+    PlainPiece<kUp, kDown>(hn::CappedTag<float, 8>(), piece, sx, sy, out_row);
+}
+#else
+#define FEWHA_HWY_STREAMED_ADJOINT 0
+#endif
+
+// phase = Gamma^T slopes on corner rows [row_begin, row_end), streamed: each corner row is a
+// sequence of pieces (finalize_plan) read straight from the slopes of the runs of subaperture
+// rows i - 1 and i, each corner written once (a kPlain piece's last block again, with the same
+// values): kZero pieces as zeros, kPlain ones with plain loads, the kEdge pieces between them
+// (the runs' ends, up to 8 corners) with masked loads and a masked store of 8 lanes. Targets
+// without fault-free masked loads (never dispatched, docs/simd.md) take the reference.
 void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes, float* phase,
                               int row_begin, int row_end) {
-  if (!PlanReady(plan)) {
+#if FEWHA_HWY_STREAMED_ADJOINT
+  if (!PlanReady(plan) || static_cast<int>(plan.row_pieces.size()) != plan.n_sub + 2) {
+#else
+  {
+#endif
     kernels::shack_hartmann_adjoint_rows<float>(plan, slopes, phase, row_begin, row_end);
     return;
   }
+#if FEWHA_HWY_STREAMED_ADJOINT
+  using kernels::AdjointPiece;
+  const hn::CappedTag<float, 8> d8;  // the lanes of an edge piece
   const DF d;
   const int N = static_cast<int>(hn::Lanes(d));
-  const int n_sub = plan.n_sub;
-  const int n_corner = n_sub + 1;
-  const std::size_t stride = static_cast<std::size_t>(n_corner);
+  const std::size_t stride = static_cast<std::size_t>(plan.n_sub) + 1;
   const float* sx = slopes;
   const float* sy = slopes + plan.n_active();
-  // Corner blocks read expanded entries up to N * ceil(n_corner / N) (+1 unaligned); the rows are
-  // zero beyond n_sub + 1.
-  const int padded = (n_corner + N - 1) / N * N + N;
-  HWY_ALIGN float rows[4][kMaxSub + 3 * kMaxLanes];
-  float* prev_a = rows[0];  // subaperture row i - 1
-  float* prev_b = rows[1];
-  float* cur_a = rows[2];   // subaperture row i
-  float* cur_b = rows[3];
-  if (row_begin > 0) {  // corner row i also receives from subaperture row i - 1
-    ExpandRow(plan, row_begin - 1, sx, sy, padded, prev_a, prev_b);
-  } else {
-    ZeroRow(padded, prev_a);
-    ZeroRow(padded, prev_b);
-  }
+  const AdjointPiece* pieces = plan.adjoint_pieces.data();
+  const int* row_pieces = plan.row_pieces.data();
   for (int i = row_begin; i < row_end; ++i) {
-    if (i < n_sub) {
-      ExpandRow(plan, i, sx, sy, padded, cur_a, cur_b);
-    } else {
-      ZeroRow(padded, cur_a);
-      ZeroRow(padded, cur_b);
-    }
     float* out_row = phase + i * stride;
-    ForBlocks(n_corner, [&](int j, std::size_t count) {
-      // Entry j of an expanded row is subaperture column j - 1, entry j + 1 is column j.
-      const auto pa0 = hn::Load(d, prev_a + j), pb0 = hn::Load(d, prev_b + j);
-      const auto pa1 = hn::LoadU(d, prev_a + j + 1), pb1 = hn::LoadU(d, prev_b + j + 1);
-      const auto ca0 = hn::Load(d, cur_a + j), cb0 = hn::Load(d, cur_b + j);
-      const auto ca1 = hn::LoadU(d, cur_a + j + 1), cb1 = hn::LoadU(d, cur_b + j + 1);
-      const auto from_up_left = hn::Add(pa0, pb0);         // a + b
-      const auto from_up = hn::Add(hn::Neg(pa1), pb1);     // -a + b
-      const auto from_left = hn::Sub(ca0, cb0);            // a - b
-      const auto from_here = hn::Sub(hn::Neg(ca1), cb1);  // -a - b
-      Store(hn::Add(hn::Add(hn::Add(from_up_left, from_up), from_left), from_here), out_row + j,
-            count);
-    });
-    float* t = prev_a;
-    prev_a = cur_a;
-    cur_a = t;
-    t = prev_b;
-    prev_b = cur_b;
-    cur_b = t;
+    const AdjointPiece* const row_end_piece = pieces + row_pieces[i + 1];
+    for (const AdjointPiece* next = pieces + row_pieces[i]; next != row_end_piece; ++next) {
+      const AdjointPiece& piece = *next;
+      if (piece.kind == AdjointPiece::kEdge) {
+        // Lane k is corner col + k: columns col + k - 1 (left) and col + k (here).
+        const std::ptrdiff_t up = piece.up_at + piece.col, down = piece.down_at + piece.col;
+        const auto up_left = hn::LoadMaskBits(d8, &piece.up_left);
+        const auto up_here = hn::LoadMaskBits(d8, &piece.up_here);
+        const auto down_left = hn::LoadMaskBits(d8, &piece.down_left);
+        const auto down_here = hn::LoadMaskBits(d8, &piece.down_here);
+        hn::BlendedStore(
+            CornerValues(d8, hn::MaskedLoad(up_left, d8, sx + (up - 1)), hn::MaskedLoad(up_here, d8, sx + up),
+                         hn::MaskedLoad(up_left, d8, sy + (up - 1)), hn::MaskedLoad(up_here, d8, sy + up),
+                         hn::MaskedLoad(down_left, d8, sx + (down - 1)), hn::MaskedLoad(down_here, d8, sx + down),
+                         hn::MaskedLoad(down_left, d8, sy + (down - 1)), hn::MaskedLoad(down_here, d8, sy + down)),
+            hn::FirstN(d8, static_cast<std::size_t>(piece.length)), d8, out_row + piece.col);
+      } else if (piece.kind == AdjointPiece::kPlain) {
+        if (piece.up_here && piece.down_here)
+          Plain<true, true>(piece, sx, sy, out_row);
+        else if (piece.up_here)
+          Plain<true, false>(piece, sx, sy, out_row);
+        else
+          Plain<false, true>(piece, sx, sy, out_row);
+      } else {  // kZero (length >= 8): +0, what the sum of four zero contributions gives
+        const int end = piece.col + piece.length;
+        if (piece.length < N) {
+          const auto zero8 = hn::Zero(d8);
+          hn::StoreU(zero8, d8, out_row + piece.col);
+          hn::StoreU(zero8, d8, out_row + end - 8);
+          continue;
+        }
+        const auto zero = hn::Zero(d);
+        int c = piece.col;
+        for (; c + N <= end; c += N) hn::StoreU(zero, d, out_row + c);
+        if (c < end) hn::StoreU(zero, d, out_row + end - N);
+      }
+    }
   }
+#endif
 }
 
 void ShackHartmann(const ShackHartmannPlan& plan, const float* phase, float* slopes) {
