@@ -418,7 +418,9 @@ std::size_t plan_bytes(const kernels::BilinearPlan& p) { return plan_bytes(p.x) 
 std::size_t system_plan_bytes(const System& sys) {
   std::size_t bytes = sys.subap_active.size() + sys.sh.active.size() * sizeof(int) +
                       sys.sh.runs.size() * sizeof(kernels::ActiveRun) +
-                      sys.sh.row_runs.size() * sizeof(int);
+                      sys.sh.row_runs.size() * sizeof(int) +
+                      sys.sh.adjoint_pieces.size() * sizeof(kernels::AdjointPiece) +
+                      sys.sh.row_pieces.size() * sizeof(int);
   const kernels::NgsBinningPlan& ngs = sys.ngs_binning;
   for (const auto& members : ngs.members) bytes += members.size() * sizeof(int);
   bytes += ngs.member_runs.size() * sizeof(kernels::MemberRun) +

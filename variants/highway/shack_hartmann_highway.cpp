@@ -158,8 +158,9 @@ HWY_INLINE void Plain(const kernels::AdjointPiece& piece, const float* sx, const
 // sequence of pieces (finalize_plan) read straight from the slopes of the runs of subaperture
 // rows i - 1 and i, each corner written once (a kPlain piece's last block again, with the same
 // values): kZero pieces as zeros, kPlain ones with plain loads, the kEdge pieces between them
-// (the runs' ends, up to 8 corners) with masked loads and a masked store of 8 lanes. Targets
-// without fault-free masked loads (never dispatched, docs/simd.md) take the reference.
+// (the runs' ends, up to 8 corners) with masked loads and a masked store of 8 lanes. The other
+// targets (without fault-free masked loads; only AVX2 and AVX3 are registered,
+// variants/highway/dispatch.hpp) take the reference.
 void ShackHartmannAdjointRows(const ShackHartmannPlan& plan, const float* slopes, float* phase,
                               int row_begin, int row_end) {
 #if FEWHA_HWY_STREAMED_ADJOINT
