@@ -62,10 +62,14 @@ void build_adjoint_pieces(ShackHartmannPlan& plan) {
         piece.up_at = slope_at(r.up_here);
         piece.down_at = slope_at(r.down_here);
       } else {
-        // Up to kPieceWidth corners before the next long stretch, reading one run per row.
+        // Up to kPieceWidth corners reading one run per row: those before the next long
+        // stretch, then the first of that stretch as long as at least kPieceWidth of it remain
+        // (fewer blocks for the plain piece after it).
         int up = -1, down = -1;
         int e = c;
-        for (; e < n_corner && e - c < kPieceWidth && (e == c || same_from[e] < kPieceWidth); ++e) {
+        for (; e < n_corner && e - c < kPieceWidth &&
+               (e == c || same_from[e] < kPieceWidth || same_from[e] > kPieceWidth);
+             ++e) {
           const Reads& re = reads[e];
           const int u = re.up_left >= 0 ? re.up_left : re.up_here;
           const int d = re.down_left >= 0 ? re.down_left : re.down_here;
