@@ -15,10 +15,11 @@
 //   is a whole one ending at the row end that stores its first lanes back unchanged. Plans
 //   where that does not apply keep the last two X rows (rows up to kMaxOut samples; wider rows
 //   compute X block by block, with the same operations).
-// - P^T (the transpose of both passes): eight input rows at a time, the y pass over the samples
-//   of a row (its taps in registers), then the x pass with the eight rows in the lanes of an
-//   8-lane vector (contiguous loads and broadcast weights; 8 x 8 register transposes between
-//   the two). Targets without 8-lane vectors go to the reference.
+// - P^T (the transpose of both passes): groups of input rows, the y pass over the samples of a
+//   row (its taps in registers), then the x pass with the group's rows in the lanes of one
+//   vector (contiguous loads and broadcast weights; 8 x 8 register transposes between the two):
+//   16 rows with 512-bit vectors (a last group of at most 8 rows as an 8-row one), else 8.
+//   Targets without 8-lane vectors go to the reference.
 // A plan that only shifts (the ground layer on its own grid) is a block copy-add. Every element
 // is written by the same vector formula, partial vectors included (tail-inl.h). Plans without
 // the derived data of finalize_interp_1d, and P^T beyond the stack scratch, go to the reference.
@@ -428,39 +429,119 @@ HWY_INLINE void Transpose8x8(V8 r[8]) {
 #endif
 }
 
-// U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (8 rows in the lanes), an
-// fma from +0 in tap order; `weight` and `sample8` (8 sample_t, Interp1D::adj_sample8) point at
-// node c's first tap, the others `stride` apart.
-template <int kTaps>
-HWY_INLINE V8 XAdjointTaps(const float* weight, const int* sample8, std::size_t stride, int taps,
-                           const float* vt) {
-  const D8 d8;
-  V8 acc = hn::Zero(d8);
+// U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t] (the G = Lanes(dg) rows of
+// a group in the lanes), an fma from +0 in tap order; `weight` and `sample8` (8 sample_t,
+// Interp1D::adj_sample8) point at node c's first tap, the others `stride` apart. V^T[s] starts
+// at vt + G s = vt + (G / 8) sample8: for G = 16 a scale of the address, not an instruction.
+template <int kTaps, class DG>
+HWY_INLINE hn::VFromD<DG> XAdjointTaps(DG dg, const float* weight, const int* sample8,
+                                       std::size_t stride, int taps, const float* vt) {
+  constexpr int kScale = static_cast<int>(hn::MaxLanes(DG())) / 8;
+  hn::VFromD<DG> acc = hn::Zero(dg);
   const int n = kTaps > 0 ? kTaps : taps;
   for (int t = 0; t < n; ++t)
-    acc = hn::MulAdd(hn::Set(d8, weight[t * stride]), hn::Load(d8, vt + sample8[t * stride]), acc);
+    acc = hn::MulAdd(hn::Set(dg, weight[t * stride]),
+                     hn::Load(dg, vt + kScale * static_cast<std::ptrdiff_t>(sample8[t * stride])),
+                     acc);
   return acc;
 }
 
 // The same for any number of taps, unrolled up to 6 (MAORY: up to 5).
-HWY_INLINE V8 XAdjoint(const float* weight, const int* sample8, std::size_t stride, int taps,
-                       const float* vt) {
+template <class DG>
+HWY_INLINE hn::VFromD<DG> XAdjoint(DG dg, const float* weight, const int* sample8,
+                                   std::size_t stride, int taps, const float* vt) {
   switch (taps) {
-    case 1: return XAdjointTaps<1>(weight, sample8, stride, taps, vt);
-    case 2: return XAdjointTaps<2>(weight, sample8, stride, taps, vt);
-    case 3: return XAdjointTaps<3>(weight, sample8, stride, taps, vt);
-    case 4: return XAdjointTaps<4>(weight, sample8, stride, taps, vt);
-    case 5: return XAdjointTaps<5>(weight, sample8, stride, taps, vt);
-    case 6: return XAdjointTaps<6>(weight, sample8, stride, taps, vt);
-    default: return XAdjointTaps<0>(weight, sample8, stride, taps, vt);
+    case 1: return XAdjointTaps<1>(dg, weight, sample8, stride, taps, vt);
+    case 2: return XAdjointTaps<2>(dg, weight, sample8, stride, taps, vt);
+    case 3: return XAdjointTaps<3>(dg, weight, sample8, stride, taps, vt);
+    case 4: return XAdjointTaps<4>(dg, weight, sample8, stride, taps, vt);
+    case 5: return XAdjointTaps<5>(dg, weight, sample8, stride, taps, vt);
+    case 6: return XAdjointTaps<6>(dg, weight, sample8, stride, taps, vt);
+    default: return XAdjointTaps<0>(dg, weight, sample8, stride, taps, vt);
   }
 }
 
-// in += P^T out, input rows [row_begin, row_end). Eight input rows r0 .. r0 + 7 at a time:
+// Scratch of the P^T groups (on the stack): V's rows, 8 at a time (whole vectors of any target),
+// V^T and U^T of groups of up to kMaxGroup rows.
+constexpr int kMaxGroup = HWY_MAX_BYTES >= 64 ? 16 : 8;
+constexpr std::size_t kRow = kMaxOut + kMaxLanes;
+struct AdjointScratch {
+  HWY_ALIGN float v_rows[8 * kRow];              // V[r0 + 8 h + p][j] at p kRow + j
+  HWY_ALIGN float vt[kMaxGroup * kRow];          // vt[G j + p] = V[r0 + p][j]
+  HWY_ALIGN float ut[kMaxGroup * (kMaxIn + 8)];  // ut[G (c - xb) + p] = U[r0 + p][c]
+};
+
+// U^T's columns [width, width + 8) for groups of G rows set to 0: the last column block reads
+// up to 7 columns past the width, zeros, never stored.
+template <int G>
+HWY_INLINE void ZeroUtTail(int width, AdjointScratch& s) {
+  const D8 d8;
+  for (int q = G * width; q < G * (width + 8); q += 8) hn::Store(hn::Zero(d8), d8, s.ut + q);
+}
+
+// Input rows r0 .. r0 + rows - 1 (rows <= G) of P^T, G = Lanes(dg) rows in the lanes of the x
+// pass; V^T and U^T are moved by 8 x 8 transposes, G / 8 of them side by side (lanes 8 h ..
+// 8 h + 7 from rows 8 h ..), so a row's lane gets the same operations whatever G is.
+template <bool kOverwrite, class DG>
+void AdjointGroup(DG dg, const BilinearPlan& plan, const float* out, float* in, int r0, int rows,
+                  AdjointScratch& s) {
+  constexpr int G = static_cast<int>(hn::MaxLanes(DG()));
+  const D8 d8;
+  const Interp1D& ax = plan.x;
+  const Interp1D& ay = plan.y;
+  const std::size_t n_in = static_cast<std::size_t>(plan.in_n);
+  const int n_out = plan.out_n;
+  const int xb = ax.adj_begin, width = ax.adj_end - ax.adj_begin;
+  const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
+  const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
+  for (int h = 0; h < G / 8; ++h) {  // rows 8 h .. 8 h + 7: the y pass, then into V^T
+    for (int p = 0; p < 8; ++p) {
+      const int row = 8 * h + p;
+      const int taps = row < rows ? ay.adj_count[r0 + row] : 0;
+      YAdjointRow(ay.adj_sample.data() + r0 + row, ay.adj_weight.data() + r0 + row, y_stride,
+                  taps, out, n_out, s.v_rows + p * kRow);
+    }
+    for (int j = 0; j < n_out; j += 8) {
+      V8 block[8];
+      for (int p = 0; p < 8; ++p) block[p] = hn::Load(d8, s.v_rows + p * kRow + j);
+      Transpose8x8(block);
+      for (int q = 0; q < 8; ++q) hn::Store(block[q], d8, s.vt + G * (j + q) + 8 * h);
+    }
+  }
+  for (int c = xb; c < xb + width; ++c) {
+    // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
+    // and so is never -0, which changes nothing (finite data).
+    hn::Store(XAdjoint(dg, ax.adj_weight.data() + c, ax.adj_sample8.data() + c, x_stride,
+                       ax.adj_count[c], s.vt),
+              dg, s.ut + G * (c - xb));
+  }
+  for (int c = 0; c < width; c += 8) {
+    const std::size_t count = width - c < 8 ? static_cast<std::size_t>(width - c) : 8;
+    for (int h = 0; h < G / 8 && 8 * h < rows; ++h) {
+      V8 u[8];
+      for (int q = 0; q < 8; ++q) u[q] = hn::Load(d8, s.ut + G * (c + q) + 8 * h);
+      Transpose8x8(u);  // u[p] lane q: row r0 + 8 h + p, column xb + c + q
+      const int rows_h = rows - 8 * h < 8 ? rows - 8 * h : 8;
+      for (int p = 0; p < rows_h; ++p) {
+        float* dst = in + (r0 + 8 * h + p) * n_in + xb + c;
+        if (count == 8) {
+          hn::StoreU(kOverwrite ? u[p] : hn::Add(hn::LoadU(d8, dst), u[p]), d8, dst);
+        } else {
+          const V8 sum = kOverwrite ? u[p] : hn::Add(LoadFirst(d8, dst, count), u[p]);
+          StoreFirst(sum, d8, dst, count);
+        }
+      }
+    }
+  }
+}
+
+// in += P^T out, input rows [row_begin, row_end). G input rows r0 .. r0 + G - 1 at a time
+// (AdjointGroup; G = 16 on 512-bit targets, 8 otherwise and for a last group of <= 8 rows):
 // - y pass, vectorised over the samples j: V[p][j] = sum over the taps t of row r0 + p of
 //   wy_t out[sample_t][j] (YAdjointRow), then V^T[j][p] by 8 x 8 register transposes;
-// - x pass with the 8 rows in the lanes of an 8-lane vector, contiguous loads and broadcast
-//   weights only: U^T[c][p] = sum over the taps t of column c of wx_t V^T[sample_t][p];
+// - x pass with the G rows in the lanes of one vector, contiguous loads and broadcast weights
+//   only: U^T[c][p] = sum over the taps t of column c of wx_t V^T[sample_t][p], so a column
+//   costs the same instructions for 16 rows as for 8;
 // - back to rows by 8 x 8 transposes, vectorised over the columns: in[r0 + p][c] += U[p][c].
 // Every input element gets one vector formula; no gathers, no scatter. A row's lane does the same
 // operations in every group, so the result does not depend on the row range.
@@ -522,50 +603,19 @@ void AdjointRowsImpl(const BilinearPlan& plan, const float* out, float* in, int 
     }
   }
   if (first >= end || width <= 0) return;
-  const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
-  const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
-  constexpr std::size_t kRow = kMaxOut + kMaxLanes;  // V's rows, whole vectors of any target
-  HWY_ALIGN float v_rows[8 * kRow];                  // V[r0 + p][j] at p kRow + j
-  HWY_ALIGN float vt[8 * kRow];                      // vt[8 j + p] = V[r0 + p][j]
-  HWY_ALIGN float ut[8 * (kMaxIn + 8)];              // ut[8 (c - xb) + p] = U[r0 + p][c]
-  // The last column block reads up to 7 columns past the width: zeros, never stored.
-  for (int q = 8 * width; q < 8 * (width + 8); ++q) ut[q] = 0.0f;
-  for (int r0 = first; r0 < end; r0 += 8) {
-    const int rows = end - r0 < 8 ? end - r0 : 8;
-    for (int p = 0; p < 8; ++p) {
-      const int taps = p < rows ? ay.adj_count[r0 + p] : 0;
-      YAdjointRow(ay.adj_sample.data() + r0 + p, ay.adj_weight.data() + r0 + p, y_stride, taps,
-                  out, n_out, v_rows + p * kRow);
-    }
-    for (int j = 0; j < n_out; j += 8) {
-      V8 block[8];
-      for (int p = 0; p < 8; ++p) block[p] = hn::Load(d8, v_rows + p * kRow + j);
-      Transpose8x8(block);
-      for (int q = 0; q < 8; ++q) hn::Store(block[q], d8, vt + 8 * (j + q));
-    }
-    for (int c = xb; c < xb + width; ++c) {
-      // Only the used taps: an unused one (weight 0) would add +-0 to a sum that starts at +0
-      // and so is never -0, which changes nothing (finite data).
-      hn::Store(XAdjoint(ax.adj_weight.data() + c, ax.adj_sample8.data() + c, x_stride,
-                         ax.adj_count[c], vt),
-                d8, ut + 8 * (c - xb));
-    }
-    for (int c = 0; c < width; c += 8) {
-      const std::size_t count = width - c < 8 ? static_cast<std::size_t>(width - c) : 8;
-      V8 u[8];
-      for (int q = 0; q < 8; ++q) u[q] = hn::Load(d8, ut + 8 * (c + q));
-      Transpose8x8(u);  // u[p] lane q: row r0 + p, column xb + c + q
-      for (int p = 0; p < rows; ++p) {
-        float* dst = in + (r0 + p) * n_in + xb + c;
-        if (count == 8) {
-          hn::StoreU(kOverwrite ? u[p] : hn::Add(hn::LoadU(d8, dst), u[p]), d8, dst);
-        } else {
-          const V8 sum = kOverwrite ? u[p] : hn::Add(LoadFirst(d8, dst, count), u[p]);
-          StoreFirst(sum, d8, dst, count);
-        }
-      }
-    }
+  AdjointScratch scratch;
+  // Groups of 16 rows where the vectors have 16 lanes (the x pass and its stores then do 16
+  // rows per instruction), a last group of at most 8 rows as an 8-row one.
+  int r0 = first;
+  if constexpr (kMaxGroup == 16) {
+    const hn::CappedTag<float, 16> d16;
+    if (end - r0 > 8) ZeroUtTail<16>(width, scratch);
+    for (; end - r0 > 8; r0 += 16)
+      AdjointGroup<kOverwrite>(d16, plan, out, in, r0, end - r0 < 16 ? end - r0 : 16, scratch);
   }
+  if (r0 < end) ZeroUtTail<8>(width, scratch);
+  for (; r0 < end; r0 += 8)
+    AdjointGroup<kOverwrite>(d8, plan, out, in, r0, end - r0 < 8 ? end - r0 : 8, scratch);
 }
 
 void AdjointAddRows(const BilinearPlan& plan, const float* out, float* in, int row_begin,
