@@ -558,6 +558,71 @@ inline void y_adjoint_row(const int* sample, const float* weight, std::size_t st
   }
 }
 
+// V of two input rows a and a + 1 at once when row a's last kShared taps are row a + 1's first
+// kShared (the output rows with ky = a, read by both): such a block is loaded once for the two
+// rows' fmas (the loads of the pupil rows, most of them unaligned, are what the y pass spends
+// its time on). Each row's sum keeps its own taps in its own order, the first multiplying, the
+// others fma, the same as y_adjoint_row_taps.
+template <int kTapsA, int kTapsB, int kShared>
+void y_adjoint_row_pair_taps(const int* sample, const float* weight, std::size_t stride,
+                             const float* out, int n_out, __m256i out_tail, float* v_a,
+                             float* v_b) {
+  static_assert(kShared >= 1 && kShared <= kTapsA && kShared <= kTapsB);
+  constexpr int kOnlyA = kTapsA - kShared;
+  __m256 wa[kTapsA], wb[kTapsB];
+  const float* src[kTapsA + kTapsB - kShared];  // row a's taps, then row a + 1's own
+  for (int t = 0; t < kTapsA; ++t) {
+    wa[t] = _mm256_set1_ps(weight[t * stride]);
+    src[t] = out + static_cast<std::size_t>(sample[t * stride]) * n_out;
+  }
+  for (int t = 0; t < kTapsB; ++t) wb[t] = _mm256_set1_ps(weight[t * stride + 1]);
+  for (int t = kShared; t < kTapsB; ++t)
+    src[kOnlyA + t] = out + static_cast<std::size_t>(sample[t * stride + 1]) * n_out;
+  const auto block = [&](int j, bool tail) {
+    const auto load = [&](const float* row) {
+      return tail ? _mm256_maskload_ps(row + j, out_tail) : _mm256_loadu_ps(row + j);
+    };
+    const auto tap = [](__m256 w, __m256 o, __m256 acc, bool first) {
+      return first ? _mm256_mul_ps(w, o) : _mm256_fmadd_ps(w, o, acc);
+    };
+    __m256 a = _mm256_setzero_ps(), b = _mm256_setzero_ps();
+    for (int t = 0; t < kOnlyA; ++t) a = tap(wa[t], load(src[t]), a, t == 0);
+    for (int t = 0; t < kShared; ++t) {
+      const __m256 o = load(src[kOnlyA + t]);
+      a = tap(wa[kOnlyA + t], o, a, kOnlyA + t == 0);
+      b = tap(wb[t], o, b, t == 0);
+    }
+    for (int t = kShared; t < kTapsB; ++t) b = _mm256_fmadd_ps(wb[t], load(src[kOnlyA + t]), b);
+    _mm256_store_ps(v_a + j, a);
+    _mm256_store_ps(v_b + j, b);
+  };
+  const int full_end = n_out / 8 * 8;
+  for (int j = 0; j < full_end; j += 8) block(j, false);
+  if (full_end < n_out) block(full_end, true);
+}
+
+// Rows a (taps_a taps) and a + 1 (taps_b) by y_adjoint_row_pair_taps for the tap counts of
+// MAORY's coarse layers; false, computing nothing, for others or rows that share fewer taps.
+inline bool y_adjoint_row_pair(const int* sample, const float* weight, std::size_t stride,
+                               int taps_a, int taps_b, const float* out, int n_out,
+                               __m256i out_tail, float* v_a, float* v_b) {
+  const auto shares = [&](int k) {  // row a's last k taps are row a + 1's first k
+    for (int t = 0; t < k; ++t)
+      if (sample[(taps_a - k + t) * stride] != sample[t * stride + 1]) return false;
+    return true;
+  };
+  const auto pair = [&](auto f) {
+    f(sample, weight, stride, out, n_out, out_tail, v_a, v_b);
+    return true;
+  };
+  if (taps_a == 4 && taps_b == 4 && shares(2)) return pair(y_adjoint_row_pair_taps<4, 4, 2>);
+  if (taps_a == 4 && taps_b == 5 && shares(2)) return pair(y_adjoint_row_pair_taps<4, 5, 2>);
+  if (taps_a == 5 && taps_b == 4 && shares(2)) return pair(y_adjoint_row_pair_taps<5, 4, 2>);
+  if (taps_a == 5 && taps_b == 5 && shares(3)) return pair(y_adjoint_row_pair_taps<5, 5, 3>);
+  if (taps_a == 3 && taps_b == 3 && shares(1)) return pair(y_adjoint_row_pair_taps<3, 3, 1>);
+  return false;
+}
+
 // U^T[c] = sum over the kTaps taps t of node c of w_t V^T[sample_t], fma from +0 in tap order;
 // `weight` and `sample8` (8 sample_t, Interp1D::adj_sample8) point at node c's first tap, the
 // others `stride` apart.
@@ -654,6 +719,13 @@ void adjoint_rows(const BilinearPlan& plan, const float* out, float* in, int row
       const int taps = p < rows ? y_count[r0 + p] : 0;
       if (taps == 0) {
         for (int j = 0; j < n_blocks; j += 8) _mm256_store_ps(v_row + j, _mm256_setzero_ps());
+        continue;
+      }
+      // Rows in pairs that share output rows where the tap counts allow it
+      if (p + 1 < rows &&
+          y_adjoint_row_pair(y_sample + r0 + p, y_weight + r0 + p, y_stride, taps,
+                             y_count[r0 + p + 1], out, n_out, out_tail, v_row, v_row + v_stride)) {
+        ++p;
         continue;
       }
       y_adjoint_row(y_sample + r0 + p, y_weight + r0 + p, y_stride, taps, out, n_out, out_tail,

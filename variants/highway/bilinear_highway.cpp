@@ -399,6 +399,61 @@ void YAdjointRow(const int* sample, const float* weight, std::size_t stride, int
   }
 }
 
+// V of two input rows a and a + 1 at once when row a's last kShared taps are row a + 1's first
+// kShared (the output rows with ky = a, read by both): such a block is loaded once for the two
+// rows' fmas (the loads of the pupil rows, most of them unaligned, are what the y pass spends
+// its time on). Each row's sum keeps its own taps in its own order, an fma from 0 per tap, the
+// same as YAdjointRowTaps.
+template <int kTapsA, int kTapsB, int kShared>
+void YAdjointRowPairTaps(const int* sample, const float* weight, std::size_t stride,
+                         const float* out, int n_out, float* v_a, float* v_b) {
+  constexpr int kOnlyA = kTapsA - kShared;
+  const DF d;
+  VF wa[kTapsA], wb[kTapsB];
+  const float* src[kTapsA + kTapsB - kShared];  // row a's taps, then row a + 1's own
+  for (int t = 0; t < kTapsA; ++t) {
+    wa[t] = hn::Set(d, weight[t * stride]);
+    src[t] = out + static_cast<std::size_t>(sample[t * stride]) * n_out;
+  }
+  for (int t = 0; t < kTapsB; ++t) wb[t] = hn::Set(d, weight[t * stride + 1]);
+  for (int t = kShared; t < kTapsB; ++t)
+    src[kOnlyA + t] = out + static_cast<std::size_t>(sample[t * stride + 1]) * n_out;
+  ForBlocks(n_out, [&](int j, std::size_t count) {
+    VF a = hn::Zero(d), b = hn::Zero(d);
+    for (int t = 0; t < kOnlyA; ++t) a = hn::MulAdd(wa[t], Load(src[t] + j, count), a);
+    for (int t = 0; t < kShared; ++t) {
+      const VF o = Load(src[kOnlyA + t] + j, count);
+      a = hn::MulAdd(wa[kOnlyA + t], o, a);
+      b = hn::MulAdd(wb[t], o, b);
+    }
+    for (int t = kShared; t < kTapsB; ++t)
+      b = hn::MulAdd(wb[t], Load(src[kOnlyA + t] + j, count), b);
+    hn::Store(a, d, v_a + j);
+    hn::Store(b, d, v_b + j);
+  });
+}
+
+// Rows a (taps_a taps) and a + 1 (taps_b) by YAdjointRowPairTaps for the tap counts of MAORY's
+// coarse layers; false, computing nothing, for others or rows that share fewer taps.
+bool YAdjointRowPair(const int* sample, const float* weight, std::size_t stride, int taps_a,
+                     int taps_b, const float* out, int n_out, float* v_a, float* v_b) {
+  const auto shares = [&](int k) {  // row a's last k taps are row a + 1's first k
+    for (int t = 0; t < k; ++t)
+      if (sample[(taps_a - k + t) * stride] != sample[t * stride + 1]) return false;
+    return true;
+  };
+  const auto pair = [&](auto f) {
+    f(sample, weight, stride, out, n_out, v_a, v_b);
+    return true;
+  };
+  if (taps_a == 4 && taps_b == 4 && shares(2)) return pair(YAdjointRowPairTaps<4, 4, 2>);
+  if (taps_a == 4 && taps_b == 5 && shares(2)) return pair(YAdjointRowPairTaps<4, 5, 2>);
+  if (taps_a == 5 && taps_b == 4 && shares(2)) return pair(YAdjointRowPairTaps<5, 4, 2>);
+  if (taps_a == 5 && taps_b == 5 && shares(3)) return pair(YAdjointRowPairTaps<5, 5, 3>);
+  if (taps_a == 3 && taps_b == 3 && shares(1)) return pair(YAdjointRowPairTaps<3, 3, 1>);
+  return false;
+}
+
 // Eight rows in the lanes of an 8-lane vector (256 bits on AVX2 and AVX-512).
 using D8 = hn::CappedTag<float, 8>;
 using V8 = hn::VFromD<D8>;
@@ -495,11 +550,18 @@ void AdjointGroup(DG dg, const BilinearPlan& plan, const float* out, float* in, 
   const std::size_t y_stride = static_cast<std::size_t>(ay.adj_stride);
   const std::size_t x_stride = static_cast<std::size_t>(ax.adj_stride);
   for (int h = 0; h < G / 8; ++h) {  // rows 8 h .. 8 h + 7: the y pass, then into V^T
-    for (int p = 0; p < 8; ++p) {
+    for (int p = 0; p < 8; p += 2) {  // rows in pairs that share output rows
       const int row = 8 * h + p;
+      const int* sample = ay.adj_sample.data() + r0 + row;
+      const float* weight = ay.adj_weight.data() + r0 + row;
       const int taps = row < rows ? ay.adj_count[r0 + row] : 0;
-      YAdjointRow(ay.adj_sample.data() + r0 + row, ay.adj_weight.data() + r0 + row, y_stride,
-                  taps, out, n_out, s.v_rows + p * kRow);
+      const int taps_next = row + 1 < rows ? ay.adj_count[r0 + row + 1] : 0;
+      float* v_row = s.v_rows + p * kRow;
+      if (YAdjointRowPair(sample, weight, y_stride, taps, taps_next, out, n_out, v_row,
+                          v_row + kRow))
+        continue;
+      YAdjointRow(sample, weight, y_stride, taps, out, n_out, v_row);
+      YAdjointRow(sample + 1, weight + 1, y_stride, taps_next, out, n_out, v_row + kRow);
     }
     for (int j = 0; j < n_out; j += 8) {
       V8 block[8];
