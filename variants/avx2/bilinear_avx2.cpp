@@ -13,7 +13,8 @@
 //        Otherwise (or rows over kMaxOut) per output row and 8 samples: blend the two input
 //        rows along y, then along x, with gathers unless window8.
 //   P^T: in += Wy^T out Wx. Eight input rows r at a time: the y pass transposed,
-//        V[r][j] = sum over the output rows i reading r of wy out[i][j], is contiguous over j and
+//        V[r][j] = sum over the output rows i reading r of wy out[i][j], is contiguous over j
+//        (two rows at a time where they share output rows, each shared block loaded once) and
 //        is transposed in registers into V^T[j][r]; then the x pass transposed,
 //        U^T[c][r] = sum over the samples j reading column c of wx V^T[j][r], is contiguous over
 //        the 8 rows; U^T goes back through 8 x 8 register transposes into in[r][c]. No gathers

@@ -16,7 +16,7 @@
 //   where that does not apply keep the last two X rows (rows up to kMaxOut samples; wider rows
 //   compute X block by block, with the same operations).
 // - P^T (the transpose of both passes): groups of input rows, the y pass over the samples of a
-//   row (its taps in registers), then the x pass with the group's rows in the lanes of one
+//   row (its taps in registers; two rows at a time where they share output rows), then the x pass with the group's rows in the lanes of one
 //   vector (contiguous loads and broadcast weights; 8 x 8 register transposes between the two):
 //   16 rows with 512-bit vectors (a last group of at most 8 rows as an 8-row one), else 8.
 //   Targets without 8-lane vectors go to the reference.
