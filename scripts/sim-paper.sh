@@ -11,10 +11,11 @@
 # default list because of their cost: paper-length (FEWHA-2, FEWHA-4 and LS for 10,000 frames,
 # 20 s at 500 Hz, on MAORY at high flux; MAP over the first second is the compare step's) and
 # alpha-flux (one alpha at both fluxes, docs/simulation.md "One alpha across flux") and
-# model-error (the same with a model-error variance in the noise model, same section).
-# The tuned values live in configs/maory-high-flux.toml (= the built-in maory) and
+# model-error (the same with a model-error variance in the noise model, same section) and
+# model-error-maory (the built-in maory's model error against photon noise only on MAORY, 8 seeds).
+# The photon-only values tuned per flux live in configs/maory-high-flux.toml and
 # configs/maory-low-flux.toml: the sweeps of tune-noise start from them, and compare / r0 /
-# seeds use them; tune-gain pins alpha_eta 0.2 and tau 1, the values it was run with. Each MAORY
+# seeds / paper-length use them (the built-in maory adds a model error and one alpha for both); tune-gain pins alpha_eta 0.2 and tau 1, the values it was run with. Each MAORY
 # step takes minutes, seeds and paper-length hours (docs/simulation.md, "Run time"); the LS
 # model (about 1 minute at MAORY) is cached in ~/.cache/fewha-bench.
 set -euo pipefail
@@ -23,7 +24,7 @@ build=${1:-build-sim}
 out=${2:-fewha-results/$(hostname -s)/sim}
 shift $(( $# > 2 ? 2 : $# ))
 steps=("$@")
-all_steps="tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half paper-length alpha-flux model-error"
+all_steps="tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half paper-length alpha-flux model-error model-error-maory"
 [ ${#steps[@]} -eq 0 ] && steps=(tune-gain tune-noise tune-ls compare r0 elt-half iters seeds seeds-elt-half)
 
 bash scripts/install-deps.sh
@@ -40,9 +41,9 @@ run() { echo "+ $*"; "$@"; }
 for step in "${steps[@]}"; do
   case "$step" in
     tune-gain)
-      run "$fewha" sim sweep --config maory --photons 10000 --alpha 10,20,30,50,80 --gain 0.6,0.8 \
+      run "$fewha" sim sweep --config maory-high-flux --photons 10000 --alpha 10,20,30,50,80 --gain 0.6,0.8 \
         --alpha-eta 0.2 --tau 1 --frames $frames_tune --out "$out/tuning/maory-high-alpha-gain"
-      run "$fewha" sim sweep --config maory --photons 500 --alpha 0.5,1,2,4 --gain 0.4,0.5,0.6 \
+      run "$fewha" sim sweep --config maory-high-flux --photons 500 --alpha 0.5,1,2,4 --gain 0.4,0.5,0.6 \
         --alpha-eta 0.2 --tau 1 --frames $frames_tune --out "$out/tuning/maory-low-alpha-gain"
       ;;
     tune-noise)
@@ -52,10 +53,10 @@ for step in "${steps[@]}"; do
       done
       ;;
     tune-ls)
-      run "$fewha" sim sweep --config maory --reconstructor ls --photons 10000 \
+      run "$fewha" sim sweep --config maory-high-flux --reconstructor ls --photons 10000 \
         --ls-condition 1e3,3e3,1e4,3e4,1e5 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-high-ls"
-      run "$fewha" sim sweep --config maory --reconstructor ls --photons 500 \
+      run "$fewha" sim sweep --config maory-high-flux --reconstructor ls --photons 500 \
         --ls-condition 1e3,3e3,1e4,3e4,1e5 --ls-gain 0.3,0.5 --frames $frames_tune \
         --out "$out/tuning/maory-low-ls"
       ;;
@@ -110,7 +111,7 @@ for step in "${steps[@]}"; do
       # The paper's highfluxVsTime figure: centre SE and LE Strehl against 20 s of time
       # (strehl_time.png of the run). MAP would multiply the cost (100-200 PCG iterations per
       # frame); its first second is in compare-high.
-      run "$fewha" sim --config maory --reconstructor fewha,ls --iters 2,4 \
+      run "$fewha" sim --config maory-high-flux --reconstructor fewha,ls --iters 2,4 \
         --frames $paper_frames --out "$out/paper-length-high"
       ;;
     alpha-flux)
@@ -180,6 +181,23 @@ for step in "${steps[@]}"; do
         done
       done
       rm -rf "$tmp"
+      ;;
+    model-error-maory)
+      # One alpha across flux on MAORY, 8 seeds of 500 frames (SIM_SEEDS), FEWHA-2: the built-in
+      # maory's model error (n_m = 556, elongated) at alphas 0.5-4 against the photon-only
+      # per-flux configurations at the alphas around their best, each flux's four sweeps on the
+      # same atmospheres and noise per seed, then the paired table (sim/one_alpha_table.py).
+      d="$out/model-error-maory"
+      run "$fewha" sim sweep --config maory --alpha 0.5,0.7,1,1.5,2,3,4 --frames $frames \
+        --seeds $seeds --out "$d/me556-el-high"
+      run "$fewha" sim sweep --config maory --photons 500 --gain 0.4 \
+        --alpha 0.5,0.7,1,1.5,2,3,4 --frames $frames --seeds $seeds --out "$d/me556-el-low"
+      run "$fewha" sim sweep --config maory-high-flux --alpha 15,20,30,50 --frames $frames \
+        --seeds $seeds --out "$d/me0-high"
+      run "$fewha" sim sweep --config maory-low-flux --alpha 0.5,1,2 --frames $frames \
+        --seeds $seeds --out "$d/me0-low"
+      run python3 sim/one_alpha_table.py --flux 10000 "$d/me556-el-high" "$d/me0-high" \
+        --flux 500 "$d/me556-el-low" "$d/me0-low" --out "$d/one-alpha.md"
       ;;
     *) echo "sim-paper.sh: unknown step '$step' ($all_steps)" >&2
        exit 2 ;;

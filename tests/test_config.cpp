@@ -199,25 +199,45 @@ TEST(ConfigShipped, EveryOneLoadsValidatesAndIsNamedAfterItsFile) {
   }
 }
 
-// maory is the built-in geometry with the parameters tuned at high flux (those of
-// maory-high-flux): nothing else differs from the C++ defaults.
+// maory is the built-in geometry with the parameters tuned for every flux: maory-high-flux's
+// (tuned at 10,000 photons with photon noise only) but with the model-error variance of the
+// 556-photon finding and the one alpha that goes with it. Nothing else differs from the C++
+// defaults.
 TEST(ConfigShipped, MaoryIsTheDefaultGeometryWithTheTunedParameters) {
   const Config maory = load_config("maory");
-  EXPECT_EQ(maory.reconstructor.alpha, 30.0);
+  EXPECT_EQ(maory.reconstructor.alpha, 1.5);
   EXPECT_EQ(maory.reconstructor.alpha_eta, 0.5);
   EXPECT_EQ(maory.reconstructor.tau, 0.3);
+  EXPECT_EQ(maory.reconstructor.model_error_lgs, 0.364115);
+  EXPECT_EQ(maory.reconstructor.model_error_ngs, 0.000101842);
+  EXPECT_EQ(maory.reconstructor.model_error_shape, "elongated");
   EXPECT_EQ(maory.loop.gain, 0.6);
   EXPECT_EQ(maory.sim.ls_condition, 3e4);
   Config expected;
-  expected.reconstructor.alpha = 30.0;
+  expected.reconstructor.alpha = 1.5;
   expected.reconstructor.alpha_eta = 0.5;
   expected.reconstructor.tau = 0.3;
+  expected.reconstructor.model_error_lgs = 0.364115;
+  expected.reconstructor.model_error_ngs = 0.000101842;
+  expected.reconstructor.model_error_shape = "elongated";
   expected.loop.gain = 0.6;
   expected.sim.ls_condition = 3e4;
   expect_same_config(maory, expected);
+  // The per-flux files are photon noise only (alpha 30 at 10,000 photons).
   Config high = load_config("maory-high-flux");
+  EXPECT_EQ(high.reconstructor.alpha, 30.0);
+  EXPECT_EQ(high.reconstructor.model_error_lgs, 0.0);
+  EXPECT_EQ(high.reconstructor.model_error_ngs, 0.0);
+  EXPECT_EQ(high.reconstructor.model_error_shape, "isotropic");
   high.name = "maory";
+  high.reconstructor.alpha = 1.5;
+  high.reconstructor.model_error_lgs = 0.364115;
+  high.reconstructor.model_error_ngs = 0.000101842;
+  high.reconstructor.model_error_shape = "elongated";
   expect_same_config(maory, high);
+  const Config low = load_config("maory-low-flux");
+  EXPECT_EQ(low.reconstructor.model_error_lgs, 0.0);
+  EXPECT_EQ(low.reconstructor.alpha, 1.0);
 }
 
 TEST(ConfigShipped, TinyAndEltHalfHaveTheirGeometry) {
