@@ -88,8 +88,8 @@ int AugmentedPcg<T>::multi_dots(int capacity) {
 }
 
 template <class T>
-DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<T>& P,
-                                           const std::vector<T>& Q, const double* curvatures,
+DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const AlignedVector<T>& P,
+                                           const AlignedVector<T>& Q, const double* curvatures,
                                            double* gram, double& coupling, int& keep) const {
   // G_ij = (p_i^T q_j + p_j^T q_i) / 2: symmetric by construction. The diagonal G_ii = p_i^T q_i
   // is step i's curvature, kept with the direction (the same bits: team.dot's value). The
@@ -144,7 +144,7 @@ DirectionDrop AugmentedPcg<T>::factor_gram(Team& team, int m, const std::vector<
 
 template <class T>
 template <class Update>
-void AugmentedPcg<T>::project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x,
+void AugmentedPcg<T>::project_coefficients(Team& team, int m, const AlignedVector<T>& B, const T* x,
                                            double* w, double* y, Update&& update) const {
   // B^T x, after `update` (the element-wise step that forms x), block by block in one pass;
   // as x^T b_i (the products commute: the same bits), x shared by all m dots.

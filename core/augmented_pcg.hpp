@@ -31,6 +31,7 @@
 #include <functional>
 #include <vector>
 
+#include "core/aligned_vector.hpp"
 #include "core/execution.hpp"
 #include "kernels/kernel_table.hpp"
 
@@ -198,16 +199,16 @@ class AugmentedPcg {
   // update(i, len) runs on each run of blocks just before its B^T x partials (Team::update_dots):
   // the element-wise step that forms x, fused with the dots.
   template <class Update>
-  void project_coefficients(Team& team, int m, const std::vector<T>& B, const T* x, double* w,
+  void project_coefficients(Team& team, int m, const AlignedVector<T>& B, const T* x, double* w,
                             double* y, Update&& update) const;
   // Forms G = P^T Q of m directions (`curvatures`: the diagonal p_i^T q_i, from the steps that
   // made them) and its Cholesky factor into `gram` (m x m); `coupling`
   // gets the largest normalised off-diagonal, `keep` the number of leading directions whose
   // relative pivots pass PcgSafeguards::min_relative_pivot (their factor is the leading block of
   // `gram`). Returns none, gram_not_spd or gram_coupling.
-  DirectionDrop factor_gram(Team& team, int m, const std::vector<T>& P, const std::vector<T>& Q,
-                            const double* curvatures, double* gram, double& coupling,
-                            int& keep) const;
+  DirectionDrop factor_gram(Team& team, int m, const AlignedVector<T>& P,
+                            const AlignedVector<T>& Q, const double* curvatures, double* gram,
+                            double& coupling, int& keep) const;
   enum class Strategy { augmented, plain };
   PcgStats run(Team& team, Strategy strategy, const Operator& apply_M, const T* inv_jacobi, T* c,
                T* r, const StopRule& stop, const PcgMonitor& monitor);
@@ -225,12 +226,14 @@ class AugmentedPcg {
   PcgStats gram_stats_;             // factor_pending's Gram statistics, for the next solve
   bool gram_stats_ready_ = false;
   PcgSafeguards guards_;
-  std::vector<T> P_, Q_;          // stored directions, column i at i * n
+  // The n-vectors on 64-byte boundaries (core/aligned_vector.hpp); so is column i of P and Q
+  // when n is a multiple of 16, as it is when every layer has n >= 4.
+  AlignedVector<T> P_, Q_;        // stored directions, column i at i * n
   std::vector<double> chol_;      // Cholesky factor L of G = P^T Q (row-major, m x m)
   std::vector<double> curvatures_;  // p_i^T q_i of the stored directions (G's diagonal)
-  std::vector<T> newP_, newQ_;
+  AlignedVector<T> newP_, newQ_;
   std::vector<double> new_curvatures_;
-  std::vector<T> z_, p_, q_;      // p and q of the steps beyond `capacity` (not stored)
+  AlignedVector<T> z_, p_, q_;      // p and q of the steps beyond `capacity` (not stored)
   std::vector<std::vector<double>> scratch_;  // per thread: w, y (m each), a Gram and its dots
                                               // (m x m each)
   // per thread: a multi-dot's operands (2 m^2; scratch, so written by const members)

@@ -411,9 +411,9 @@ FrameReport Reconstructor::finish_frame(float* commands, FrameReport& report) {
   const KernelTable<float>& k = op_.kernels();
   // Lines 10-14: control law.
   const float g = static_cast<float>(opt_.gain);
-  const std::vector<float>& a_now = newest();
+  const AlignedVector<float>& a_now = newest();
   if (opt_.loop == LoopMode::closed) {
-    const std::vector<float>& a_seen = oldest();
+    const AlignedVector<float>& a_seen = oldest();
     for (std::size_t i = 0; i < n_a; ++i) commands[i] = a_now[i] + g * (a_fit_[i] - a_seen[i]);
   } else {
     for (std::size_t i = 0; i < n_a; ++i) commands[i] = (1.f - g) * a_now[i] + g * a_fit_[i];
@@ -428,7 +428,7 @@ FrameReport Reconstructor::finish_frame(float* commands, FrameReport& report) {
     // Finite but beyond what the DM can do (a frame of huge slopes): the loop would carry it on
     // forever. Start again from a flat DM and c = 0.
     std::fill(commands, commands + n_a, 0.f);
-    for (std::vector<float>& a : history_) std::fill(a.begin(), a.end(), 0.f);
+    for (AlignedVector<float>& a : history_) std::fill(a.begin(), a.end(), 0.f);
     report.commands_reset = true;
     cold_restart(report);
     std::fill(a_fit_.begin(), a_fit_.end(), 0.f);

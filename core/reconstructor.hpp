@@ -27,6 +27,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/aligned_vector.hpp"
 #include "core/augmented_pcg.hpp"
 #include "core/frame_check.hpp"
 #include "core/preconditioner.hpp"
@@ -165,9 +166,10 @@ class Reconstructor {
   const System& system() const { return sys_; }
   Tomography<float>& tomography() { return op_; }
   const JacobiPreconditioner& preconditioner() const { return jacobi_; }
-  const std::vector<float>& coefficients() const { return c_; }
-  const std::vector<float>& residual() const { return r_; }  // the recursive r = b - M c
-  const std::vector<float>& inverse_jacobi() const { return inv_jacobi_; }
+  // Copies: the state itself lives in 64-byte aligned buffers (core/aligned_vector.hpp).
+  std::vector<float> coefficients() const { return {c_.begin(), c_.end()}; }
+  std::vector<float> residual() const { return {r_.begin(), r_.end()}; }  // the recursive r = b - M c
+  std::vector<float> inverse_jacobi() const { return {inv_jacobi_.begin(), inv_jacobi_.end()}; }
   MemoryReport memory_report() const;
 
  private:
@@ -175,13 +177,14 @@ class Reconstructor {
   ReconstructorOptions opt_;
   Tomography<float> op_;
   JacobiPreconditioner jacobi_;
-  std::vector<float> inv_jacobi_;
+  // The frame's float buffers on 64-byte boundaries (core/aligned_vector.hpp).
+  AlignedVector<float> inv_jacobi_;
   AugmentedPcg<float> pcg_;
   PcgMonitor monitor_;
-  std::vector<float> c_, b_, b_prev_, r_;       // coefficients, rhs, previous rhs, residual
-  std::vector<float> r_minus_b_prev_;           // r_prev - b_prev: line 7 before the slopes
-  std::vector<float> s_pol_, dm_slopes_;        // pseudo-open-loop slopes
-  std::vector<float> nodal_, a_fit_;            // W^-1 c and F W^-1 c
+  AlignedVector<float> c_, b_, b_prev_, r_;     // coefficients, rhs, previous rhs, residual
+  AlignedVector<float> r_minus_b_prev_;         // r_prev - b_prev: line 7 before the slopes
+  AlignedVector<float> s_pol_, dm_slopes_;      // pseudo-open-loop slopes
+  AlignedVector<float> nodal_, a_fit_;          // W^-1 c and F W^-1 c
   long long frames_ = 0;                        // frames since construction or reset()
   TeamShared team_shared_;                      // the frame's team (dot partials)
   // The streamed frame: open, which WFSs arrived, and what add_wfs found about them.
@@ -215,10 +218,10 @@ class Reconstructor {
   // Lines 10-14 (control law on a_fit_), the non-finite guard and the delay line.
   FrameReport finish_frame(float* commands, FrameReport& report);
   // a^(i), a^(i-1), ..., a^(i+1-d): history_[(newest_ + d - k) % d] is a^(i-k).
-  std::vector<std::vector<float>> history_;
+  std::vector<AlignedVector<float>> history_;
   std::size_t newest_ = 0;
-  const std::vector<float>& newest() const { return history_[newest_]; }
-  const std::vector<float>& oldest() const { return history_[(newest_ + 1) % history_.size()]; }
+  const AlignedVector<float>& newest() const { return history_[newest_]; }
+  const AlignedVector<float>& oldest() const { return history_[(newest_ + 1) % history_.size()]; }
 };
 
 // The preconditioner the reconstructor of `sys` uses (eq. 12): set up in double precision with

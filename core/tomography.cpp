@@ -27,7 +27,7 @@ Tomography<T>::Tomography(const System& sys, std::vector<double> prior, double a
   scratch_slopes_.resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
   scratch_fine_.resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
   slopes_.resize(sys.n_slopes);
-  pupil_.assign(sys.wfs.size(), std::vector<T>(sys.pupil_size()));
+  pupil_.assign(sys.wfs.size(), AlignedVector<T>(sys.pupil_size()));
   fine_slopes_.resize(sys.wfs.size());
   for (std::size_t g = 0; g < sys.wfs.size(); ++g)
     if (!sys.wfs[g].is_lgs()) fine_slopes_[g].resize(2 * static_cast<std::size_t>(sys.sh.n_active()));
@@ -155,7 +155,7 @@ const OperatorSchedule& Tomography<T>::schedule(int threads) {
   int max_n = 1;
   for (const LayerGrid& l : sys_.layers) max_n = std::max(max_n, l.n);
   if (static_cast<int>(lines_.size()) < threads)
-    lines_.resize(threads, std::vector<T>(kernels::dwt_line_size(max_n)));
+    lines_.resize(threads, AlignedVector<T>(kernels::dwt_line_size(max_n)));
   return schedules_.back();
 }
 

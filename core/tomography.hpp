@@ -31,6 +31,7 @@
 #include <deque>
 #include <vector>
 
+#include "core/aligned_vector.hpp"
 #include "core/execution.hpp"
 #include "core/schedule.hpp"
 #include "core/system.hpp"
@@ -86,7 +87,7 @@ class Tomography {
   std::size_t n_coeffs() const { return sys_.n_coeffs; }
   std::size_t n_slopes() const { return sys_.n_slopes; }
   double alpha() const { return alpha_; }
-  const std::vector<T>& prior() const { return prior_; }
+  const AlignedVector<T>& prior() const { return prior_; }
 
   // The partitions for `threads` threads (built once per thread count and kept).
   const OperatorSchedule& schedule(int threads);
@@ -206,15 +207,17 @@ class Tomography {
 
   const System& sys_;
   const KernelTable<T>& k_;
-  std::vector<T> prior_;
+  AlignedVector<T> prior_;
   double alpha_;
   DataTermPass data_term_pass_ = DataTermPass::automatic;
-  std::vector<T> nodal_, slopes_;
+  // Every buffer on a 64-byte boundary (core/aligned_vector.hpp); the DWT's level loop then
+  // finds its scratch aligned (kernels/dwt_levels.hpp).
+  AlignedVector<T> nodal_, slopes_;
   // The fully fused pass (a team of one thread): its P^T output and its one WFS's slopes.
-  std::vector<T> gathered_, scratch_slopes_, scratch_fine_;
-  std::vector<std::vector<T>> pupil_, fine_slopes_;  // per WFS
-  std::vector<std::vector<T>> dwt_work_;             // per layer
-  std::vector<std::vector<T>> lines_;                // per thread: a DWT row pass's line
+  AlignedVector<T> gathered_, scratch_slopes_, scratch_fine_;
+  std::vector<AlignedVector<T>> pupil_, fine_slopes_;  // per WFS
+  std::vector<AlignedVector<T>> dwt_work_;             // per layer
+  std::vector<AlignedVector<T>> lines_;                // per thread: a DWT row pass's line
   std::deque<OperatorSchedule> schedules_;  // one per thread count used (stable references)
   TeamShared shared_;                                // for operators that open their own team
 };
