@@ -36,8 +36,12 @@ struct AlignedAllocator {
   }
 
   // Stateless: any instance frees what another allocated.
-  friend bool operator==(const AlignedAllocator&, const AlignedAllocator&) noexcept { return true; }
-  friend bool operator!=(const AlignedAllocator&, const AlignedAllocator&) noexcept { return false; }
+  friend bool operator==(const AlignedAllocator&, const AlignedAllocator&) noexcept {
+    return true;
+  }
+  friend bool operator!=(const AlignedAllocator&, const AlignedAllocator&) noexcept {
+    return false;
+  }
 };
 
 template <class T>

@@ -168,7 +168,8 @@ class Reconstructor {
   const JacobiPreconditioner& preconditioner() const { return jacobi_; }
   // Copies: the state itself lives in 64-byte aligned buffers (core/aligned_vector.hpp).
   std::vector<float> coefficients() const { return {c_.begin(), c_.end()}; }
-  std::vector<float> residual() const { return {r_.begin(), r_.end()}; }  // the recursive r = b - M c
+  // The recursive r = b - M c.
+  std::vector<float> residual() const { return {r_.begin(), r_.end()}; }
   std::vector<float> inverse_jacobi() const { return {inv_jacobi_.begin(), inv_jacobi_.end()}; }
   MemoryReport memory_report() const;
 
