@@ -101,6 +101,26 @@ HWY_INLINE void ForBlocks(D d, int n, F f) {
 
 // ---- analysis --------------------------------------------------------------------------------
 
+// One vector of approximation and detail coefficients from the even (e_k) and odd (o_k)
+// samples of the extension at i + k: the six analysis taps, in the same order in every row path.
+template <class D>
+HWY_INLINE void StoreAnalysisPair(D d, const V<D>* lo, const V<D>* hi, V<D> e0, V<D> o0,
+                                  V<D> e1, V<D> o1, V<D> e2, V<D> o2, float* a, float* dd) {
+  V<D> va = hn::Mul(lo[5], e0), vd = hn::Mul(hi[5], e0);
+  va = hn::MulAdd(lo[4], o0, va);
+  vd = hn::MulAdd(hi[4], o0, vd);
+  va = hn::MulAdd(lo[3], e1, va);
+  vd = hn::MulAdd(hi[3], e1, vd);
+  va = hn::MulAdd(lo[2], o1, va);
+  vd = hn::MulAdd(hi[2], o1, vd);
+  va = hn::MulAdd(lo[1], e2, va);
+  vd = hn::MulAdd(hi[1], e2, vd);
+  va = hn::MulAdd(lo[0], o2, va);
+  vd = hn::MulAdd(hi[0], o2, vd);
+  hn::StoreU(va, d, a);
+  hn::StoreU(vd, d, dd);
+}
+
 #if HWY_TARGET == HWY_SCALAR
 // even[p] = x[(2p - 2) mod m], odd[p] = x[(2p - 1) mod m] for p in [0, m/2 + 2).
 void SplitPeriodicExtension(int m, const float* x, float* even, float* odd) {
@@ -136,19 +156,7 @@ void AnalyseRows(int m, const float* src, int src_stride, float* dst, int r0, in
       const V<DF> e0 = hn::LoadU(d, even + i), o0 = hn::LoadU(d, odd + i);
       const V<DF> e1 = hn::LoadU(d, even + i + 1), o1 = hn::LoadU(d, odd + i + 1);
       const V<DF> e2 = hn::LoadU(d, even + i + 2), o2 = hn::LoadU(d, odd + i + 2);
-      V<DF> va = hn::Mul(lo[5], e0), vd = hn::Mul(hi[5], e0);
-      va = hn::MulAdd(lo[4], o0, va);
-      vd = hn::MulAdd(hi[4], o0, vd);
-      va = hn::MulAdd(lo[3], e1, va);
-      vd = hn::MulAdd(hi[3], e1, vd);
-      va = hn::MulAdd(lo[2], o1, va);
-      vd = hn::MulAdd(hi[2], o1, vd);
-      va = hn::MulAdd(lo[1], e2, va);
-      vd = hn::MulAdd(hi[1], e2, vd);
-      va = hn::MulAdd(lo[0], o2, va);
-      vd = hn::MulAdd(hi[0], o2, vd);
-      hn::StoreU(va, d, a + i);
-      hn::StoreU(vd, d, dd + i);
+      StoreAnalysisPair(d, lo, hi, e0, o0, e1, o1, e2, o2, a + i, dd + i);
     }
   }
 }
@@ -221,19 +229,7 @@ void AnalyseRowsIn(D d, int m, const float* src, int src_stride, float* dst, int
       const VD e0 = hn::ConcatEven(d, l1, l0), o0 = hn::ConcatOdd(d, l1, l0);  // even[i ..]
       const VD e1 = hn::ConcatEven(d, l3, l2), o1 = hn::ConcatOdd(d, l3, l2);  // even[i + 1 ..]
       const VD e2 = hn::ConcatEven(d, l5, l4), o2 = hn::ConcatOdd(d, l5, l4);  // even[i + 2 ..]
-      VD va = hn::Mul(lo[5], e0), vd = hn::Mul(hi[5], e0);
-      va = hn::MulAdd(lo[4], o0, va);
-      vd = hn::MulAdd(hi[4], o0, vd);
-      va = hn::MulAdd(lo[3], e1, va);
-      vd = hn::MulAdd(hi[3], e1, vd);
-      va = hn::MulAdd(lo[2], o1, va);
-      vd = hn::MulAdd(hi[2], o1, vd);
-      va = hn::MulAdd(lo[1], e2, va);
-      vd = hn::MulAdd(hi[1], e2, vd);
-      va = hn::MulAdd(lo[0], o2, va);
-      vd = hn::MulAdd(hi[0], o2, vd);
-      hn::StoreU(va, d, a + i);
-      hn::StoreU(vd, d, dd + i);
+      StoreAnalysisPair(d, lo, hi, e0, o0, e1, o1, e2, o2, a + i, dd + i);
     }
   }
 }
